@@ -1,0 +1,563 @@
+//! The FW1 agent step: one pure function from the robot's state, its peers' aged arrival
+//! estimates and the mission's nominal velocity to the safe command and the new `V_m`.
+//!
+//! The simulator, the daemon and the tests all run this exact code. It never reads a clock:
+//! peers' `T_a` are aged to "now" by the caller (SPEC §5.3) and `dt` is passed in.
+
+use crate::battery::{BatteryError, ExponentialBattery};
+use crate::cbf::{
+    compose, energy_barrier, lower_bound_barrier, pair_barrier, upper_bound_barrier, Barrier,
+    CbfError, ChargingStation, TieBreak,
+};
+use crate::filter::{
+    FilterOutcome, FilterSettings, Objective, Resolution, Row, RowClass, SafetyFilter,
+    SolveReport, SpeedLimit,
+};
+use crate::wire::Phase;
+use crate::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// Gains of the barrier conditions and the QP (SPEC §1.2–§1.5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gains {
+    /// 1/s, `α(h_s) = β_s h_s` (5.15). Larger: arrive closer to `V_m` (Lemma 8). Default 0.1.
+    pub beta_s: f64,
+    /// 1/s, `α(h_c) = β_c h_c` (5.27), shared by the ε-set rows (5.33). Default 0.05.
+    pub beta_c: f64,
+    /// 1/s, `α(h_L) = β_L h_L` (5.30), also for `h_U`; used when coordination is relaxed.
+    /// Default 0.05.
+    pub beta_l: f64,
+    /// Scale of `h_L` and `h_U` (5.28), dimensionless. Default 1.
+    pub k_p: f64,
+    /// Width of the almost-active set `I_ε` (5.33), in units of `h`. Default 0.05.
+    pub epsilon: f64,
+    /// Weight `w_η` of `η²` in the objective (SPEC §1.5). Default 1.
+    pub w_eta: f64,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Self {
+            beta_s: 0.1,
+            beta_c: 0.05,
+            beta_l: 0.05,
+            k_p: 1.0,
+            epsilon: 0.05,
+            w_eta: 1.0,
+        }
+    }
+}
+
+/// Everything the step needs to know about the robot and the fleet's agreement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentParams {
+    /// The robot's (conservative) discharge model.
+    pub battery: ExponentialBattery,
+    /// V, lowest admissible voltage on arrival, `V_lb`.
+    pub v_lb: f64,
+    /// V, kept between `V_lb` and the lowest `V_m` the robot targets: `h_L` and the jump on
+    /// entry use `V_lb + v_lb_margin`. It absorbs what the continuous-time guarantee does not
+    /// see: the discharge during the control period in which the robot crosses into the
+    /// region (≈ k_e·k_b·dt, 4e-5 V at 10 Hz for Table 5.1) and voltage-measurement noise.
+    pub v_lb_margin: f64,
+    /// V, upper guard on `V_m` (`h_U`); below `V0`. From config or the station's `V̄_m`.
+    pub v_m_max: f64,
+    /// s, desired separation of consecutive arrivals `δ_t`.
+    pub delta_t: f64,
+    pub station: ChargingStation,
+    /// m/s, return speed `v_r` of `Γ` (5.8).
+    pub v_r: f64,
+    /// m/s, the robot's speed limit; `None` for an unconstrained single integrator.
+    pub u_max: Option<f64>,
+    pub gains: Gains,
+    /// s, `|T_ai − T_aj|` below this is a tie, broken by robot id (Remark 4).
+    pub tie_floor: f64,
+    /// V, the charge is complete once `V ≥ V0 − charged_tolerance`.
+    pub charged_tolerance: f64,
+}
+
+/// Why a configuration or an input was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    #[error(transparent)]
+    Battery(#[from] BatteryError),
+    #[error(transparent)]
+    Barrier(#[from] CbfError),
+    #[error("`{name}` must be finite (got {value})")]
+    NotFinite { name: &'static str, value: f64 },
+    #[error("`{name}` = {value} must be positive")]
+    NotPositive { name: &'static str, value: f64 },
+    #[error("`v_m_max` = {v_m_max} V must lie in (v_lb, v0) = ({v_lb}, {v0})")]
+    UpperGuard { v_m_max: f64, v_lb: f64, v0: f64 },
+    #[error("`u_max` = {u_max} m/s is below the return speed `v_r` = {v_r} m/s: the straight return (Theorem 4) must be within the speed limit")]
+    ReturnTooFast { v_r: f64, u_max: f64 },
+    #[error("peer `{peer}` has a non-finite arrival time")]
+    PeerNotFinite { peer: String },
+}
+
+fn finite(name: &'static str, value: f64) -> Result<f64, StepError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(StepError::NotFinite { name, value })
+    }
+}
+
+fn positive(name: &'static str, value: f64) -> Result<f64, StepError> {
+    if finite(name, value)? > 0.0 {
+        Ok(value)
+    } else {
+        Err(StepError::NotPositive { name, value })
+    }
+}
+
+impl AgentParams {
+    /// Check every parameter; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), StepError> {
+        self.battery.check_lower_bound(self.v_lb)?;
+        finite("v_lb_margin", self.v_lb_margin)?;
+        if self.v_lb_margin < 0.0 {
+            return Err(StepError::NotPositive {
+                name: "v_lb_margin",
+                value: self.v_lb_margin,
+            });
+        }
+        finite("v_m_max", self.v_m_max)?;
+        if !(self.v_m_max > self.v_m_floor() && self.v_m_max < self.battery.v0()) {
+            return Err(StepError::UpperGuard {
+                v_m_max: self.v_m_max,
+                v_lb: self.v_m_floor(),
+                v0: self.battery.v0(),
+            });
+        }
+        positive("delta_t", self.delta_t)?;
+        positive("v_r", self.v_r)?;
+        if let Some(u_max) = self.u_max {
+            positive("u_max", u_max)?;
+            if u_max < self.v_r {
+                return Err(StepError::ReturnTooFast {
+                    v_r: self.v_r,
+                    u_max,
+                });
+            }
+        }
+        ChargingStation::new(self.station.center, self.station.radius)?;
+        let g = &self.gains;
+        positive("gains.beta_s", g.beta_s)?;
+        positive("gains.beta_c", g.beta_c)?;
+        positive("gains.beta_l", g.beta_l)?;
+        positive("gains.k_p", g.k_p)?;
+        positive("gains.epsilon", g.epsilon)?;
+        positive("gains.w_eta", g.w_eta)?;
+        positive("tie_floor", self.tie_floor)?;
+        positive("charged_tolerance", self.charged_tolerance)?;
+        Ok(())
+    }
+
+    /// The lowest `V_m` the robot targets, `V_lb + v_lb_margin`.
+    pub fn v_m_floor(&self) -> f64 {
+        self.v_lb + self.v_lb_margin
+    }
+
+    /// Initial `V_m` for the robot with index `k` of `n` (Remark 4: distinct per robot):
+    /// spread evenly over `[V_lb, V_m,max]`, highest for index 0.
+    pub fn initial_v_m(&self, k: usize, n: usize) -> f64 {
+        let span = self.v_m_max - self.v_m_floor();
+        // Keep clear of both guards so that h_L and h_U start strictly positive.
+        let top = self.v_m_max - 0.05 * span;
+        let bottom = self.v_m_floor() + 0.05 * span;
+        if n <= 1 {
+            return bottom;
+        }
+        top - (top - bottom) * k as f64 / (n - 1) as f64
+    }
+}
+
+/// The robot's own state at the start of the step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OwnState {
+    /// m, position.
+    pub position: Vec2,
+    /// V, measured battery voltage.
+    pub voltage: f64,
+    /// V, current target arrival voltage `V_m`.
+    pub v_m: f64,
+    /// The phase the previous step returned (or `Mission` at start).
+    pub phase: Phase,
+}
+
+/// A peer as the step sees it: its arrival time aged to now, and its phase.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeerView<'a> {
+    pub id: &'a str,
+    /// s, `T_aj(now) = T_aj,reported − (now − t_reported)`.
+    pub t_a: f64,
+    pub phase: Phase,
+}
+
+/// One step's inputs.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInput<'a> {
+    pub state: OwnState,
+    pub peers: &'a [PeerView<'a>],
+    /// m/s, the mission's nominal velocity.
+    pub u_nom: Vec2,
+    /// s, time until the next step (integrates `V̇_m = η`).
+    pub dt: f64,
+}
+
+/// What the step decided and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    /// m/s, the safe velocity command.
+    pub command: Vec2,
+    /// V, `V_m` for the next step.
+    pub v_m: f64,
+    /// V/s, the chosen `η`.
+    pub eta: f64,
+    pub phase: Phase,
+    /// s, own arrival time (5.20) at the start of the step, with the (possibly jumped) `V_m`.
+    pub t_a: f64,
+    pub diagnostics: Diagnostics,
+}
+
+/// Which rows the filter was given, and which it relaxed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Relaxation {
+    /// Nothing dropped.
+    None,
+    /// The pairwise coordination rows were dropped (the `V_m` bounds kept).
+    Coordination,
+    /// Coordination and the `V_m` upper guard were dropped.
+    UpperGuard,
+    /// Coordination and both `V_m` bounds were dropped: only the energy row remained.
+    VmBounds,
+}
+
+/// How the command was produced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Action {
+    /// Outside the station, through the safety filter.
+    Filtered,
+    /// Inside the station, charging: hold still.
+    Hold,
+    /// Inside the station, charged: the mission's command passes (it leaves).
+    Leave,
+}
+
+/// Every barrier value, the active set and the solver's report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Diagnostics {
+    pub action: Action,
+    /// m, distance to the station centre.
+    pub distance: f64,
+    /// `h_s`; `None` inside the station.
+    pub h_s: Option<f64>,
+    /// `h_L`, `h_U`.
+    pub h_l: f64,
+    pub h_u: f64,
+    /// The min-composed `h_ci` (5.32).
+    pub h_c: f64,
+    /// The smallest pairwise `h_cij`, and with which peer; `None` without peers in `N'`.
+    pub h_c_pair_min: Option<f64>,
+    pub nearest_peer: Option<String>,
+    /// Peers in `N'_i` (outside the station).
+    pub peers_considered: usize,
+    /// Members of the ε set: pairwise rows, and whether `h_L`/`h_U` are in it.
+    pub active_pairs: usize,
+    pub active_lower: bool,
+    pub active_upper: bool,
+    /// The energy row holds with equality at the command (it shapes the command).
+    pub energy_binding: bool,
+    /// Filter outcome; `None` inside the station.
+    pub resolution: Option<Resolution>,
+    pub relaxation: Relaxation,
+    pub last_solve: Option<SolveReport>,
+    pub solves: u8,
+    pub iterations: u32,
+}
+
+/// The FW1 safety layer of one robot, with reusable scratch space.
+#[derive(Debug, Clone)]
+pub struct Agent {
+    id: String,
+    params: AgentParams,
+    filter: SafetyFilter,
+    rows: Vec<Row>,
+    values: Vec<(Barrier, RowClass)>,
+}
+
+/// Stage masks: stage 0 full; 1 without coordination; 2 also without `h_U`; 3 energy only.
+const ALL_STAGES: u8 = 0b1111;
+const STAGES: u8 = 4;
+
+impl Agent {
+    /// A validated agent for robot `id`.
+    pub fn new(id: impl Into<String>, params: AgentParams) -> Result<Self, StepError> {
+        params.validate()?;
+        Ok(Self {
+            id: id.into(),
+            params,
+            filter: SafetyFilter::new(FilterSettings::default()),
+            rows: Vec::with_capacity(16),
+            values: Vec::with_capacity(16),
+        })
+    }
+
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    pub fn params(&self) -> &AgentParams {
+        &self.params
+    }
+
+    /// Replace the `V_m` upper guard (e.g. with the station's `V̄_m`), validated.
+    pub fn set_v_m_max(&mut self, v_m_max: f64) -> Result<(), StepError> {
+        let mut p = self.params.clone();
+        p.v_m_max = v_m_max;
+        p.validate()?;
+        self.params = p;
+        Ok(())
+    }
+
+    /// Own arrival time (5.20).
+    pub fn arrival_time(&self, voltage: f64, v_m: f64) -> f64 {
+        self.params.battery.arrival_time(voltage, v_m)
+    }
+
+    fn check_input(&self, input: &StepInput<'_>) -> Result<(), StepError> {
+        let s = &input.state;
+        finite("position.x", s.position.x)?;
+        finite("position.y", s.position.y)?;
+        positive("voltage", s.voltage)?;
+        self.params.battery.check_voltage("voltage", s.voltage)?;
+        positive("v_m", s.v_m)?;
+        self.params.battery.check_voltage("v_m", s.v_m)?;
+        finite("u_nom.x", input.u_nom.x)?;
+        finite("u_nom.y", input.u_nom.y)?;
+        positive("dt", input.dt)?;
+        if let Some(p) = input.peers.iter().find(|p| !p.t_a.is_finite()) {
+            return Err(StepError::PeerNotFinite {
+                peer: p.id.to_string(),
+            });
+        }
+        Ok(())
+    }
+
+    /// One control step.
+    pub fn step(&mut self, input: &StepInput<'_>) -> Result<StepOutput, StepError> {
+        self.check_input(input)?;
+        let p = &self.params;
+        let s = input.state;
+        let distance = p.station.distance(s.position);
+
+        if distance <= p.station.radius {
+            return Ok(self.inside_station(input, distance));
+        }
+        // Leaving the region ends the charging phase.
+        let was_returning = s.phase == Phase::Returning;
+        let v_m = s.v_m;
+        let battery = p.battery;
+        let own_t_a = battery.arrival_time(s.voltage, v_m);
+        let g = p.gains;
+
+        let energy = energy_barrier(&battery, &p.station, p.v_r, s.position, s.voltage, v_m)?;
+        let lower = lower_bound_barrier(v_m, p.v_m_floor(), g.k_p);
+        let upper = upper_bound_barrier(v_m, p.v_m_max, g.k_p);
+
+        // Members of the composition (5.32): pairwise barriers with N'_i, then h_L and h_U.
+        self.values.clear();
+        let mut nearest: Option<(f64, &str)> = None;
+        let mut considered = 0;
+        for peer in input.peers.iter().filter(|q| q.phase != Phase::Charging) {
+            considered += 1;
+            let b = pair_barrier(
+                &battery,
+                v_m,
+                own_t_a,
+                peer.t_a,
+                p.delta_t,
+                p.tie_floor,
+                TieBreak::from_ids(&self.id, peer.id),
+            );
+            if nearest.is_none_or(|(h, _)| b.h < h) {
+                nearest = Some((b.h, peer.id));
+            }
+            self.values.push((b, RowClass::Coordination));
+        }
+        self.values.push((lower, RowClass::VmLower));
+        self.values.push((upper, RowClass::VmUpper));
+        let comp = compose(self.values.iter().map(|(b, _)| b.h))
+            .expect("the bounds are always members");
+
+        // Rows. Energy is in every stage. The ε set uses the common rhs −β_c h_ci (5.33) in
+        // stage 0; later stages keep the bounds with their own β_L (5.29) and drop the rest.
+        self.rows.clear();
+        self.rows.push(Row {
+            a: energy.gain,
+            rhs: energy.rhs(g.beta_s),
+            class: RowClass::Energy,
+            stages: ALL_STAGES,
+        });
+        let (mut active_pairs, mut active_lower, mut active_upper) = (0, false, false);
+        for (b, class) in &self.values {
+            if comp.in_active_set(b.h, g.epsilon) {
+                match class {
+                    RowClass::Coordination => active_pairs += 1,
+                    RowClass::VmLower => active_lower = true,
+                    _ => active_upper = true,
+                }
+                self.rows.push(Row {
+                    a: b.gain,
+                    rhs: b.rhs_with(g.beta_c, comp.h),
+                    class: *class,
+                    stages: 0b0001,
+                });
+            }
+        }
+        self.rows.push(Row {
+            a: lower.gain,
+            rhs: lower.rhs(g.beta_l),
+            class: RowClass::VmLower,
+            stages: 0b0110,
+        });
+        self.rows.push(Row {
+            a: upper.gain,
+            rhs: upper.rhs(g.beta_l),
+            class: RowClass::VmUpper,
+            stages: 0b0010,
+        });
+
+        let objective = Objective {
+            weights: [1.0, 1.0, g.w_eta],
+            nominal: [input.u_nom.x, input.u_nom.y, 0.0],
+            speed_limit: p.u_max.map(|max| SpeedLimit { max, axes: [0, 1] }),
+        };
+        let ret = p.station.straight_return(s.position, p.v_r);
+        let out: FilterOutcome = self
+            .filter
+            .filter(&objective, &self.rows, STAGES, [ret.x, ret.y, 0.0]);
+
+        let relaxation = match out.resolution {
+            Resolution::Relaxed { stage: 1 } => Relaxation::Coordination,
+            Resolution::Relaxed { stage: 2 } => Relaxation::UpperGuard,
+            Resolution::Relaxed { .. } | Resolution::Fallback { .. } => Relaxation::VmBounds,
+            _ => Relaxation::None,
+        };
+        let energy_row = self.rows[0];
+        let energy_binding = match out.resolution {
+            Resolution::PassedThrough => false,
+            Resolution::Fallback { .. } => true,
+            _ => energy_row.slack(&out.z) <= 1e-7 * (1.0 + energy_row.rhs.abs()),
+        };
+        let phase = if was_returning || energy_binding {
+            Phase::Returning
+        } else {
+            Phase::Mission
+        };
+        let eta = out.z[2];
+        // V̇_m = η (5.21), kept above the model floor so that T_a stays defined.
+        let v_m_next = (v_m + eta * input.dt).max(battery.floor() + 1e-9);
+        let h_c_pair_min = nearest.map(|(h, _)| h);
+        Ok(StepOutput {
+            command: Vec2::new(out.z[0], out.z[1]),
+            v_m: v_m_next,
+            eta,
+            phase,
+            t_a: own_t_a,
+            diagnostics: Diagnostics {
+                action: Action::Filtered,
+                distance,
+                h_s: Some(energy.h),
+                h_l: lower.h,
+                h_u: upper.h,
+                h_c: comp.h,
+                h_c_pair_min,
+                nearest_peer: nearest.map(|(_, id)| id.to_string()),
+                peers_considered: considered,
+                active_pairs,
+                active_lower,
+                active_upper,
+                energy_binding,
+                resolution: Some(out.resolution),
+                relaxation,
+                last_solve: out.last_solve,
+                solves: out.solves,
+                iterations: out.iterations,
+            },
+        })
+    }
+
+    /// Inside the charging region (SPEC §1.6): `V_m` jumps to `V_lb` (plus the margin) on entry (Theorem 5);
+    /// hold until charged, then let the mission's command take the robot out.
+    fn inside_station(&self, input: &StepInput<'_>, distance: f64) -> StepOutput {
+        let p = &self.params;
+        let s = input.state;
+        let v_m = if s.phase == Phase::Charging {
+            s.v_m
+        } else {
+            p.v_m_floor()
+        };
+        let charged = s.voltage >= p.battery.v0() - p.charged_tolerance;
+        let (command, action) = if charged {
+            (input.u_nom, Action::Leave)
+        } else {
+            (Vec2::zeros(), Action::Hold)
+        };
+        let lower = lower_bound_barrier(v_m, p.v_m_floor(), p.gains.k_p);
+        let upper = upper_bound_barrier(v_m, p.v_m_max, p.gains.k_p);
+        StepOutput {
+            command,
+            v_m,
+            eta: 0.0,
+            phase: Phase::Charging,
+            t_a: p.battery.arrival_time(s.voltage, v_m),
+            diagnostics: Diagnostics {
+                action,
+                distance,
+                h_s: None,
+                h_l: lower.h,
+                h_u: upper.h,
+                h_c: lower.h.min(upper.h),
+                h_c_pair_min: None,
+                nearest_peer: None,
+                peers_considered: 0,
+                active_pairs: 0,
+                active_lower: false,
+                active_upper: false,
+                energy_binding: false,
+                resolution: None,
+                relaxation: Relaxation::None,
+                last_solve: None,
+                solves: 0,
+                iterations: 0,
+            },
+        }
+    }
+}
+
+/// The Table 5.1 robot at the centre of the thesis's 6 m × 6 m arena, with default gains:
+/// a ready-made parameter set for examples, tests and the simulator's built-in scenarios.
+pub fn table_5_1_params(delta_t: f64) -> AgentParams {
+    let battery = ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("Table 5.1 is valid");
+    AgentParams {
+        battery,
+        v_lb: 7.2,
+        v_lb_margin: 1e-3,
+        v_m_max: 7.95,
+        delta_t,
+        station: ChargingStation {
+            center: Vec2::zeros(),
+            radius: 0.3,
+        },
+        v_r: 0.1,
+        u_max: Some(0.3),
+        gains: Gains::default(),
+        tie_floor: 1e-3,
+        charged_tolerance: 1e-3,
+    }
+}

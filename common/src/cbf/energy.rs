@@ -1,0 +1,121 @@
+//! The energy-sufficiency barrier `h_s` (5.7)–(5.9) with a moving `V_m` (5.31).
+
+use super::{finite, positive, Barrier, CbfError};
+use crate::battery::ExponentialBattery;
+use crate::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// A charging station: centre `x_c` (m) and charging radius `δ` (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ChargingStation {
+    pub center: Vec2,
+    pub radius: f64,
+}
+
+impl ChargingStation {
+    pub fn new(center: Vec2, radius: f64) -> Result<Self, CbfError> {
+        finite("station.center.x", center.x)?;
+        finite("station.center.y", center.y)?;
+        positive("station.radius", radius)?;
+        Ok(Self { center, radius })
+    }
+
+    /// `D = ‖x − x_c‖`.
+    pub fn distance(&self, x: Vec2) -> f64 {
+        (x - self.center).norm()
+    }
+
+    /// Inside the charging region, `D ≤ δ`.
+    pub fn contains(&self, x: Vec2) -> bool {
+        self.distance(x) <= self.radius
+    }
+
+    /// Unit vector from the station centre to `x`, `(x − x_c)/D`; `None` at the centre.
+    pub fn outward(&self, x: Vec2) -> Option<Vec2> {
+        let r = x - self.center;
+        let d = r.norm();
+        (d > f64::EPSILON * (1.0 + self.center.norm())).then(|| r / d)
+    }
+
+    /// The straight return at speed `v_r`: `u = −v_r (x − x_c)/D`.
+    pub fn straight_return(&self, x: Vec2, v_r: f64) -> Vec2 {
+        self.outward(x).map_or(Vec2::zeros(), |n| -v_r * n)
+    }
+}
+
+/// `h_s = V − V_m − Γ(D)` (5.7) and its Lie derivatives along `z = [u, η]` (5.31):
+/// `ḣ_s = k_e (V0 − V − k_b) − η − (k_b k_e / v_r) e^{−(k_e/v_r)(D−δ)} (x − x_c)ᵀ/D · u`.
+///
+/// Meant for `D > δ`; it is still evaluated inside (for diagnostics) but fails at `D = 0`.
+pub fn energy_barrier(
+    battery: &ExponentialBattery,
+    station: &ChargingStation,
+    v_r: f64,
+    x: Vec2,
+    voltage: f64,
+    v_m: f64,
+) -> Result<Barrier, CbfError> {
+    finite("position.x", x.x)?;
+    finite("position.y", x.y)?;
+    positive("voltage", voltage)?;
+    positive("v_m", v_m)?;
+    positive("v_r", v_r)?;
+    let d = station.distance(x);
+    let n = station
+        .outward(x)
+        .ok_or(CbfError::ZeroDistance { distance: d })?;
+    let delta = station.radius;
+    let gamma = battery.return_voltage(d, delta, v_r);
+    let slope = battery.return_voltage_slope(d, delta, v_r);
+    Ok(Barrier {
+        h: voltage - v_m - gamma,
+        drift: battery.rate(voltage),
+        gain: [-slope * n.x, -slope * n.y, -1.0],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn setup() -> (ExponentialBattery, ChargingStation) {
+        (
+            ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid"),
+            ChargingStation::new(Vec2::new(0.0, 0.0), 0.3).expect("valid"),
+        )
+    }
+
+    #[test]
+    fn gain_matches_finite_difference() {
+        let (b, s) = setup();
+        let x = Vec2::new(1.5, -0.7);
+        let (v, v_m, v_r) = (7.9, 7.3, 0.1);
+        let bar = energy_barrier(&b, &s, v_r, x, v, v_m).expect("valid");
+        let h = |x: Vec2, v: f64, v_m: f64| v - v_m - b.return_voltage(s.distance(x), 0.3, v_r);
+        let e = 1e-6;
+        let dh_dx = (h(x + Vec2::new(e, 0.0), v, v_m) - h(x - Vec2::new(e, 0.0), v, v_m)) / (2.0 * e);
+        let dh_dy = (h(x + Vec2::new(0.0, e), v, v_m) - h(x - Vec2::new(0.0, e), v, v_m)) / (2.0 * e);
+        assert!((bar.gain[0] - dh_dx).abs() < 1e-8);
+        assert!((bar.gain[1] - dh_dy).abs() < 1e-8);
+        assert_eq!(bar.gain[2], -1.0);
+        assert!((bar.drift - b.rate(v)).abs() < 1e-15);
+        assert!((bar.h - h(x, v, v_m)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn zero_distance_is_an_error() {
+        let (b, s) = setup();
+        assert!(matches!(
+            energy_barrier(&b, &s, 0.1, Vec2::zeros(), 7.9, 7.3),
+            Err(CbfError::ZeroDistance { .. })
+        ));
+        assert!(matches!(
+            energy_barrier(&b, &s, 0.1, Vec2::new(f64::NAN, 0.0), 7.9, 7.3),
+            Err(CbfError::NotFinite { name: "position.x", .. })
+        ));
+        assert!(matches!(
+            energy_barrier(&b, &s, 0.1, Vec2::new(1.0, 0.0), -1.0, 7.3),
+            Err(CbfError::NotPositive { name: "voltage", .. })
+        ));
+    }
+}

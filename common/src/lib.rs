@@ -1,0 +1,19 @@
+//! # homeward-common
+//!
+//! The sans-IO core of Homeward: battery models, control barrier functions, the safety-filter
+//! QP, coordination of arrival times, station capacity, and the wire messages. No async
+//! runtime, no sockets, no clocks: every function takes the time and state it needs.
+//!
+//! Equation numbers such as (5.31) refer to the thesis in `shared/spec/thesis.txt`.
+
+pub mod agent;
+pub mod battery;
+pub mod capacity;
+pub mod cbf;
+pub mod filter;
+pub mod ids;
+pub mod keys;
+pub mod wire;
+
+/// A point or vector in the plane, metres or metres per second.
+pub type Vec2 = nalgebra::Vector2<f64>;

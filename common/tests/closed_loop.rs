@@ -1,0 +1,164 @@
+//! Closed-loop tests of the agent step with a plant integrated here: single integrator with a
+//! speed limit, exponential battery integrated exactly over each control period.
+
+use homeward_common::agent::{table_5_1_params, Action, Agent, OwnState, PeerView, StepInput};
+use homeward_common::wire::Phase;
+use homeward_common::Vec2;
+
+const DT: f64 = 0.1;
+
+struct Robot {
+    agent: Agent,
+    state: OwnState,
+    t_a: f64,
+}
+
+impl Robot {
+    fn new(id: &str, position: Vec2, v_m: f64, delta_t: f64) -> Self {
+        let agent = Agent::new(id, table_5_1_params(delta_t)).expect("valid params");
+        let state = OwnState {
+            position,
+            voltage: 8.1,
+            v_m,
+            phase: Phase::Mission,
+        };
+        let t_a = agent.arrival_time(8.1, v_m);
+        Self { agent, state, t_a }
+    }
+
+    /// Step the agent with `u_nom`, then the plant for `DT`.
+    fn step(&mut self, u_nom: Vec2, peers: &[PeerView<'_>]) -> homeward_common::agent::StepOutput {
+        let out = self
+            .agent
+            .step(&StepInput {
+                state: self.state,
+                peers,
+                u_nom,
+                dt: DT,
+            })
+            .expect("valid input");
+        let u_max = self.agent.params().u_max.expect("set");
+        assert!(out.command.norm() <= u_max * (1.0 + 1e-6), "speed limit broken");
+        self.state.position += out.command * DT;
+        self.state.voltage = self.agent.params().battery.discharge(self.state.voltage, DT);
+        self.state.v_m = out.v_m;
+        self.state.phase = out.phase;
+        self.t_a = out.t_a;
+        out
+    }
+}
+
+/// A mission that pulls the robot toward `target`, away from the station.
+fn away(x: Vec2, target: Vec2) -> Vec2 {
+    let u = 0.5 * (target - x);
+    if u.norm() > 0.3 {
+        u * (0.3 / u.norm())
+    } else {
+        u
+    }
+}
+
+#[test]
+fn single_robot_pulled_away_returns_with_a_bounded_margin() {
+    let mut r = Robot::new("r0", Vec2::new(1.0, 0.0), 7.5, 165.0);
+    let beta_s = r.agent.params().gains.beta_s;
+    let target = Vec2::new(2.8, 2.8);
+    let mut activation: Option<(f64, f64)> = None; // (time, h_s) when the energy row first bound
+    let mut t = 0.0;
+    let mut arrived = None;
+    for _ in 0..200_000 {
+        let v_before = r.state.voltage;
+        let v_m_before = r.state.v_m;
+        let out = r.step(away(r.state.position, target), &[]);
+        let d = &out.diagnostics;
+        if d.action == Action::Filtered {
+            let h_s = d.h_s.expect("outside");
+            assert!(h_s >= -1e-6, "h_s = {h_s} < 0 at t = {t}");
+            assert!(v_before >= v_m_before - 1e-6, "V < V_m outside at t = {t}");
+            if d.energy_binding && activation.is_none() {
+                activation = Some((t, h_s));
+            }
+        } else {
+            arrived = Some((t, v_before, v_m_before));
+            break;
+        }
+        t += DT;
+    }
+    let (t_a, v_a, v_m_a) = arrived.expect("the robot came back");
+    let (t_act, h_act) = activation.expect("the energy row bound before arrival");
+    let margin = v_a - v_m_a;
+    // Lemma 8: 0 ≤ V(t_a) − V_m ≤ h_s(T) e^{−β_s (t_a − T)}; the slack covers the last step.
+    let bound = h_act * (-beta_s * (t_a - t_act)).exp();
+    // Sampling: the robot is seen inside one control period after it crossed, having
+    // discharged for up to that period, |V̇|·dt.
+    let sampling = 0.0012 * 1.1911 * DT;
+    assert!(margin >= -sampling, "arrived below V_m by {margin}");
+    assert!(margin <= bound + 1e-3, "margin {margin} above Lemma 8 bound {bound}");
+    // On entry V_m jumps to V_lb (+ margin) (Theorem 5).
+    assert_eq!(r.state.v_m, r.agent.params().v_m_floor());
+    assert!(v_a >= 7.2, "arrived below V_lb");
+    assert_eq!(r.state.phase, Phase::Charging);
+}
+
+#[test]
+fn entering_the_station_sets_v_m_to_v_lb_and_holds_until_charged() {
+    let mut r = Robot::new("r0", Vec2::new(0.1, 0.0), 7.6, 165.0);
+    r.state.voltage = 7.7;
+    let out = r.step(Vec2::new(0.2, 0.0), &[]);
+    let floor = r.agent.params().v_m_floor();
+    assert_eq!(out.v_m, floor);
+    assert_eq!(out.phase, Phase::Charging);
+    assert_eq!(out.diagnostics.action, Action::Hold);
+    assert_eq!(out.command, Vec2::zeros());
+    // Battery swapped: the mission's command passes and the robot leaves.
+    r.state.voltage = 8.1;
+    let out = r.step(Vec2::new(0.2, 0.0), &[]);
+    assert_eq!(out.diagnostics.action, Action::Leave);
+    assert_eq!(out.command, Vec2::new(0.2, 0.0));
+    assert_eq!(out.v_m, floor, "V_m stays at V_lb after the jump");
+}
+
+#[test]
+fn two_close_arrival_times_separate_by_delta_t() {
+    let delta_t = 165.0;
+    // Start 40 s apart in arrival time, well inside δ_t.
+    let mut a = Robot::new("a", Vec2::new(1.5, 0.0), 7.50, delta_t);
+    let b_vm = {
+        let bat = a.agent.params().battery;
+        bat.v_m_for_advance(7.50, -40.0)
+    };
+    let mut b = Robot::new("b", Vec2::new(-1.5, 0.0), b_vm, delta_t);
+    let (v_lb, v_m_max) = (a.agent.params().v_m_floor(), a.agent.params().v_m_max);
+    let mut separated_at = None;
+    for k in 0..20_000 {
+        let pa = [PeerView {
+            id: "b",
+            t_a: b.t_a,
+            phase: b.state.phase,
+        }];
+        let pb = [PeerView {
+            id: "a",
+            t_a: a.t_a,
+            phase: a.state.phase,
+        }];
+        // Missions that hover: the robots stay put, so only V_m moves.
+        a.step(Vec2::zeros(), &pa);
+        b.step(Vec2::zeros(), &pb);
+        for r in [&a, &b] {
+            assert!(r.state.v_m >= v_lb - 1e-9 && r.state.v_m <= v_m_max + 1e-9, "V_m bound broken");
+        }
+        let gap = (a.t_a - b.t_a).abs();
+        if gap >= delta_t * 0.99 && separated_at.is_none() {
+            separated_at = Some(k as f64 * DT);
+        }
+        if let Some(t) = separated_at {
+            // Once separated, stay separated (forward invariance of C_ij).
+            assert!(gap >= delta_t * 0.99, "separation lost at t = {} after {t}", k as f64 * DT);
+            if k as f64 * DT > t + 100.0 {
+                break;
+            }
+        }
+    }
+    let t = separated_at.expect("separated in bounded time");
+    assert!(t < 600.0, "took {t} s");
+}
