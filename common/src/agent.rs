@@ -10,8 +10,8 @@ use crate::cbf::{
     CbfError, ChargingStation, TieBreak,
 };
 use crate::filter::{
-    FilterOutcome, FilterSettings, Objective, Resolution, Row, RowClass, SafetyFilter,
-    SolveReport, SpeedLimit,
+    FilterOutcome, FilterSettings, Objective, Resolution, Row, RowClass, SafetyFilter, SolveReport,
+    SpeedLimit,
 };
 use crate::wire::Phase;
 use crate::Vec2;
@@ -288,6 +288,7 @@ pub struct Agent {
     filter: SafetyFilter,
     rows: Vec<Row>,
     values: Vec<(Barrier, RowClass)>,
+    objective: Option<Objective>,
 }
 
 /// Stage masks: stage 0 full; 1 without coordination; 2 also without `h_U`; 3 energy only.
@@ -304,6 +305,7 @@ impl Agent {
             filter: SafetyFilter::new(FilterSettings::default()),
             rows: Vec::with_capacity(16),
             values: Vec::with_capacity(16),
+            objective: None,
         })
     }
 
@@ -322,6 +324,12 @@ impl Agent {
         p.validate()?;
         self.params = p;
         Ok(())
+    }
+
+    /// The QP of the last filtered step (objective and rows with their stage masks), for
+    /// benchmarks and inspection; `None` before the first step outside the station.
+    pub fn last_problem(&self) -> Option<(Objective, &[Row])> {
+        self.objective.map(|o| (o, self.rows.as_slice()))
     }
 
     /// Own arrival time (5.20).
@@ -391,8 +399,8 @@ impl Agent {
         }
         self.values.push((lower, RowClass::VmLower));
         self.values.push((upper, RowClass::VmUpper));
-        let comp = compose(self.values.iter().map(|(b, _)| b.h))
-            .expect("the bounds are always members");
+        let comp =
+            compose(self.values.iter().map(|(b, _)| b.h)).expect("the bounds are always members");
 
         // Rows. Energy is in every stage. The ε set uses the common rhs −β_c h_ci (5.33) in
         // stage 0; later stages keep the bounds with their own β_L (5.29) and drop the rest.
@@ -437,10 +445,11 @@ impl Agent {
             nominal: [input.u_nom.x, input.u_nom.y, 0.0],
             speed_limit: p.u_max.map(|max| SpeedLimit { max, axes: [0, 1] }),
         };
+        self.objective = Some(objective);
         let ret = p.station.straight_return(s.position, p.v_r);
-        let out: FilterOutcome = self
-            .filter
-            .filter(&objective, &self.rows, STAGES, [ret.x, ret.y, 0.0]);
+        let out: FilterOutcome =
+            self.filter
+                .filter(&objective, &self.rows, STAGES, [ret.x, ret.y, 0.0]);
 
         let relaxation = match out.resolution {
             Resolution::Relaxed { stage: 1 } => Relaxation::Coordination,

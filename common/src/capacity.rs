@@ -127,7 +127,7 @@ pub fn exponential_v_m_bar(
 pub fn linear_delta_t_cr(battery: &LinearBattery, robots: u32) -> f64 {
     let r = battery.k_e() / battery.k_ch();
     let span = battery.e_max() - battery.e_lb();
-    (1.0 + r) * span / (battery.k_e() * (1.0 + (2.0 + r) * f64::from(robots - 1)))
+    (1.0 + r) * span / (battery.k_e() * (1.0 + (2.0 + r) * f64::from(robots.saturating_sub(1))))
 }
 
 /// Highest `E_min` of the first robot to recharge (4.28), at equality:
@@ -214,7 +214,7 @@ pub struct Violation {
     pub value: f64,
     pub bound: f64,
     pub excess: f64,
-    /// A sentence for operators, e.g. "delta_t 175 s exceeds delta_t,cr 171.3 s by 3.666 s".
+    /// A sentence for operators, e.g. "delta_t 175 s exceeds delta_t,cr 171.31 s by 3.6946 s".
     pub message: String,
 }
 
@@ -241,22 +241,19 @@ impl Verdict {
     }
 }
 
-/// Format a derived quantity for people: about four significant digits, trailing zeros
-/// trimmed (`171.3`, `20.77`, `6.4`, `1174.1`, `0.001234`).
+/// Format a derived quantity for people: five significant digits (one decimal at least from
+/// 1000 up), trailing zeros trimmed: `171.31`, `20.775`, `6.4`, `1174.1`, `0.0012`.
 pub fn display_number(x: f64) -> String {
     if !x.is_finite() {
         return format!("{x}");
     }
     let a = x.abs();
-    let decimals = if a >= 100.0 {
+    let decimals = if a >= 1000.0 {
         1
-    } else if a >= 10.0 {
-        2
-    } else if a >= 1.0 || a == 0.0 {
-        3
+    } else if a == 0.0 {
+        0
     } else {
-        // Four significant digits below 1.
-        (3 - a.log10().floor() as i32).clamp(0, 15) as usize
+        (4 - a.log10().floor() as i32).clamp(1, 17) as usize
     };
     let s = format!("{x:.decimals$}");
     let s = if s.contains('.') {
@@ -460,6 +457,7 @@ impl ExponentialCapacity {
 
     fn verdict(&self, robots: u32, delta_t: Option<f64>) -> Verdict {
         exponential_verdict(
+            "(5.38)",
             self.t_a_full,
             self.t_ch,
             robots,
@@ -514,6 +512,7 @@ impl ExponentialCapacity {
 /// The limits of section 5.6 for `robots` robots, the neediest of which has `t_a_full_a`;
 /// `members` are checked one by one for `V̄_m < V0`.
 fn exponential_verdict<'a>(
+    eq_cr: &str,
     t_a_full_a: f64,
     t_ch: f64,
     robots: u32,
@@ -524,7 +523,7 @@ fn exponential_verdict<'a>(
     let mut violations = Vec::new();
     if let Some(delta_t) = delta_t {
         let cr = exponential_delta_t_cr(t_a_full_a, t_ch, robots);
-        violations.extend(delta_t_cr_violation(delta_t, cr, robots, "(5.38)"));
+        violations.extend(delta_t_cr_violation(delta_t, cr, robots, eq_cr));
         violations.extend(charge_within_violation(
             t_ch,
             delta_t,
@@ -705,6 +704,7 @@ impl HeterogeneousCapacity {
 
     fn verdict(&self, robots: u32, delta_t: Option<f64>) -> Verdict {
         exponential_verdict(
+            "(5.41), Remark 9",
             self.t_a_full(),
             self.t_ch,
             robots,
@@ -1224,7 +1224,7 @@ mod tests {
         assert!((x.excess - (175.0 - c.delta_t_cr())).abs() < 1e-12);
         assert!(
             x.message
-                .starts_with("delta_t 175 s exceeds delta_t,cr 171.3 s by 3.69"),
+                .starts_with("delta_t 175 s exceeds delta_t,cr 171.31 s by 3.69"),
             "{}",
             x.message
         );
@@ -1564,8 +1564,10 @@ mod tests {
 
     #[test]
     fn capacity_display_number() {
-        assert_eq!(display_number(171.3342), "171.3");
-        assert_eq!(display_number(20.7749), "20.77");
+        assert_eq!(display_number(171.3054), "171.31");
+        assert_eq!(display_number(20.775005), "20.775");
+        assert_eq!(display_number(7.97341), "7.9734");
+        assert_eq!(display_number(123456.78), "123456.8");
         assert_eq!(display_number(6.4), "6.4");
         assert_eq!(display_number(25.0), "25");
         assert_eq!(display_number(1174.08), "1174.1");

@@ -38,9 +38,16 @@ impl Robot {
             })
             .expect("valid input");
         let u_max = self.agent.params().u_max.expect("set");
-        assert!(out.command.norm() <= u_max * (1.0 + 1e-6), "speed limit broken");
+        assert!(
+            out.command.norm() <= u_max * (1.0 + 1e-6),
+            "speed limit broken"
+        );
         self.state.position += out.command * DT;
-        self.state.voltage = self.agent.params().battery.discharge(self.state.voltage, DT);
+        self.state.voltage = self
+            .agent
+            .params()
+            .battery
+            .discharge(self.state.voltage, DT);
         self.state.v_m = out.v_m;
         self.state.phase = out.phase;
         self.t_a = out.t_a;
@@ -93,7 +100,10 @@ fn single_robot_pulled_away_returns_with_a_bounded_margin() {
     // discharged for up to that period, |V̇|·dt.
     let sampling = 0.0012 * 1.1911 * DT;
     assert!(margin >= -sampling, "arrived below V_m by {margin}");
-    assert!(margin <= bound + 1e-3, "margin {margin} above Lemma 8 bound {bound}");
+    assert!(
+        margin <= bound + 1e-3,
+        "margin {margin} above Lemma 8 bound {bound}"
+    );
     // On entry V_m jumps to V_lb (+ margin) (Theorem 5).
     assert_eq!(r.state.v_m, r.agent.params().v_m_floor());
     assert!(v_a >= 7.2, "arrived below V_lb");
@@ -145,7 +155,10 @@ fn two_close_arrival_times_separate_by_delta_t() {
         a.step(Vec2::zeros(), &pa);
         b.step(Vec2::zeros(), &pb);
         for r in [&a, &b] {
-            assert!(r.state.v_m >= v_lb - 1e-9 && r.state.v_m <= v_m_max + 1e-9, "V_m bound broken");
+            assert!(
+                r.state.v_m >= v_lb - 1e-9 && r.state.v_m <= v_m_max + 1e-9,
+                "V_m bound broken"
+            );
         }
         let gap = (a.t_a - b.t_a).abs();
         if gap >= delta_t * 0.99 && separated_at.is_none() {
@@ -153,7 +166,11 @@ fn two_close_arrival_times_separate_by_delta_t() {
         }
         if let Some(t) = separated_at {
             // Once separated, stay separated (forward invariance of C_ij).
-            assert!(gap >= delta_t * 0.99, "separation lost at t = {} after {t}", k as f64 * DT);
+            assert!(
+                gap >= delta_t * 0.99,
+                "separation lost at t = {} after {t}",
+                k as f64 * DT
+            );
             if k as f64 * DT > t + 100.0 {
                 break;
             }

@@ -1,1 +1,58 @@
-fn main() {}
+//! `homeward-station`: the Homeward charging-station service and operator tools.
+//!
+//! One subcommand per module; each returns the process [`ExitCode`]:
+//! 0 success, [`EXIT_FAILURE`] (1) when the command ran but its answer is "no" (for example an
+//! infeasible schedule), [`EXIT_USAGE`] (2) for invalid arguments or input files.
+//!
+//! Subcommands: `capacity` (the station-capacity calculator, SPEC §1.7).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod capacity_cli;
+
+/// The command ran, but the answer is negative (e.g. a limit is violated) or output failed.
+pub const EXIT_FAILURE: u8 = 1;
+/// Invalid arguments, parameters or input files.
+pub const EXIT_USAGE: u8 = 2;
+
+/// Homeward charging-station service and operator tools.
+#[derive(Debug, Parser)]
+#[command(name = "homeward-station", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// How many robots a station serves: delta_t,cr, T_ch,cr, V_m,bar and the feasibility of a
+    /// requested separation (thesis section 5.6; linear model section 4.4.1).
+    Capacity(capacity_cli::CapacityArgs),
+}
+
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    // Logs go to stderr so that stdout stays machine-readable (`--json`).
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(err) => {
+            // `--help` and `--version` land here too, with exit code 0.
+            let _ = err.print();
+            return ExitCode::from(u8::try_from(err.exit_code()).unwrap_or(EXIT_USAGE));
+        }
+    };
+    init_tracing();
+    match cli.command {
+        Command::Capacity(args) => capacity_cli::run(&args),
+    }
+}

@@ -119,8 +119,21 @@ mod tests {
         let h = |v_m: f64| ((b.arrival_time(v, v_m) - peer).abs() / 50.0).ln();
         let e = 1e-7;
         let fd = (h(v_m + e) - h(v_m - e)) / (2.0 * e);
-        let bar = pair_barrier(&b, v_m, b.arrival_time(v, v_m), peer, 50.0, 1e-3, TieBreak::SelfFirst);
-        assert!((bar.gain[2] - fd).abs() < 1e-5 * fd.abs(), "{} vs {}", bar.gain[2], fd);
+        let bar = pair_barrier(
+            &b,
+            v_m,
+            b.arrival_time(v, v_m),
+            peer,
+            50.0,
+            1e-3,
+            TieBreak::SelfFirst,
+        );
+        assert!(
+            (bar.gain[2] - fd).abs() < 1e-5 * fd.abs(),
+            "{} vs {}",
+            bar.gain[2],
+            fd
+        );
         assert_eq!(bar.drift, 0.0);
         assert!((bar.h - h(v_m)).abs() < 1e-12);
     }
@@ -128,8 +141,24 @@ mod tests {
     #[test]
     fn ties_are_broken_in_opposite_directions() {
         let b = battery();
-        let own = pair_barrier(&b, 7.4, 100.0, 100.0, 50.0, 1e-3, TieBreak::from_ids("a", "b"));
-        let peer = pair_barrier(&b, 7.4, 100.0, 100.0, 50.0, 1e-3, TieBreak::from_ids("b", "a"));
+        let own = pair_barrier(
+            &b,
+            7.4,
+            100.0,
+            100.0,
+            50.0,
+            1e-3,
+            TieBreak::from_ids("a", "b"),
+        );
+        let peer = pair_barrier(
+            &b,
+            7.4,
+            100.0,
+            100.0,
+            50.0,
+            1e-3,
+            TieBreak::from_ids("b", "a"),
+        );
         assert!(own.h.is_finite() && peer.h.is_finite());
         // "a" is treated as earlier: raising its V_m (η > 0) shortens T_a and increases h.
         assert!(own.gain[2] > 0.0);

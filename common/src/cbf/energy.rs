@@ -93,8 +93,10 @@ mod tests {
         let bar = energy_barrier(&b, &s, v_r, x, v, v_m).expect("valid");
         let h = |x: Vec2, v: f64, v_m: f64| v - v_m - b.return_voltage(s.distance(x), 0.3, v_r);
         let e = 1e-6;
-        let dh_dx = (h(x + Vec2::new(e, 0.0), v, v_m) - h(x - Vec2::new(e, 0.0), v, v_m)) / (2.0 * e);
-        let dh_dy = (h(x + Vec2::new(0.0, e), v, v_m) - h(x - Vec2::new(0.0, e), v, v_m)) / (2.0 * e);
+        let dh_dx =
+            (h(x + Vec2::new(e, 0.0), v, v_m) - h(x - Vec2::new(e, 0.0), v, v_m)) / (2.0 * e);
+        let dh_dy =
+            (h(x + Vec2::new(0.0, e), v, v_m) - h(x - Vec2::new(0.0, e), v, v_m)) / (2.0 * e);
         assert!((bar.gain[0] - dh_dx).abs() < 1e-8);
         assert!((bar.gain[1] - dh_dy).abs() < 1e-8);
         assert_eq!(bar.gain[2], -1.0);
@@ -111,11 +113,17 @@ mod tests {
         ));
         assert!(matches!(
             energy_barrier(&b, &s, 0.1, Vec2::new(f64::NAN, 0.0), 7.9, 7.3),
-            Err(CbfError::NotFinite { name: "position.x", .. })
+            Err(CbfError::NotFinite {
+                name: "position.x",
+                ..
+            })
         ));
         assert!(matches!(
             energy_barrier(&b, &s, 0.1, Vec2::new(1.0, 0.0), -1.0, 7.3),
-            Err(CbfError::NotPositive { name: "voltage", .. })
+            Err(CbfError::NotPositive {
+                name: "voltage",
+                ..
+            })
         ));
     }
 }

@@ -224,7 +224,9 @@ impl<S: StageSolver> SafetyFilter<S> {
             .chain(objective.nominal.iter())
             .all(|v| v.is_finite())
             && objective.weights.iter().all(|w| *w > 0.0)
-            && objective.speed_limit.is_none_or(|l| l.max.is_finite() && l.max >= 0.0)
+            && objective
+                .speed_limit
+                .is_none_or(|l| l.max.is_finite() && l.max >= 0.0)
             && rows
                 .iter()
                 .all(|r| r.rhs.is_finite() && r.a.iter().all(|v| v.is_finite()));

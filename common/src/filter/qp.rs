@@ -7,10 +7,7 @@
 
 use super::{Objective, Row, SolveReport, SolveStatus, StageSolver, DIM};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, SolverStatus,
-    SupportedConeT,
-};
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
 /// Clarabel with settings prepared once.
 #[derive(Debug, Clone)]
@@ -30,11 +27,19 @@ impl Default for ClarabelQp {
 
 impl ClarabelQp {
     pub fn new(max_iter: u32) -> Self {
-        let mut settings = DefaultSettings::<f64>::default();
-        settings.verbose = false;
-        settings.max_iter = max_iter;
-        // No rows with infinite bounds to remove; skip the presolve pass.
-        settings.presolve_enable = false;
+        let settings = DefaultSettings::<f64> {
+            verbose: false,
+            max_iter,
+            // No rows with infinite bounds to remove; skip the presolve pass.
+            presolve_enable: false,
+            // Tighter than the defaults (1e-8): degenerate vertices of these 3-variable
+            // problems otherwise leave errors of a few 1e-6 in z.
+            tol_gap_abs: 1e-10,
+            tol_gap_rel: 1e-10,
+            tol_feas: 1e-10,
+            tol_ktratio: 1e-8,
+            ..DefaultSettings::default()
+        };
         Self {
             settings,
             colptr: Vec::with_capacity(DIM + 1),
@@ -47,7 +52,11 @@ impl ClarabelQp {
     /// Assemble the constraint matrix column by column (CSC) and the right-hand side.
     fn assemble(&mut self, objective: &Objective, rows: &[Row]) -> usize {
         let m_rows = rows.len();
-        let cone_rows = if objective.speed_limit.is_some() { 3 } else { 0 };
+        let cone_rows = if objective.speed_limit.is_some() {
+            3
+        } else {
+            0
+        };
         self.colptr.clear();
         self.rowval.clear();
         self.nzval.clear();
