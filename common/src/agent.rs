@@ -21,7 +21,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Gains {
-    /// 1/s, `α(h_s) = β_s h_s` (5.15). Larger: arrive closer to `V_m` (Lemma 8). Default 0.1.
+    /// 1/s, `α(h_s) = β_s h_s` (5.15). Larger: arrive closer to `V_m` (Lemma 8), so the arrival
+    /// time (5.20) the fleet coordinates on is met more precisely. Default 0.5 (at 0.1 the
+    /// random-walk campaigns arrived up to 6 s off their `T_a` and broke `δ_t` by 5 %).
     pub beta_s: f64,
     /// 1/s, `α(h_c) = β_c h_c` (5.27), shared by the ε-set rows (5.33). Default 0.05.
     pub beta_c: f64,
@@ -39,7 +41,7 @@ pub struct Gains {
 impl Default for Gains {
     fn default() -> Self {
         Self {
-            beta_s: 0.1,
+            beta_s: 0.5,
             beta_c: 0.05,
             beta_l: 0.05,
             k_p: 1.0,
@@ -160,9 +162,29 @@ impl AgentParams {
         self.v_lb + self.v_lb_margin
     }
 
-    /// Initial `V_m` for the robot with index `k` of `n` (Remark 4: distinct per robot):
-    /// spread evenly over `[V_lb, V_m,max]`, highest for index 0.
-    pub fn initial_v_m(&self, k: usize, n: usize) -> f64 {
+    /// Initial `V_m` for robot `k` of `n` (Remark 4: distinct per robot), scheduled so that
+    /// robots starting with a full battery first arrive `(T(V0, V_lb) + T_ch)/n` apart — the
+    /// spacing `δ_t,cr` of Proposition 1 (5.38), which also leaves `δ_t,cr` between the last
+    /// robot's first arrival and the first robot's second (the terminal separation `δ_s`).
+    /// Robot 0 arrives first. The top `V_m` is capped below `v_m_max` (then the spacing shrinks).
+    pub fn initial_v_m(&self, k: usize, n: usize, t_ch: f64) -> f64 {
+        let floor = self.v_m_floor();
+        if n <= 1 {
+            return floor;
+        }
+        let top = self.v_m_max - 0.02 * (self.v_m_max - floor);
+        let t_full = self.battery.full_discharge_time(floor);
+        let max_advance = t_full - self.battery.full_discharge_time(top);
+        let spacing = ((t_full + t_ch.max(0.0)) / n as f64).min(max_advance / (n - 1) as f64);
+        let k = k.min(n - 1);
+        self.battery
+            .v_m_for_advance(floor, (n - 1 - k) as f64 * spacing)
+    }
+
+    /// Initial `V_m` spread evenly (in volts) over `[V_lb, V_m,max]`, highest for index 0: the
+    /// simplest distinct choice of Remark 4. Its arrival gaps are uneven (`T_a` is logarithmic
+    /// in `V_m`), so coordination has to repair the first cycle; prefer [`Self::initial_v_m`].
+    pub fn initial_v_m_spread(&self, k: usize, n: usize) -> f64 {
         let span = self.v_m_max - self.v_m_floor();
         // Keep clear of both guards so that h_L and h_U start strictly positive.
         let top = self.v_m_max - 0.05 * span;

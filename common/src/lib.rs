@@ -13,7 +13,10 @@ pub mod cbf;
 pub mod filter;
 pub mod ids;
 pub mod keys;
+pub mod peers;
+pub mod occupancy;
 pub mod wire;
 
 /// A point or vector in the plane, metres or metres per second.
 pub type Vec2 = nalgebra::Vector2<f64>;
+pub mod sim;

@@ -179,3 +179,180 @@ fn two_close_arrival_times_separate_by_delta_t() {
     let t = separated_at.expect("separated in bounded time");
     assert!(t < 600.0, "took {t} s");
 }
+
+mod invariants {
+    use super::*;
+    use homeward_common::agent::{AgentParams, StepError};
+    use homeward_common::battery::{BatteryError, ExponentialBattery};
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// From any safe start, with a mission pulling anywhere, `V ≥ V_lb` and `h_s ≥ 0` at every
+        /// control step until the robot is back in the station. `h_s` is held to the continuous
+        /// condition only at the samples, so between them it can dip by the zero-order-hold
+        /// error (seen: −9e-6 V at k_e = 0.019, β_s = 0.02); the agent's `v_lb_margin` exists to
+        /// absorb exactly that, so the dip must stay below it.
+        #[test]
+        fn the_energy_barrier_stays_non_negative_in_closed_loop(
+            k_e in 0.002f64..0.02,
+            angle in 0.0f64..std::f64::consts::TAU,
+            d0 in 0.5f64..2.5,
+            target_angle in 0.0f64..std::f64::consts::TAU,
+            v_m in 7.25f64..7.8,
+            beta_s in 0.02f64..1.0,
+        ) {
+            let mut params: AgentParams = table_5_1_params(100.0);
+            params.battery = ExponentialBattery::new(8.1, 1.1911, k_e).expect("valid");
+            params.gains.beta_s = beta_s;
+            let mut agent = Agent::new("p", params.clone()).expect("valid");
+            let mut state = OwnState {
+                position: Vec2::new(d0 * angle.cos(), d0 * angle.sin()),
+                voltage: 8.1,
+                v_m,
+                phase: Phase::Mission,
+            };
+            let target = 2.8 * Vec2::new(target_angle.cos(), target_angle.sin());
+            let b = params.battery;
+            // Only starts inside the safe set count.
+            prop_assume!(8.1 - v_m - b.return_voltage(d0, 0.3, 0.1) > 0.0);
+            let mut arrived = false;
+            for _ in 0..100_000 {
+                let out = agent
+                    .step(&StepInput { state, peers: &[], u_nom: away(state.position, target), dt: DT })
+                    .expect("valid input");
+                prop_assert!(state.voltage >= 7.2, "V below V_lb");
+                if out.diagnostics.action != Action::Filtered {
+                    arrived = true;
+                    break;
+                }
+                let h_s = out.diagnostics.h_s.expect("outside");
+                prop_assert!(h_s >= -params.v_lb_margin, "h_s = {}", h_s);
+                state.position += out.command * DT;
+                state.voltage = b.discharge(state.voltage, DT);
+                state.v_m = out.v_m;
+                state.phase = out.phase;
+            }
+            prop_assert!(arrived, "never came back");
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_typed_errors() {
+        let mut agent = Agent::new("r", table_5_1_params(100.0)).expect("valid");
+        let ok = OwnState {
+            position: Vec2::new(1.0, 0.0),
+            voltage: 8.0,
+            v_m: 7.5,
+            phase: Phase::Mission,
+        };
+        let step = |agent: &mut Agent, state: OwnState, u: Vec2| {
+            agent.step(&StepInput {
+                state,
+                peers: &[],
+                u_nom: u,
+                dt: DT,
+            })
+        };
+        let nan_pos = OwnState {
+            position: Vec2::new(f64::NAN, 0.0),
+            ..ok
+        };
+        assert!(matches!(
+            step(&mut agent, nan_pos, Vec2::zeros()),
+            Err(StepError::NotFinite {
+                name: "position.x",
+                ..
+            })
+        ));
+        let negative = OwnState {
+            voltage: -1.0,
+            ..ok
+        };
+        assert!(matches!(
+            step(&mut agent, negative, Vec2::zeros()),
+            Err(StepError::NotPositive {
+                name: "voltage",
+                ..
+            })
+        ));
+        let below_floor = OwnState { voltage: 6.5, ..ok };
+        assert!(matches!(
+            step(&mut agent, below_floor, Vec2::zeros()),
+            Err(StepError::Battery(BatteryError::VoltageBelowFloor {
+                name: "voltage",
+                ..
+            }))
+        ));
+        assert!(matches!(
+            step(&mut agent, ok, Vec2::new(0.0, f64::INFINITY)),
+            Err(StepError::NotFinite {
+                name: "u_nom.y",
+                ..
+            })
+        ));
+        let peers = [PeerView {
+            id: "x",
+            t_a: f64::NAN,
+            phase: Phase::Mission,
+        }];
+        assert!(matches!(
+            agent.step(&StepInput {
+                state: ok,
+                peers: &peers,
+                u_nom: Vec2::zeros(),
+                dt: DT
+            }),
+            Err(StepError::PeerNotFinite { .. })
+        ));
+        // The state is untouched by refused inputs: a good step still works.
+        assert!(step(&mut agent, ok, Vec2::zeros()).is_ok());
+        // Invalid configurations name the parameter.
+        let mut p = table_5_1_params(100.0);
+        p.v_lb = 6.8; // below V0 − k_b = 6.9089
+        assert!(matches!(
+            Agent::new("r", p),
+            Err(StepError::Battery(
+                BatteryError::LowerBoundBelowFloor { .. }
+            ))
+        ));
+        let mut p = table_5_1_params(100.0);
+        p.u_max = Some(0.05); // below v_r
+        assert!(matches!(
+            Agent::new("r", p),
+            Err(StepError::ReturnTooFast { .. })
+        ));
+        let mut p = table_5_1_params(f64::NAN);
+        p.gains.beta_s = 1.0;
+        assert!(matches!(
+            Agent::new("r", p),
+            Err(StepError::NotFinite {
+                name: "delta_t",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn equal_arrival_times_are_split_by_robot_id() {
+        // Two robots with identical state (Remark 4): the tie floor and the id order push
+        // them apart in opposite directions instead of dividing by zero.
+        let mut a = Robot::new("a", Vec2::new(1.0, 0.0), 7.5, 100.0);
+        let mut b = Robot::new("b", Vec2::new(-1.0, 0.0), 7.5, 100.0);
+        let pa = [PeerView {
+            id: "b",
+            t_a: b.t_a,
+            phase: Phase::Mission,
+        }];
+        let pb = [PeerView {
+            id: "a",
+            t_a: a.t_a,
+            phase: Phase::Mission,
+        }];
+        let oa = a.step(Vec2::zeros(), &pa);
+        let ob = b.step(Vec2::zeros(), &pb);
+        assert!(oa.eta > 0.0, "a is treated as earlier: V_m rises");
+        assert!(ob.eta < 0.0, "b is treated as later: V_m falls");
+        assert!(oa.diagnostics.h_c.is_finite());
+    }
+}

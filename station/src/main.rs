@@ -11,6 +11,13 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod capacity_cli;
+mod demo;
+mod eventlog;
+mod log_cli;
+mod run_cli;
+mod service;
+mod plots;
+mod simulate;
 
 /// The command ran, but the answer is negative (e.g. a limit is violated) or output failed.
 pub const EXIT_FAILURE: u8 = 1;
@@ -30,6 +37,16 @@ enum Command {
     /// How many robots a station serves: delta_t,cr, T_ch,cr, V_m,bar and the feasibility of a
     /// requested separation (thesis section 5.6; linear model section 4.4.1).
     Capacity(capacity_cli::CapacityArgs),
+    /// Run the charging-station service: occupancy, arrival statistics, durable event log,
+    /// status/events feeds, capacity queryable (SIGINT/SIGTERM to stop).
+    Run(Box<run_cli::RunArgs>),
+    /// Print or export (--csv) the station's durable event log.
+    Log(log_cli::LogArgs),
+    /// Simulate FW1 fleet campaigns (scenarios x seeds): CSV/JSON per run, summary.json, SVG plots.
+    Simulate(Box<simulate::SimulateArgs>),
+    /// Run a whole fleet on this machine: one station and N `homeward-agent --sim` over Zenoh
+    /// on 127.0.0.1, a live table, then report.json and plots (Ctrl-C stops and reports).
+    Demo(Box<demo::DemoArgs>),
 }
 
 fn init_tracing() {
@@ -51,8 +68,16 @@ fn main() -> ExitCode {
             return ExitCode::from(u8::try_from(err.exit_code()).unwrap_or(EXIT_USAGE));
         }
     };
+    // `run` installs its own subscriber from its configuration (`[log]`).
+    if let Command::Run(args) = &cli.command {
+        return run_cli::run(args);
+    }
     init_tracing();
     match cli.command {
         Command::Capacity(args) => capacity_cli::run(&args),
+        Command::Run(args) => run_cli::run(&args),
+        Command::Log(args) => log_cli::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
+        Command::Demo(args) => demo::run(&args),
     }
 }

@@ -1,0 +1,551 @@
+//! The agent's configuration: one strict `serde` tree, merged by
+//! [`homeward_transport::config::Loader`] from defaults → TOML file (`--config`) → environment
+//! (`HOMEWARD_<SECTION>__<FIELD>`) → flags. Every field documents its unit and default; the
+//! defaults run (`homeward-agent --sim` alone works).
+
+use std::collections::BTreeSet;
+
+use homeward_common::agent::{AgentParams, Gains};
+use homeward_common::battery::ExponentialBattery;
+use homeward_common::cbf::ChargingStation;
+use homeward_common::ids::{FleetId, RobotId};
+use homeward_common::peers::PeerTableConfig;
+use homeward_common::sim::mission::{Arena, MissionConfig, MissionKind};
+use homeward_common::sim::plant::Kinematics;
+use homeward_common::Vec2;
+use homeward_transport::clock::ClockSettings;
+use homeward_transport::config::{ConfigError, Validate};
+use homeward_transport::logging::LogSettings;
+use homeward_transport::session::ZenohSettings;
+use serde::{Deserialize, Serialize};
+
+/// Prefix of the agent's environment variables.
+pub const ENV_PREFIX: &str = "HOMEWARD_";
+
+/// The whole agent configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentConfig {
+    /// Fleet id, one key chunk (`[A-Za-z0-9._-]`, ≤ 64 bytes). Default `"default"`.
+    /// Flag `--fleet`, env `HOMEWARD_FLEET`.
+    pub fleet: FleetId,
+    /// Robot id, one key chunk, unique in the fleet. Default `"r1"`. Flag `--robot`,
+    /// env `HOMEWARD_ROBOT`.
+    pub robot: RobotId,
+    /// The shared fleet clock.
+    pub clock: ClockSettings,
+    /// The control loop.
+    pub control: ControlSettings,
+    /// Gossip of the arrival estimate.
+    pub gossip: GossipSettings,
+    /// The peer table.
+    pub peers: PeerSettings,
+    /// The status feed.
+    pub status: StatusSettings,
+    /// The robot's energy model and the coordination parameters.
+    pub model: ModelSettings,
+    /// The charging station.
+    pub station: StationSettings,
+    /// The embedded simulated robot (`--sim`).
+    pub sim: SimSettings,
+    /// Zenoh.
+    pub zenoh: ZenohSettings,
+    /// Logging.
+    pub log: LogSettings,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        Self {
+            fleet: FleetId::new("default").unwrap_or_else(|_| unreachable!("valid literal")),
+            robot: RobotId::new("r1").unwrap_or_else(|_| unreachable!("valid literal")),
+            clock: ClockSettings::default(),
+            control: ControlSettings::default(),
+            gossip: GossipSettings::default(),
+            peers: PeerSettings::default(),
+            status: StatusSettings::default(),
+            model: ModelSettings::default(),
+            station: StationSettings::default(),
+            sim: SimSettings::default(),
+            zenoh: ZenohSettings::default(),
+            log: LogSettings::default(),
+        }
+    }
+}
+
+/// What to command when the robot's telemetry stops arriving.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TelemetryLossPolicy {
+    /// Command zero velocity.
+    Stop,
+    /// Command the straight return to the station at `v_r` from the last known position.
+    StraightReturn,
+}
+
+/// `[control]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlSettings {
+    /// Hz (wall clock), rate of the control loop (one QP per tick); the step's `dt` is the
+    /// fleet time elapsed between ticks. Default 10.
+    pub rate_hz: f64,
+    /// s (wall clock), telemetry older than this is lost: `on_telemetry_loss` applies.
+    /// Default 1.
+    pub telemetry_timeout_s: f64,
+    /// `"stop"` or `"straight_return"`. Default `"stop"`.
+    pub on_telemetry_loss: TelemetryLossPolicy,
+    /// s (wall clock), a nominal command older than this is replaced by zero. Default 1.
+    pub nominal_timeout_s: f64,
+}
+
+impl Default for ControlSettings {
+    fn default() -> Self {
+        Self {
+            rate_hz: 10.0,
+            telemetry_timeout_s: 1.0,
+            on_telemetry_loss: TelemetryLossPolicy::Stop,
+            nominal_timeout_s: 1.0,
+        }
+    }
+}
+
+/// `[gossip]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GossipSettings {
+    /// Hz (wall clock), rate at which the estimate is published. Default 5.
+    pub rate_hz: f64,
+}
+
+impl Default for GossipSettings {
+    fn default() -> Self {
+        Self { rate_hz: 5.0 }
+    }
+}
+
+/// `[peers]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PeerSettings {
+    /// s (fleet clock), an estimate older than this leaves `N'` and allows a restart of its
+    /// robot. Unset (default): 5 gossip periods, `5 × clock.speedup / gossip.rate_hz`.
+    pub max_age_s: Option<f64>,
+    /// s (fleet clock), estimates stamped further ahead than this are refused. Unset
+    /// (default): `clock.speedup` (one wall second of skew).
+    pub max_future_s: Option<f64>,
+    /// Peers count only while their liveliness token `alive/agent/<robot>` is up. Default true.
+    pub require_liveliness: bool,
+    /// The fleet's robots; estimates of others are refused (`unknown_robot`). Empty
+    /// (default): any robot.
+    pub members: Vec<RobotId>,
+}
+
+impl Default for PeerSettings {
+    fn default() -> Self {
+        Self {
+            max_age_s: None,
+            max_future_s: None,
+            require_liveliness: true,
+            members: Vec::new(),
+        }
+    }
+}
+
+/// `[status]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StatusSettings {
+    /// Hz (wall clock), rate of the JSON status on `agent/<robot>/status`. Default 1.
+    pub rate_hz: f64,
+}
+
+impl Default for StatusSettings {
+    fn default() -> Self {
+        Self { rate_hz: 1.0 }
+    }
+}
+
+/// The exponential discharge model `V(t) = V0 + k_b (e^{−k_e t} − 1)` (SPEC §1.1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BatterySettings {
+    /// V, full voltage `V0`. Default 8.1 (Table 5.1).
+    pub v0: f64,
+    /// V, amplitude `k_b`. Default 1.1911.
+    pub k_b: f64,
+    /// 1/s, rate `k_e`. Default 0.0012.
+    pub k_e: f64,
+}
+
+impl Default for BatterySettings {
+    fn default() -> Self {
+        Self {
+            v0: 8.1,
+            k_b: 1.1911,
+            k_e: 0.0012,
+        }
+    }
+}
+
+/// `[model]`: the robot's conservative battery model and the coordination parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelSettings {
+    /// The discharge model the filter uses (fit from below).
+    pub battery: BatterySettings,
+    /// V, lowest admissible arrival voltage `V_lb`; `V0 − k_b < V_lb < V0`. Default 7.2.
+    pub v_lb: f64,
+    /// V, margin kept above `V_lb` for `h_L` and the jump on entry. Default 0.001.
+    pub v_lb_margin: f64,
+    /// V, upper guard on `V_m` (`h_U`), in `(V_lb + margin, V0)`. Default 7.95.
+    pub v_m_max: f64,
+    /// s, desired separation of consecutive arrivals `δ_t`. Default 60.
+    pub delta_t: f64,
+    /// m/s, return speed `v_r` of `Γ`; ≤ `u_max`. Default 0.1.
+    pub v_r: f64,
+    /// m/s, the robot's speed limit; unset: unconstrained. Default 0.3.
+    pub u_max: Option<f64>,
+    /// Barrier and QP gains (`beta_s` 0.5, `beta_c` 0.05, `beta_l` 0.05, `k_p` 1, `epsilon`
+    /// 0.05, `w_eta` 1 — see `homeward_common::agent::Gains`).
+    pub gains: Gains,
+    /// s, arrival-time differences below this are ties broken by robot id. Default 0.001.
+    pub tie_floor: f64,
+    /// V, charged once `V ≥ V0 − charged_tolerance`. Default 0.001.
+    pub charged_tolerance: f64,
+    /// V, initial `V_m`. Unset (default): scheduled by `fleet_index` of `fleet_size` so that
+    /// first arrivals from a full battery are `δ_t,cr` apart (Remark 4, Proposition 1; see
+    /// `AgentParams::initial_v_m`).
+    pub initial_v_m: Option<f64>,
+    /// This robot's index in the fleet, 0-based, `< fleet_size`. Default 0.
+    pub fleet_index: usize,
+    /// Number of robots in the fleet, ≥ 1. Default 1.
+    pub fleet_size: usize,
+}
+
+impl Default for ModelSettings {
+    fn default() -> Self {
+        Self {
+            battery: BatterySettings::default(),
+            v_lb: 7.2,
+            v_lb_margin: 1e-3,
+            v_m_max: 7.95,
+            delta_t: 60.0,
+            v_r: 0.1,
+            u_max: Some(0.3),
+            gains: Gains::default(),
+            tie_floor: 1e-3,
+            charged_tolerance: 1e-3,
+            initial_v_m: None,
+            fleet_index: 0,
+            fleet_size: 1,
+        }
+    }
+}
+
+/// `[station]`: the charging station.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StationSettings {
+    /// m, centre `x_c` `[x, y]`. Default `[0, 0]`.
+    pub center: [f64; 2],
+    /// m, charging radius `δ`, > 0. Default 0.3.
+    pub radius: f64,
+}
+
+impl Default for StationSettings {
+    fn default() -> Self {
+        Self {
+            center: [0.0, 0.0],
+            radius: 0.3,
+        }
+    }
+}
+
+/// `[sim]`: the embedded simulated robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSettings {
+    /// Run the embedded plant and mission instead of robot I/O. Default false. Flag `--sim`.
+    pub enabled: bool,
+    /// Seed of the start position, mission and noise. Unset (default): a hash of the robot id.
+    pub seed: Option<u64>,
+    /// m, start position `[x, y]`. Unset (default): random in the arena, clear of the station.
+    pub start: Option<[f64; 2]>,
+    /// V, start voltage. Unset (default): the true `V0` (full).
+    pub initial_voltage: Option<f64>,
+    /// The true battery. Unset (default): the model's.
+    pub truth: Option<BatterySettings>,
+    /// V, standard deviation of the voltage measurement noise. Default 0.
+    pub noise_std: f64,
+    /// s (fleet clock), time held in the station before the battery swap `T_ch`. Default 25.
+    pub t_ch: f64,
+    /// Kinematics: `{ type = "single_integrator" }` (default) or
+    /// `{ type = "unicycle", handle = 0.05 }`.
+    pub kinematics: Kinematics,
+    /// The arena (`min`, `max` corners, m). Default −3..3 × −3..3.
+    pub arena: Arena,
+    /// The built-in mission (`homeward_common::sim::mission`). Default: waypoint navigation
+    /// through random waypoints (`kind = { type = "waypoint" }`).
+    pub mission: MissionConfig,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            seed: None,
+            start: None,
+            initial_voltage: None,
+            truth: None,
+            noise_std: 0.0,
+            t_ch: 25.0,
+            kinematics: Kinematics::SingleIntegrator,
+            arena: Arena::default(),
+            mission: MissionConfig {
+                kind: MissionKind::Waypoint {
+                    gain: 0.5,
+                    tolerance: 0.1,
+                    waypoints: Vec::new(),
+                },
+                ..MissionConfig::default()
+            },
+        }
+    }
+}
+
+fn rate(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 && v <= 1000.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            field,
+            format!("must be in (0, 1000] Hz, got {v}"),
+        ))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            field,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
+impl BatterySettings {
+    fn build(&self, field: &str) -> Result<ExponentialBattery, ConfigError> {
+        ExponentialBattery::new(self.v0, self.k_b, self.k_e)
+            .map_err(|e| ConfigError::invalid(field, e.to_string()))
+    }
+}
+
+impl AgentConfig {
+    /// The step's parameters (validated).
+    pub fn agent_params(&self) -> Result<AgentParams, ConfigError> {
+        let m = &self.model;
+        let p = AgentParams {
+            battery: m.battery.build("model.battery")?,
+            v_lb: m.v_lb,
+            v_lb_margin: m.v_lb_margin,
+            v_m_max: m.v_m_max,
+            delta_t: m.delta_t,
+            station: ChargingStation {
+                center: Vec2::new(self.station.center[0], self.station.center[1]),
+                radius: self.station.radius,
+            },
+            v_r: m.v_r,
+            u_max: m.u_max,
+            gains: m.gains,
+            tie_floor: m.tie_floor,
+            charged_tolerance: m.charged_tolerance,
+        };
+        p.validate().map_err(|e| {
+            // The core names its parameters without the section; add it.
+            ConfigError::invalid("model (or station)", e.to_string())
+        })?;
+        Ok(p)
+    }
+
+    /// s (fleet clock), the effective staleness age.
+    pub fn max_age(&self) -> f64 {
+        self.peers
+            .max_age_s
+            .unwrap_or(5.0 * self.clock.speedup / self.gossip.rate_hz)
+    }
+
+    /// The peer table's settings.
+    pub fn peer_table(&self) -> PeerTableConfig {
+        PeerTableConfig {
+            max_age: self.max_age(),
+            max_future: self.peers.max_future_s.unwrap_or(self.clock.speedup),
+            require_liveliness: self.peers.require_liveliness,
+            members: (!self.peers.members.is_empty())
+                .then(|| self.peers.members.iter().cloned().collect::<BTreeSet<_>>()),
+        }
+    }
+
+    /// V, the initial `V_m`.
+    pub fn initial_v_m(&self, params: &AgentParams) -> f64 {
+        self.model.initial_v_m.unwrap_or_else(|| {
+            params.initial_v_m(self.model.fleet_index, self.model.fleet_size, self.sim.t_ch)
+        })
+    }
+
+    /// The simulation seed.
+    pub fn sim_seed(&self) -> u64 {
+        self.sim.seed.unwrap_or_else(|| {
+            // FNV-1a of the robot id: stable across runs and platforms.
+            self.robot
+                .as_str()
+                .bytes()
+                .fold(0xcbf2_9ce4_8422_2325, |h, b| {
+                    (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+                })
+        })
+    }
+}
+
+impl Validate for AgentConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        self.clock.validate("clock")?;
+        rate("control.rate_hz", self.control.rate_hz)?;
+        positive(
+            "control.telemetry_timeout_s",
+            self.control.telemetry_timeout_s,
+        )?;
+        positive("control.nominal_timeout_s", self.control.nominal_timeout_s)?;
+        rate("gossip.rate_hz", self.gossip.rate_hz)?;
+        rate("status.rate_hz", self.status.rate_hz)?;
+        if let Some(a) = self.peers.max_age_s {
+            positive("peers.max_age_s", a)?;
+            let period = self.clock.speedup / self.gossip.rate_hz;
+            if a < 2.0 * period {
+                return Err(ConfigError::invalid(
+                    "peers.max_age_s",
+                    format!(
+                        "{a} s is less than two gossip periods on the fleet clock ({:.3} s = 2 × clock.speedup / gossip.rate_hz): every peer would flicker out of N'",
+                        2.0 * period
+                    ),
+                ));
+            }
+        }
+        if let Some(f) = self.peers.max_future_s {
+            if !(f.is_finite() && f >= 0.0) {
+                return Err(ConfigError::invalid(
+                    "peers.max_future_s",
+                    format!("must be finite and >= 0, got {f}"),
+                ));
+            }
+        }
+        if self.model.fleet_size == 0 {
+            return Err(ConfigError::invalid("model.fleet_size", "must be >= 1"));
+        }
+        if self.model.fleet_index >= self.model.fleet_size {
+            return Err(ConfigError::invalid(
+                "model.fleet_index",
+                format!(
+                    "{} must be below model.fleet_size = {}",
+                    self.model.fleet_index, self.model.fleet_size
+                ),
+            ));
+        }
+        let params = self.agent_params()?;
+        if let Some(v) = self.model.initial_v_m {
+            if !(v.is_finite() && v > params.v_m_floor() && v < params.v_m_max) {
+                return Err(ConfigError::invalid(
+                    "model.initial_v_m",
+                    format!(
+                        "{v} V must lie in (V_lb + margin, v_m_max) = ({}, {})",
+                        params.v_m_floor(),
+                        params.v_m_max
+                    ),
+                ));
+            }
+        }
+        let s = &self.sim;
+        if let Some(t) = &s.truth {
+            t.build("sim.truth")?;
+        }
+        if !(s.noise_std.is_finite() && s.noise_std >= 0.0) {
+            return Err(ConfigError::invalid(
+                "sim.noise_std",
+                format!("must be finite and >= 0, got {}", s.noise_std),
+            ));
+        }
+        positive("sim.t_ch", s.t_ch)?;
+        if let Kinematics::Unicycle { handle } = s.kinematics {
+            positive("sim.kinematics.handle", handle)?;
+        }
+        if let Some(v) = s.initial_voltage {
+            positive("sim.initial_voltage", v)?;
+        }
+        let arena = &s.arena;
+        if !(arena.min[0] < arena.max[0] && arena.min[1] < arena.max[1]) {
+            return Err(ConfigError::invalid(
+                "sim.arena",
+                "`min` must be below `max` on both axes",
+            ));
+        }
+        if let Some(p) = s.start {
+            if !arena.contains(Vec2::new(p[0], p[1]), 0.0) {
+                return Err(ConfigError::invalid(
+                    "sim.start",
+                    format!("({}, {}) lies outside the arena", p[0], p[1]),
+                ));
+            }
+        }
+        s.mission
+            .validate(self.station.radius)
+            .map_err(|e| ConfigError::invalid("sim.mission", e.to_string()))?;
+        self.zenoh.validate("zenoh")?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use homeward_transport::config::{Loader, Override};
+
+    #[test]
+    fn defaults_are_valid() {
+        let c: AgentConfig = Loader::new(ENV_PREFIX).load().expect("defaults run");
+        assert_eq!(c.robot.as_str(), "r1");
+        assert!((c.max_age() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let e = Loader::new(ENV_PREFIX)
+            .overrides([Override::flag("--speedup", "clock.speedup", -1.0)])
+            .load::<AgentConfig>()
+            .expect_err("negative speedup");
+        assert!(e.to_string().contains("clock.speedup"), "{e}");
+        let e = Loader::new(ENV_PREFIX)
+            .env([("HOMEWARD_MODEL__V_LB".to_owned(), "9".to_owned())])
+            .load::<AgentConfig>()
+            .expect_err("v_lb above v0");
+        assert!(e.to_string().contains("v_lb"), "{e}");
+        let e = Loader::new(ENV_PREFIX)
+            .overrides([Override::flag("--robot", "robot", "a/b")])
+            .load::<AgentConfig>()
+            .expect_err("bad id");
+        assert!(e.to_string().contains("--robot"), "{e}");
+        let e = Loader::new(ENV_PREFIX)
+            .overrides([Override::parse_assignment("--set", "peers.max_age_s=0.1").expect("p")])
+            .load::<AgentConfig>()
+            .expect_err("too small");
+        assert!(e.to_string().contains("peers.max_age_s"), "{e}");
+    }
+
+    #[test]
+    fn the_example_config_parses() {
+        let text = include_str!("../agent.example.toml");
+        let c: AgentConfig = toml::from_str(text).expect("example parses");
+        c.validate().expect("example is valid");
+    }
+}

@@ -1,0 +1,221 @@
+//! SVG plots of simulation campaigns: a sample run's voltages, `V_m`, distances to the station
+//! and least `h_c` over time (as the thesis's Figures 5.6 and 5.8), and the box plot of
+//! consecutive-arrival errors per scenario (Figure 5.9).
+
+use std::path::Path;
+
+use homeward_common::sim::campaign::ScenarioSummary;
+use homeward_common::sim::fleet::Series;
+use plotters::prelude::*;
+
+/// Why a plot could not be drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("cannot draw `{path}`: {message}")]
+    Draw { path: String, message: String },
+    #[error("nothing to plot: {0}")]
+    Empty(&'static str),
+}
+
+fn draw_err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> PlotError + '_ {
+    move |e| PlotError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+fn range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !lo.is_finite() {
+        return None;
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-6);
+    Some((lo - pad, hi + pad))
+}
+
+/// One panel: a line per robot (or a single line), with an optional horizontal reference.
+fn panel(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    time: &[f64],
+    lines: &[&[f64]],
+    reference: Option<f64>,
+) -> Result<(), PlotError> {
+    let t_max = time.last().copied().unwrap_or(1.0).max(1.0);
+    let (lo, hi) = range(
+        lines
+            .iter()
+            .flat_map(|l| l.iter().copied())
+            .chain(reference),
+    )
+    .unwrap_or((0.0, 1.0));
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(8)
+        .x_label_area_size(35)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_max, lo..hi)
+        .map_err(draw_err(path))?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc(y_label)
+        .draw()
+        .map_err(draw_err(path))?;
+    for (k, line) in lines.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(
+                time.iter()
+                    .zip(line.iter())
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(t, v)| (*t, *v)),
+                color.stroke_width(1),
+            ))
+            .map_err(draw_err(path))?;
+    }
+    if let Some(r) = reference {
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, r), (t_max, r)],
+                BLACK.stroke_width(2),
+            ))
+            .map_err(draw_err(path))?;
+    }
+    Ok(())
+}
+
+fn lines(v: &[Vec<f64>]) -> Vec<&[f64]> {
+    v.iter().map(Vec::as_slice).collect()
+}
+
+/// The four panels of Figures 5.6 / 5.8 for one run, in one SVG at `path`.
+pub fn sample_run(series: &Series, title: &str, path: &Path) -> Result<(), PlotError> {
+    if series.time.is_empty() {
+        return Err(PlotError::Empty("the sample run recorded no samples"));
+    }
+    let root = SVGBackend::new(path, (1400, 1000)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err(path))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(draw_err(path))?;
+    let areas = root.split_evenly((2, 2));
+    panel(
+        &areas[0],
+        path,
+        "(a) voltage V (black: V_lb)",
+        "V (V)",
+        &series.time,
+        &lines(&series.voltage),
+        Some(series.v_lb),
+    )?;
+    panel(
+        &areas[1],
+        path,
+        "(b) V_m",
+        "V_m (V)",
+        &series.time,
+        &lines(&series.v_m),
+        Some(series.v_lb),
+    )?;
+    panel(
+        &areas[2],
+        path,
+        "(c) distance to the station centre",
+        "D (m)",
+        &series.time,
+        &lines(&series.distance),
+        None,
+    )?;
+    panel(
+        &areas[3],
+        path,
+        "(d) min h_c over the robots outside the station",
+        "min h_c",
+        &series.time,
+        &[series.min_h_c.as_slice()],
+        Some(0.0),
+    )?;
+    root.present().map_err(draw_err(path))
+}
+
+/// Box plot of the consecutive-arrival errors `ΔT − δ_t` (s) after the first cycle, one box
+/// per scenario (Figure 5.9), with the `−1 % δ_t` tolerance of each scenario marked.
+pub fn separation_boxplot(summaries: &[ScenarioSummary], path: &Path) -> Result<(), PlotError> {
+    let with_data: Vec<&ScenarioSummary> = summaries
+        .iter()
+        .filter(|s| !s.separation_errors.is_empty())
+        .collect();
+    if with_data.is_empty() {
+        return Err(PlotError::Empty("no separations after the first cycle"));
+    }
+    let labels: Vec<String> = with_data.iter().map(|s| s.scenario.clone()).collect();
+    let quartiles: Vec<Quartiles> = with_data
+        .iter()
+        .map(|s| Quartiles::new(&s.separation_errors))
+        .collect();
+    let (lo, hi) = range(
+        with_data
+            .iter()
+            .flat_map(|s| s.separation_errors.iter().copied())
+            .chain(with_data.iter().map(|s| -0.01 * s.delta_t))
+            .chain([0.0]),
+    )
+    .unwrap_or((-1.0, 1.0));
+    let root = SVGBackend::new(path, (300 + 250 * labels.len() as u32, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err(path))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Consecutive-arrival error ΔT − δ_t after the first cycle (red dot: −1 % δ_t)",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(labels[..].into_segmented(), lo as f32..hi as f32)
+        .map_err(draw_err(path))?;
+    chart
+        .configure_mesh()
+        .y_desc("error (s)")
+        .light_line_style(WHITE)
+        .draw()
+        .map_err(draw_err(path))?;
+    chart
+        .draw_series(
+            labels
+                .iter()
+                .zip(&quartiles)
+                .map(|(l, q)| Boxplot::new_vertical(SegmentValue::CenterOf(l), q).width(40)),
+        )
+        .map_err(draw_err(path))?;
+    for (l, s) in labels.iter().zip(&with_data) {
+        let tol = (-0.01 * s.delta_t) as f32;
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (SegmentValue::CenterOf(l), tol),
+                4,
+                RED.filled(),
+            )))
+            .map_err(draw_err(path))?;
+    }
+    root.present().map_err(draw_err(path))
+}

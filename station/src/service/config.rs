@@ -1,0 +1,265 @@
+//! Configuration of `homeward-station run`: defaults → TOML file (`--config`) → environment
+//! (`HOMEWARD_<FIELD>`, `HOMEWARD_<SECTION>__<FIELD>`) → flags, merged by
+//! [`homeward_transport::Loader`]; unknown fields are refused everywhere.
+
+use std::path::PathBuf;
+
+use homeward_common::ids::{FleetId, StationId};
+use homeward_common::occupancy::OccupancyConfig;
+use homeward_common::wire::{Discharge, Validate as _};
+use homeward_transport::config::Validate;
+use homeward_transport::logging::LogSettings;
+use homeward_transport::{ClockSettings, ConfigError, ZenohSettings};
+use serde::{Deserialize, Serialize};
+
+use super::core::CoreConfig;
+
+/// The environment prefix of the station's variables.
+pub const ENV_PREFIX: &str = "HOMEWARD_";
+
+/// Everything `homeward-station run` needs. Times are fleet-clock seconds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StationConfig {
+    /// Fleet id (one key chunk). Default `"fleet"`. Flag `--fleet`.
+    pub fleet: String,
+    /// Station id (one key chunk). Default `"station"`. Flag `--station`.
+    pub station: String,
+    /// m, station centre `x_c` as `[x, y]`. Default `[0.0, 0.0]`. Flags `--x`, `--y`.
+    pub position: [f64; 2],
+    /// m, charging radius `δ`: inside when `D ≤ radius`; > 0. Default 0.2. Flag `--radius`.
+    pub radius: f64,
+    /// s, charging time `T_ch`; ≥ 0. Default 25 (Table 5.1). Flag `--t-ch`.
+    pub t_ch: f64,
+    /// s, the fleet's desired separation of arrivals `δ_t`; > 0. Default 165 (§5.7 coverage).
+    /// Flag `--delta-t`.
+    pub delta_t: f64,
+    /// m, width of the ring around the region where a robot counts as waiting; ≥ 0.
+    /// Default 0.3. Flag `--queue-ring`.
+    pub queue_ring: f64,
+    /// s, time in the ring while another robot is inside that counts as queueing; ≥ 0.
+    /// Default 5.
+    pub queue_dwell: f64,
+    /// s, a robot silent this long is no longer counted for capacity and, if inside, departs
+    /// as lost; > 0. Default 10. Flag `--stale-after`.
+    pub stale_after: f64,
+    /// Hz (wall clock), status publication rate; in (0, 100]. Default 1. Flag `--status-rate`.
+    pub status_rate_hz: f64,
+    /// How many recent steady separation errors the status's `errors.live` covers; ≥ 1.
+    /// Default 20.
+    pub stats_window: usize,
+    /// How many recent separations the status lists (`last_separations`). Default 10.
+    pub status_separations: usize,
+    /// The durable event log. Default `<state_dir>/homeward-station-<station>.log`.
+    /// Flag `--log-path`.
+    pub log_path: Option<PathBuf>,
+    /// Directory of the default log file. Default the working directory. Flag `--state-dir`.
+    pub state_dir: Option<PathBuf>,
+    /// Battery used for capacity answers while no robot is seen (table `[capacity_discharge]`
+    /// with `v0`, `k_b`, `k_e`, `v_lb`). Default none: such queries must give the battery.
+    pub capacity_discharge: Option<Discharge>,
+    /// Zenoh session (`[zenoh]`).
+    pub zenoh: ZenohSettings,
+    /// Fleet clock (`[clock]`): `--speedup`, `--epoch`.
+    pub clock: ClockSettings,
+    /// Logging (`[log]`).
+    pub log: LogSettings,
+}
+
+impl Default for StationConfig {
+    fn default() -> Self {
+        Self {
+            fleet: "fleet".into(),
+            station: "station".into(),
+            position: [0.0, 0.0],
+            radius: 0.2,
+            t_ch: 25.0,
+            delta_t: 165.0,
+            queue_ring: 0.3,
+            queue_dwell: 5.0,
+            stale_after: 10.0,
+            status_rate_hz: 1.0,
+            stats_window: 20,
+            status_separations: 10,
+            log_path: None,
+            state_dir: None,
+            capacity_discharge: None,
+            zenoh: ZenohSettings::default(),
+            clock: ClockSettings::default(),
+            log: LogSettings::default(),
+        }
+    }
+}
+
+fn check(
+    field: &str,
+    ok: bool,
+    rule: &str,
+    value: impl std::fmt::Display,
+) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(field, format!("{rule}, got {value}")))
+    }
+}
+
+impl Validate for StationConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        FleetId::new(self.fleet.as_str())
+            .map_err(|e| ConfigError::invalid("fleet", e.to_string()))?;
+        StationId::new(self.station.as_str())
+            .map_err(|e| ConfigError::invalid("station", e.to_string()))?;
+        for (i, p) in self.position.iter().enumerate() {
+            check(
+                &format!("position[{i}]"),
+                p.is_finite(),
+                "must be finite",
+                p,
+            )?;
+        }
+        check(
+            "radius",
+            self.radius.is_finite() && self.radius > 0.0,
+            "must be finite and > 0 m",
+            self.radius,
+        )?;
+        check(
+            "t_ch",
+            self.t_ch.is_finite() && self.t_ch >= 0.0,
+            "must be finite and >= 0 s",
+            self.t_ch,
+        )?;
+        check(
+            "delta_t",
+            self.delta_t.is_finite() && self.delta_t > 0.0,
+            "must be finite and > 0 s",
+            self.delta_t,
+        )?;
+        check(
+            "queue_ring",
+            self.queue_ring.is_finite() && self.queue_ring >= 0.0,
+            "must be finite and >= 0 m",
+            self.queue_ring,
+        )?;
+        check(
+            "queue_dwell",
+            self.queue_dwell.is_finite() && self.queue_dwell >= 0.0,
+            "must be finite and >= 0 s",
+            self.queue_dwell,
+        )?;
+        check(
+            "stale_after",
+            self.stale_after.is_finite() && self.stale_after > 0.0,
+            "must be finite and > 0 s",
+            self.stale_after,
+        )?;
+        check(
+            "status_rate_hz",
+            self.status_rate_hz.is_finite()
+                && self.status_rate_hz > 0.0
+                && self.status_rate_hz <= 100.0,
+            "must be in (0, 100] Hz",
+            self.status_rate_hz,
+        )?;
+        check(
+            "stats_window",
+            self.stats_window >= 1,
+            "must be at least 1",
+            self.stats_window,
+        )?;
+        if let Some(d) = &self.capacity_discharge {
+            d.validate()
+                .map_err(|e| ConfigError::invalid("capacity_discharge", e.to_string()))?;
+        }
+        self.zenoh.validate("zenoh")?;
+        self.clock.validate("clock")?;
+        Ok(())
+    }
+}
+
+impl StationConfig {
+    /// The log file: `log_path`, else `<state_dir or .>/homeward-station-<station>.log`.
+    pub fn log_file(&self) -> PathBuf {
+        self.log_path.clone().unwrap_or_else(|| {
+            self.state_dir
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("."))
+                .join(default_log_name(&self.station))
+        })
+    }
+
+    /// The state machine's parameters (the config must be validated).
+    pub fn core(&self) -> Result<CoreConfig, ConfigError> {
+        Ok(CoreConfig {
+            fleet: FleetId::new(self.fleet.as_str())
+                .map_err(|e| ConfigError::invalid("fleet", e.to_string()))?,
+            station: StationId::new(self.station.as_str())
+                .map_err(|e| ConfigError::invalid("station", e.to_string()))?,
+            position: self.position,
+            occupancy: OccupancyConfig {
+                radius: self.radius,
+                delta_t: self.delta_t,
+                queue_ring: self.queue_ring,
+                queue_dwell: self.queue_dwell,
+            },
+            t_ch: self.t_ch,
+            stale_after: self.stale_after,
+            stats_window: self.stats_window,
+            status_separations: self.status_separations,
+            fallback_discharge: self.capacity_discharge,
+        })
+    }
+}
+
+/// `homeward-station-<station>.log`.
+pub fn default_log_name(station: &str) -> String {
+    format!("homeward-station-{station}.log")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use homeward_transport::{Loader, Override};
+
+    #[test]
+    fn config_defaults_validate_and_layers_apply() {
+        let c: StationConfig = Loader::new(ENV_PREFIX).load().expect("defaults");
+        assert_eq!(
+            c.log_file(),
+            PathBuf::from("./homeward-station-station.log")
+        );
+        let c: StationConfig = Loader::new(ENV_PREFIX)
+            .env([("HOMEWARD_DELTA_T".to_owned(), "120".to_owned())])
+            .overrides([
+                Override::flag("--station", "station", "dock-1"),
+                Override::flag("--state-dir", "state_dir", "/var/lib/hw"),
+            ])
+            .load()
+            .expect("layers");
+        assert_eq!(c.delta_t, 120.0);
+        assert_eq!(
+            c.log_file(),
+            PathBuf::from("/var/lib/hw/homeward-station-dock-1.log")
+        );
+    }
+
+    #[test]
+    fn config_bad_values_name_the_field() {
+        let e = Loader::new(ENV_PREFIX)
+            .overrides([Override::flag("--radius", "radius", -1.0)])
+            .load::<StationConfig>()
+            .expect_err("radius");
+        assert!(e.to_string().contains("radius"), "{e}");
+        let e = Loader::new(ENV_PREFIX)
+            .overrides([Override::flag("--station", "station", "a/b")])
+            .load::<StationConfig>()
+            .expect_err("id");
+        assert!(e.to_string().contains("station"), "{e}");
+        let e = Loader::new(ENV_PREFIX)
+            .env([("HOMEWARD_NOPE".to_owned(), "1".to_owned())])
+            .load::<StationConfig>()
+            .expect_err("unknown");
+        assert!(e.to_string().contains("HOMEWARD_NOPE"), "{e}");
+    }
+}

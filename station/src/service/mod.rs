@@ -1,0 +1,235 @@
+//! `homeward-station run`: the charging-station service.
+//!
+//! One task owns the [`StationCore`] and the [`EventLog`]; Zenoh delivers estimates (ring
+//! channel: latest samples win under overload), liveliness changes (FIFO), and capacity
+//! queries (FIFO) to it, and a timer drives the status feed. Every occupancy event is appended
+//! to the log and fsync'ed *before* it is published on the events feed; an event that cannot
+//! be logged is not published (and is counted in `counters.log_errors`).
+
+pub mod config;
+pub mod core;
+pub mod selector;
+pub mod status;
+
+use std::time::Duration;
+
+use anyhow::Context as _;
+use homeward_common::keys;
+use homeward_common::occupancy::OccupancyEvent;
+use homeward_transport::{liveliness, session, FleetClock, Shutdown};
+use zenoh::bytes::Encoding;
+use zenoh::handlers::RingChannel;
+use zenoh::qos::CongestionControl;
+use zenoh::query::Query;
+use zenoh::Session;
+
+use self::config::StationConfig;
+use self::core::{FeasibilityChange, StationCore};
+use crate::eventlog::EventLog;
+
+/// Capacity of the estimate ring channel (samples).
+const ESTIMATE_RING: usize = 1024;
+
+/// Runs the service until `shutdown` fires. Errors are setup or runtime failures (exit 1).
+pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<()> {
+    let clock = FleetClock::new(cfg.clock);
+    let core_cfg = cfg.core()?;
+    let (fleet, station) = (core_cfg.fleet.clone(), core_cfg.station.clone());
+    let mut core = StationCore::new(core_cfg);
+
+    let log_path = cfg.log_file();
+    let (mut log, recovered) =
+        EventLog::open(&log_path, station.as_str()).context("opening the durable event log")?;
+    if recovered.torn_tail_bytes > 0 || recovered.corrupt_lines > 0 {
+        tracing::warn!(
+            path = %log_path.display(),
+            torn_tail_bytes = recovered.torn_tail_bytes,
+            corrupt_lines = recovered.corrupt_lines,
+            "event log had a torn tail or corrupt lines; they were dropped"
+        );
+    }
+    let mismatches = core.restore(clock.now(), &recovered.records);
+    if mismatches > 0 {
+        tracing::warn!(
+            mismatches,
+            "replaying the event log did not reproduce every event (configuration changed?)"
+        );
+    }
+    {
+        let c = core.counters_mut();
+        c.log_corrupt_lines = recovered.corrupt_lines;
+        c.log_torn_tail_bytes = recovered.torn_tail_bytes;
+        c.log_next_seq = log.next_seq();
+    }
+    tracing::info!(
+        path = %log_path.display(),
+        restored = recovered.records.len(),
+        next_seq = log.next_seq(),
+        "event log open"
+    );
+
+    let session = session::open(&cfg.zenoh).await?;
+    let status_key = keys::station_status(&fleet, &station);
+    let events_key = keys::station_events(&fleet, &station);
+    let capacity_key = keys::station_capacity(&fleet, &station);
+    let declare = |what: &'static str, key: &str, e: zenoh::Error| {
+        anyhow::anyhow!("declaring the {what} on `{key}` failed: {e}")
+    };
+    let status_pub = session
+        .declare_publisher(homeward_transport::keys::concrete(status_key.clone())?)
+        .encoding(Encoding::APPLICATION_JSON)
+        .await
+        .map_err(|e| declare("status publisher", &status_key, e))?;
+    let events_pub = session
+        .declare_publisher(homeward_transport::keys::concrete(events_key.clone())?)
+        .encoding(Encoding::APPLICATION_JSON)
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(|e| declare("events publisher", &events_key, e))?;
+    let estimates_key = keys::estimates_all(&fleet);
+    let estimates = session
+        .declare_subscriber(homeward_transport::keys::pattern(estimates_key.clone())?)
+        .with(RingChannel::new(ESTIMATE_RING))
+        .await
+        .map_err(|e| declare("estimate subscriber", &estimates_key, e))?;
+    let members = liveliness::Watch::declare(&session, keys::alive_agents_all(&fleet)).await?;
+    let queryable = session
+        .declare_queryable(homeward_transport::keys::concrete(capacity_key.clone())?)
+        .await
+        .map_err(|e| declare("capacity queryable", &capacity_key, e))?;
+    let _token = liveliness::declare_token(&session, keys::alive_station(&fleet, &station)).await?;
+    tracing::info!(
+        fleet = fleet.as_str(),
+        station = station.as_str(),
+        status = %status_key,
+        "station up"
+    );
+
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / cfg.status_rate_hz));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut events: Vec<OccupancyEvent> = Vec::new();
+    let result: anyhow::Result<()> = loop {
+        events.clear();
+        tokio::select! {
+            _ = shutdown.recv() => break Ok(()),
+            sample = estimates.recv_async() => {
+                let Ok(sample) = sample else { break Err(anyhow::anyhow!("estimate subscriber closed")) };
+                let payload = sample.payload().to_bytes();
+                if let Err(r) = core.on_estimate(clock.now(), sample.key_expr().as_str(), &payload, &mut events) {
+                    tracing::debug!(key = sample.key_expr().as_str(), reason = r.reason(), "estimate rejected: {r}");
+                }
+            }
+            change = members.recv() => {
+                let Some(change) = change else { break Err(anyhow::anyhow!("liveliness watch closed")) };
+                match keys::parse_robot_from_alive_key(&fleet, &change.key) {
+                    Some(robot) => {
+                        tracing::info!(robot = robot.as_str(), up = change.up, "agent liveliness");
+                        core.on_liveliness(clock.now(), &robot, change.up, &mut events);
+                    }
+                    None => tracing::debug!(key = %change.key, "ignoring liveliness key"),
+                }
+            }
+            query = queryable.recv_async() => {
+                let Ok(query) = query else { break Err(anyhow::anyhow!("capacity queryable closed")) };
+                answer(&mut core, clock.now(), &capacity_key, &query).await;
+            }
+            _ = tick.tick() => {
+                let now = clock.now();
+                core.tick(now, &mut events);
+                publish_events(&mut core, &mut log, &events_pub, &events).await;
+                events.clear();
+                let (st, change) = core.status(now);
+                match change {
+                    Some(FeasibilityChange::BecameInfeasible(alarms)) => tracing::warn!(
+                        alarms = ?alarms,
+                        "INFEASIBLE: the configured delta_t cannot be kept by the fleet the station sees"
+                    ),
+                    Some(FeasibilityChange::BecameFeasible) => {
+                        tracing::info!("the configured delta_t is feasible again");
+                    }
+                    None => {}
+                }
+                match serde_json::to_vec(&st) {
+                    Ok(bytes) => {
+                        if let Err(e) = status_pub.put(bytes).await {
+                            core.counters_mut().publish_errors += 1;
+                            tracing::warn!("status put failed: {e}");
+                        }
+                    }
+                    Err(e) => tracing::error!("status does not serialise: {e}"),
+                }
+            }
+        }
+        publish_events(&mut core, &mut log, &events_pub, &events).await;
+    };
+    tracing::info!("station shutting down");
+    close(session).await;
+    result
+}
+
+/// Logs (fsync) then publishes each event, in order.
+async fn publish_events(
+    core: &mut StationCore,
+    log: &mut EventLog,
+    publisher: &zenoh::pubsub::Publisher<'_>,
+    events: &[OccupancyEvent],
+) {
+    for event in events {
+        match log.append(event.clone()) {
+            Ok((record, line)) => {
+                core.counters_mut().events_logged += 1;
+                core.counters_mut().log_next_seq = log.next_seq();
+                tracing::info!(seq = record.seq, event = ?record.event, "station event");
+                match publisher.put(line.trim_end().to_owned()).await {
+                    Ok(()) => core.counters_mut().events_published += 1,
+                    Err(e) => {
+                        core.counters_mut().publish_errors += 1;
+                        tracing::warn!(seq = record.seq, "event put failed: {e}");
+                    }
+                }
+            }
+            Err(e) => {
+                core.counters_mut().log_errors += 1;
+                tracing::error!(event = ?event, "event NOT published, it could not be logged: {e}");
+            }
+        }
+    }
+}
+
+/// Answers one capacity query on the concrete capacity key.
+async fn answer(core: &mut StationCore, now: f64, key: &str, query: &Query) {
+    let params = query.parameters().as_str().to_owned();
+    let reply = selector::parse(&params)
+        .map_err(|e| e.to_string())
+        .and_then(|w| core.capacity(now, &w).map_err(|e| e.to_string()))
+        .and_then(|r| serde_json::to_vec(&r).map_err(|e| e.to_string()));
+    let sent = match reply {
+        Ok(bytes) => {
+            core.counters_mut().queries += 1;
+            query
+                .reply(key, bytes)
+                .encoding(Encoding::APPLICATION_JSON)
+                .await
+        }
+        Err(message) => {
+            core.counters_mut().query_errors += 1;
+            tracing::info!(selector = %params, "capacity query refused: {message}");
+            let body = serde_json::json!({ "error": message, "selector": params }).to_string();
+            query
+                .reply_err(body)
+                .encoding(Encoding::APPLICATION_JSON)
+                .await
+        }
+    };
+    if let Err(e) = sent {
+        tracing::warn!("capacity reply failed: {e}");
+    }
+}
+
+async fn close(session: Session) {
+    match tokio::time::timeout(Duration::from_secs(5), session.close()).await {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => tracing::warn!("closing the zenoh session: {e}"),
+        Err(_) => tracing::warn!("closing the zenoh session timed out"),
+    }
+}

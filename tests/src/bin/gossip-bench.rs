@@ -1,0 +1,303 @@
+//! `gossip-bench`: estimate publish → peer receive latency next to a bare Zenoh put →
+//! subscriber, between two processes, in the same run.
+//!
+//! ```text
+//! cargo run --release -p homeward-tests --bin gossip-bench -- [--n 2000] [--interval-us 2000]
+//! ```
+//!
+//! The parent spawns itself as the `--sink` child and connects to it over TCP loopback
+//! (peer mode, multicast off). It then alternates, every `interval-us`:
+//! * **bare**: `put` of 8 bytes (the wall-clock send time in ns) on `bench/<run>/bare`;
+//! * **estimate**: a full Homeward estimate — the agent's publisher settings (express,
+//!   `CongestionControl::Drop`), `wire::encode_into`, stamped on the fleet clock (speedup 1,
+//!   epoch 0: Unix seconds) — on the fleet's `agent/<robot>/estimate` key.
+//!
+//! The sink receives both like the agent does (RingChannel handler, `recv_async` in a tokio
+//! task); for estimates it also runs the agent's acceptance path (`PeerTable::offer_bytes`:
+//! strict decode, validation, ordering). Latency = receive wall time − send wall time, both
+//! processes reading the same system clock. It prints median and p99 of both paths and their
+//! ratio.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context};
+use homeward_common::ids::{FleetId, RobotId};
+use homeward_common::keys;
+use homeward_common::peers::{PeerTable, PeerTableConfig};
+use homeward_common::wire::{self, Discharge, Estimate, Phase};
+use homeward_transport::clock::wall_unix_now;
+use homeward_transport::session::{self, ZenohSettings};
+use tokio::io::AsyncBufReadExt;
+use zenoh::handlers::RingChannel;
+use zenoh::qos::CongestionControl;
+
+struct Args {
+    sink: bool,
+    listen: Option<String>,
+    n: usize,
+    interval_us: u64,
+    run: String,
+}
+
+fn parse_args() -> anyhow::Result<Args> {
+    let mut a = Args {
+        sink: false,
+        listen: None,
+        n: 2000,
+        interval_us: 2000,
+        run: format!("b{}", std::process::id()),
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(arg) = it.next() {
+        let mut value = || it.next().ok_or_else(|| anyhow!("{arg} needs a value"));
+        match arg.as_str() {
+            "--sink" => a.sink = true,
+            "--listen" => a.listen = Some(value()?),
+            "--n" => a.n = value()?.parse().context("--n")?,
+            "--interval-us" => a.interval_us = value()?.parse().context("--interval-us")?,
+            "--run" => a.run = value()?,
+            "-h" | "--help" => {
+                println!("gossip-bench [--n 2000] [--interval-us 2000]");
+                std::process::exit(0);
+            }
+            other => bail!("unknown argument `{other}`"),
+        }
+    }
+    Ok(a)
+}
+
+fn now_ns() -> u64 {
+    (wall_unix_now() * 1e9) as u64
+}
+
+fn stats(mut v: Vec<f64>) -> serde_json::Value {
+    v.sort_by(f64::total_cmp);
+    let q = |q: f64| {
+        v.get(((v.len().saturating_sub(1)) as f64 * q).round() as usize)
+            .copied()
+    };
+    serde_json::json!({"n": v.len(), "p50_us": q(0.5), "p99_us": q(0.99), "max_us": q(1.0)})
+}
+
+fn fleet() -> anyhow::Result<(FleetId, RobotId)> {
+    Ok((FleetId::new("bench")?, RobotId::new("sender")?))
+}
+
+async fn sink(a: &Args) -> anyhow::Result<()> {
+    let listen = a
+        .listen
+        .clone()
+        .ok_or_else(|| anyhow!("--sink needs --listen"))?;
+    let s = session::open(&ZenohSettings {
+        listen: vec![listen],
+        ..ZenohSettings::default()
+    })
+    .await?;
+    let (fleet, _) = fleet()?;
+    let bare = s
+        .declare_subscriber(format!("bench/{}/bare", a.run))
+        .with(RingChannel::new(1024))
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let est = s
+        .declare_subscriber(keys::estimates_all(&fleet))
+        .with(RingChannel::new(1024))
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let done = s
+        .declare_subscriber(format!("bench/{}/done", a.run))
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    println!("ready");
+    let mut table = PeerTable::new(
+        RobotId::new("sink")?,
+        1,
+        PeerTableConfig {
+            max_age: 10.0,
+            max_future: 1.0,
+            require_liveliness: false,
+            members: None,
+        },
+    );
+    let (mut lb, mut le, mut rejected) = (Vec::new(), Vec::new(), 0u64);
+    loop {
+        tokio::select! {
+            r = bare.recv_async() => {
+                let smp = r.map_err(|e| anyhow!("{e}"))?;
+                let t = now_ns();
+                let b = smp.payload().to_bytes();
+                if let Ok(sent) = <[u8; 8]>::try_from(&b[..]) {
+                    lb.push((t.saturating_sub(u64::from_le_bytes(sent))) as f64 / 1e3);
+                }
+            }
+            r = est.recv_async() => {
+                let smp = r.map_err(|e| anyhow!("{e}"))?;
+                let Some(robot) = keys::parse_robot_from_estimate_key(&fleet, smp.key_expr().as_str()) else { continue };
+                let now = wall_unix_now();
+                match table.offer_bytes(&robot, &smp.payload().to_bytes(), now) {
+                    Ok(_) => {
+                        let stamp = table.get(&robot).map_or(now, |e| e.estimate.stamp);
+                        le.push((wall_unix_now() - stamp) * 1e6);
+                    }
+                    Err(_) => rejected += 1,
+                }
+            }
+            _ = done.recv_async() => break,
+        }
+    }
+    println!(
+        "{}",
+        serde_json::json!({"bare": stats(lb), "estimate": stats(le), "rejected": rejected})
+    );
+    s.close().await.map_err(|e| anyhow!("{e}"))?;
+    Ok(())
+}
+
+async fn parent(a: &Args) -> anyhow::Result<()> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut child = tokio::process::Command::new(std::env::current_exe()?)
+        .args(["--sink", "--listen", &endpoint, "--run", &a.run])
+        .stdout(std::process::Stdio::piped())
+        .kill_on_drop(true)
+        .spawn()
+        .context("spawning the sink")?;
+    let stdout = child.stdout.take().ok_or_else(|| anyhow!("no stdout"))?;
+    let mut lines = tokio::io::BufReader::new(stdout).lines();
+    let ready = tokio::time::timeout(Duration::from_secs(30), lines.next_line())
+        .await
+        .context("sink start")??;
+    if ready.as_deref() != Some("ready") {
+        bail!("sink said {ready:?}");
+    }
+    let s = session::open(&ZenohSettings {
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        connect: vec![endpoint],
+        ..ZenohSettings::default()
+    })
+    .await?;
+    let (fleet, robot) = fleet()?;
+    let bare = s
+        .declare_publisher(format!("bench/{}/bare", a.run))
+        .congestion_control(CongestionControl::Drop)
+        .express(true)
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let est = s
+        .declare_publisher(keys::estimate(&fleet, &robot))
+        .congestion_control(CongestionControl::Drop)
+        .express(true)
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let end = Instant::now() + Duration::from_secs(30);
+    for p in [&bare, &est] {
+        while !p
+            .matching_status()
+            .await
+            .map(|m| m.matching())
+            .unwrap_or(false)
+        {
+            if Instant::now() > end {
+                bail!("the sink never matched");
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+    let mut e = Estimate {
+        robot,
+        seq: 0,
+        incarnation: 1,
+        stamp: 0.0,
+        position: [1.0, 2.0],
+        voltage: 7.9,
+        v_m: 7.4,
+        t_a: 300.0,
+        phase: Phase::Mission,
+        discharge: Discharge {
+            v0: 8.1,
+            k_b: 1.1911,
+            k_e: 0.0012,
+            v_lb: 7.2,
+        },
+    };
+    let mut buf = Vec::with_capacity(128);
+    let half = Duration::from_micros(a.interval_us / 2);
+    let mut tick = tokio::time::interval(half);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    for _ in 0..a.n {
+        tick.tick().await;
+        bare.put(now_ns().to_le_bytes().to_vec())
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        tick.tick().await;
+        e.seq += 1;
+        e.stamp = wall_unix_now();
+        wire::encode_into(&e, &mut buf);
+        est.put(buf.clone()).await.map_err(|e| anyhow!("{e}"))?;
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await; // drain: load generator, not a sync
+    s.put(format!("bench/{}/done", a.run), "done")
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let line = tokio::time::timeout(Duration::from_secs(30), lines.next_line())
+        .await
+        .context("sink result")??
+        .ok_or_else(|| anyhow!("sink closed without a result"))?;
+    let v: serde_json::Value = serde_json::from_str(&line)?;
+    let _ = tokio::time::timeout(Duration::from_secs(5), child.wait()).await;
+    s.close().await.map_err(|e| anyhow!("{e}"))?;
+
+    let f = |path: &str, k: &str| v[path][k].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "gossip-bench: {} pairs, one every {} µs, two processes, TCP loopback, express",
+        a.n, a.interval_us
+    );
+    println!(
+        "{:<34} {:>8} {:>10} {:>10}",
+        "path", "n", "p50 µs", "p99 µs"
+    );
+    for (name, key) in [
+        ("bare zenoh put -> subscriber", "bare"),
+        ("estimate publish -> peer accept", "estimate"),
+    ] {
+        println!(
+            "{:<34} {:>8} {:>10.1} {:>10.1}",
+            name,
+            v[key]["n"].as_u64().unwrap_or(0),
+            f(key, "p50_us"),
+            f(key, "p99_us")
+        );
+    }
+    println!(
+        "ratio estimate/bare: p50 {:.2}x, p99 {:.2}x (rejected: {})",
+        f("estimate", "p50_us") / f("bare", "p50_us"),
+        f("estimate", "p99_us") / f("bare", "p99_us"),
+        v["rejected"]
+    );
+    Ok(())
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() -> std::process::ExitCode {
+    let args = match parse_args() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("gossip-bench: {e}");
+            return std::process::ExitCode::from(2);
+        }
+    };
+    let r = if args.sink {
+        sink(&args).await
+    } else {
+        parent(&args).await
+    };
+    match r {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gossip-bench: {e:#}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,502 @@
+//! Harness of the swarm tests: one `homeward-station run` and N `homeward-agent --sim` over
+//! real Zenoh on 127.0.0.1, on a shared scaled clock, and a [`Recorder`] in the test process
+//! that measures what the thesis guarantees from every gossiped estimate.
+//!
+//! Topology (ZENOH-NOTES.md): every process is a peer listening on its own per-test port,
+//! multicast off, gossip scouting on, and connects to the station's port as its seed.
+//!
+//! Measurements: separations, overlaps and cycles with
+//! [`ArrivalTracker`](homeward_common::occupancy::ArrivalTracker) — the very tracker the station
+//! and the simulator use — fed with the estimates' stamps and distances, so they do not depend
+//! on the station being up; the battery margin `V − V_lb` from every estimate.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::Command;
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::Duration;
+
+use homeward_common::ids::FleetId;
+use homeward_common::keys;
+use homeward_common::occupancy::{ArrivalTracker, OccupancyConfig, OccupancyEvent, Separation};
+use homeward_common::wire::{self, Phase};
+use zenoh::Session;
+
+use crate::{free_port, profile_dir, unique, within, Child, DEADLINE};
+
+/// The `homeward-station` binary, built if needed (as [`crate::agent_bin`] does for the
+/// agent: cargo does not build other packages' binaries for a test). `HOMEWARD_STATION_BIN`
+/// overrides.
+pub fn station_bin() -> PathBuf {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        if let Some(p) = std::env::var_os("HOMEWARD_STATION_BIN") {
+            return PathBuf::from(p);
+        }
+        let dir = profile_dir();
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args([
+            "build",
+            "--quiet",
+            "-p",
+            "homeward-station",
+            "--bin",
+            "homeward-station",
+        ]);
+        if dir.file_name().is_some_and(|n| n == "release") {
+            cmd.arg("--release");
+        }
+        if let Some(target) = dir.parent() {
+            cmd.env("CARGO_TARGET_DIR", target);
+        }
+        let status = cmd
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .status()
+            .expect("run cargo build for homeward-station");
+        assert!(
+            status.success(),
+            "building homeward-station failed: {status}"
+        );
+        let bin = dir.join("homeward-station");
+        assert!(bin.exists(), "{} is missing after the build", bin.display());
+        bin
+    })
+    .clone()
+}
+
+/// The fleet's parameters. Battery: Table 5.2 (`V0` 8.1, `k_b` 1.1911, `V_lb` 7.2) with
+/// `k_e`.
+#[derive(Debug, Clone, Copy)]
+pub struct SwarmSpec {
+    pub robots: usize,
+    /// Fleet seconds per wall second.
+    pub speedup: f64,
+    /// Hz wall, every agent's control loop.
+    pub control_rate_hz: f64,
+    /// Hz wall, every agent's estimate rate.
+    pub gossip_rate_hz: f64,
+    /// s, desired separation `δ_t`.
+    pub delta_t: f64,
+    /// s, charging time `T_ch`.
+    pub t_ch: f64,
+    /// 1/s.
+    pub k_e: f64,
+    /// m, charging radius `δ` (station and agents).
+    pub radius: f64,
+}
+
+/// V, `V_lb` of every swarm test.
+pub const V_LB: f64 = 7.2;
+
+impl SwarmSpec {
+    /// s (fleet), time between two estimates of a robot: `T_g = speedup / gossip_rate`.
+    pub fn gossip_period(&self) -> f64 {
+        self.speedup / self.gossip_rate_hz
+    }
+
+    /// s (fleet), one control step: `T_c = speedup / control_rate`.
+    pub fn control_period(&self) -> f64 {
+        self.speedup / self.control_rate_hz
+    }
+
+    /// s (fleet), the separation tolerance `tol = 2 (T_g + T_c)`:
+    /// * measurement: an arrival is dated by the first estimate from inside the region; the
+    ///   plant crossed the edge up to one control step before the step that saw it, and the
+    ///   estimate leaves up to one gossip period after that step: each arrival is late by
+    ///   `[0, T_g + T_c)`, a difference of two by less than `T_g + T_c`;
+    /// * coordination: a peer's `T_a` is aged exactly on use, but what it did with its `η`
+    ///   since its last estimate (at most `T_g` old, used at the next step) is unseen, which
+    ///   shifts the arrival it is spaced from by at most another `T_g + T_c`.
+    pub fn tolerance(&self) -> f64 {
+        2.0 * (self.gossip_period() + self.control_period())
+    }
+}
+
+/// A station and its agents.
+pub struct Swarm {
+    pub spec: SwarmSpec,
+    pub fleet: FleetId,
+    /// s, Unix time of the fleet clock's zero.
+    pub epoch: f64,
+    pub station_port: u16,
+    /// The station's durable event log.
+    pub log_path: PathBuf,
+    pub station: Option<Child>,
+    pub agents: BTreeMap<String, Child>,
+    dir: PathBuf,
+}
+
+impl Swarm {
+    /// A swarm with a fresh fleet id, ports and folder; nothing started yet.
+    pub fn new(spec: SwarmSpec) -> Self {
+        let fleet = FleetId::new(unique("swarm")).expect("valid fleet id");
+        let dir = std::env::temp_dir().join(fleet.as_str());
+        std::fs::create_dir_all(&dir).expect("swarm folder");
+        Self {
+            spec,
+            log_path: dir.join("station.log"),
+            fleet,
+            epoch: homeward_transport::clock::wall_unix_now(),
+            station_port: free_port(),
+            station: None,
+            agents: BTreeMap::new(),
+            dir,
+        }
+    }
+
+    /// The station's endpoint (every process's seed).
+    pub fn seed(&self) -> String {
+        format!("tcp/127.0.0.1:{}", self.station_port)
+    }
+
+    /// Robot ids `r1..rN`.
+    pub fn robot_ids(&self) -> Vec<String> {
+        (1..=self.spec.robots).map(|k| format!("r{k}")).collect()
+    }
+
+    /// Starts (or restarts) the station on its port, appending to its log.
+    pub fn start_station(&mut self) {
+        let s = &self.spec;
+        let args: Vec<String> = [
+            "run",
+            "--fleet",
+            self.fleet.as_str(),
+            "--station",
+            "dock",
+            "--listen",
+            &self.seed(),
+            "--zenoh-cfg",
+            "listen/exit_on_failure:false",
+            "--radius",
+            &s.radius.to_string(),
+            "--t-ch",
+            &s.t_ch.to_string(),
+            "--delta-t",
+            &s.delta_t.to_string(),
+            "--speedup",
+            &s.speedup.to_string(),
+            "--epoch",
+            &self.epoch.to_string(),
+            "--status-rate",
+            "4",
+            "--stale-after",
+            &(10.0 * s.gossip_period()).max(10.0).to_string(),
+            "--log-path",
+            &self.log_path.to_string_lossy(),
+        ]
+        .iter()
+        .map(|a| (*a).to_owned())
+        .collect();
+        self.station = Some(Child::spawn("station", &station_bin(), &args, &[]));
+    }
+
+    /// Starts (or restarts, with a new incarnation) agent `r{k+1}` on a fresh port.
+    pub fn start_agent(&mut self, k: usize) {
+        let s = self.spec;
+        let robot = format!("r{}", k + 1);
+        let members = format!(
+            "peers.members=[{}]",
+            self.robot_ids()
+                .iter()
+                .map(|r| format!("\"{r}\""))
+                .collect::<Vec<_>>()
+                .join(",")
+        );
+        let sets = [
+            format!("control.rate_hz={}", s.control_rate_hz),
+            format!("gossip.rate_hz={}", s.gossip_rate_hz),
+            "status.rate_hz=4".to_owned(),
+            format!("model.battery.k_e={}", s.k_e),
+            format!("model.v_lb={V_LB}"),
+            format!("model.delta_t={}", s.delta_t),
+            format!("model.fleet_index={k}"),
+            format!("model.fleet_size={}", s.robots),
+            format!("station.radius={}", s.radius),
+            format!("sim.t_ch={}", s.t_ch),
+            members,
+        ];
+        let mut args: Vec<String> = [
+            "--sim",
+            "--fleet",
+            self.fleet.as_str(),
+            "--robot",
+            &robot,
+            "--speedup",
+            &s.speedup.to_string(),
+            "--epoch",
+            &self.epoch.to_string(),
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--connect",
+            &self.seed(),
+            "--zenoh-cfg",
+            "listen/exit_on_failure:false",
+        ]
+        .iter()
+        .map(|a| (*a).to_owned())
+        .collect();
+        for set in sets {
+            args.extend(["--set".to_owned(), set]);
+        }
+        let child = Child::spawn(&robot, &crate::agent_bin(), &args, &[]);
+        self.agents.insert(robot, child);
+    }
+
+    /// Starts the station and every agent.
+    pub fn start_all(&mut self) {
+        self.start_station();
+        for k in 0..self.spec.robots {
+            self.start_agent(k);
+        }
+    }
+
+    /// The agent process of `robot`.
+    pub fn agent(&mut self, robot: &str) -> &mut Child {
+        self.agents
+            .get_mut(robot)
+            .unwrap_or_else(|| panic!("no agent `{robot}`"))
+    }
+
+    /// SIGKILLs agent `robot` and forgets it (it no longer counts in
+    /// [`Swarm::assert_running`]); [`Swarm::start_agent`] starts it again.
+    pub fn kill_agent(&mut self, robot: &str) {
+        let mut child = self
+            .agents
+            .remove(robot)
+            .unwrap_or_else(|| panic!("no agent `{robot}`"));
+        child.kill();
+    }
+
+    /// Every child's log tail, for failure messages.
+    pub fn logs(&self) -> String {
+        self.station
+            .iter()
+            .chain(self.agents.values())
+            .map(|c| format!("--- {} ---\n{}", c.name(), c.log_tail(20)))
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    /// Panics (with logs) if a child has exited.
+    pub fn assert_running(&mut self) {
+        let mut dead = Vec::new();
+        for c in self.station.iter_mut().chain(self.agents.values_mut()) {
+            if let Some(s) = c.try_status() {
+                dead.push(format!("{}: {s}", c.name()));
+            }
+        }
+        assert!(
+            dead.is_empty(),
+            "children exited: {dead:?}\n{}",
+            self.logs()
+        );
+    }
+
+    /// The station's durable log, one JSON value per good line.
+    pub fn log_records(&self) -> Vec<serde_json::Value> {
+        std::fs::read_to_string(&self.log_path)
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| serde_json::from_str(l).ok())
+            .collect()
+    }
+}
+
+impl Drop for Swarm {
+    fn drop(&mut self) {
+        // Children first (their own Drop kills them), then the folder.
+        self.agents.clear();
+        self.station = None;
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        } else {
+            eprintln!("--- swarm folder kept at {}", self.dir.display());
+        }
+    }
+}
+
+/// What the recorder measured.
+#[derive(Debug)]
+pub struct Measured {
+    pub tracker: ArrivalTracker,
+    pub events: Vec<OccupancyEvent>,
+    /// V, least `V − V_lb` per robot over every estimate.
+    pub min_margin: BTreeMap<String, f64>,
+    /// Estimates decoded per robot.
+    pub estimates: BTreeMap<String, u64>,
+    /// Latest (stamp, phase) per robot.
+    pub latest: BTreeMap<String, (f64, Phase)>,
+}
+
+impl Measured {
+    /// Arrivals (charging cycles) of `robot`.
+    pub fn cycles(&self, robot: &str) -> u32 {
+        self.tracker.cycles_of(robot)
+    }
+
+    /// Every consecutive-arrival pair.
+    pub fn separations(&self) -> &[Separation] {
+        self.tracker.separations()
+    }
+
+    /// The least margin over every robot.
+    pub fn min_margin(&self) -> f64 {
+        self.min_margin
+            .values()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// A peer in the test process that measures the guarantees from every estimate.
+pub struct Recorder {
+    pub session: Session,
+    measured: Arc<Mutex<Measured>>,
+    _sub: zenoh::pubsub::Subscriber<()>,
+}
+
+impl Recorder {
+    /// Joins the swarm through its seed and starts measuring.
+    pub async fn connect(swarm: &Swarm) -> Self {
+        Self::connect_ignoring(swarm, &[]).await
+    }
+
+    /// As [`Recorder::connect`], ignoring estimates of the incarnations `ignore` (a rogue's
+    /// forgeries of real robot ids: the instrument must not be fooled by them).
+    pub async fn connect_ignoring(swarm: &Swarm, ignore: &[u64]) -> Self {
+        let ignore = ignore.to_vec();
+        let settings = homeward_transport::ZenohSettings {
+            listen: vec![format!("tcp/127.0.0.1:{}", free_port())],
+            connect: vec![swarm.seed()],
+            overrides: vec!["listen/exit_on_failure:false".to_owned()],
+            ..homeward_transport::ZenohSettings::default()
+        };
+        let session = within(
+            DEADLINE,
+            "recorder session",
+            homeward_transport::session::open(&settings),
+        )
+        .await
+        .expect("recorder session");
+        let measured = Arc::new(Mutex::new(Measured {
+            tracker: ArrivalTracker::new(OccupancyConfig::new(
+                swarm.spec.radius,
+                swarm.spec.delta_t,
+            )),
+            events: Vec::new(),
+            min_margin: BTreeMap::new(),
+            estimates: BTreeMap::new(),
+            latest: BTreeMap::new(),
+        }));
+        let m = measured.clone();
+        let fleet = swarm.fleet.clone();
+        let sub = session
+            .declare_subscriber(keys::estimates_all(&swarm.fleet))
+            .callback(move |sample| {
+                let Some(robot) =
+                    keys::parse_robot_from_estimate_key(&fleet, sample.key_expr().as_str())
+                else {
+                    return;
+                };
+                let Ok(e) = wire::decode(&sample.payload().to_bytes()) else {
+                    return;
+                };
+                // Only the robot's own, well-formed estimates (a rogue may publish others).
+                if e.robot != robot || !e.voltage.is_finite() || ignore.contains(&e.incarnation) {
+                    return;
+                }
+                let mut g = m.lock().unwrap_or_else(|p| p.into_inner());
+                let id = robot.to_string();
+                if g.latest.get(&id).is_some_and(|(t, _)| e.stamp < *t) {
+                    return;
+                }
+                let d = e.position[0].hypot(e.position[1]);
+                let Measured {
+                    tracker, events, ..
+                } = &mut *g;
+                tracker.observe(e.stamp, &id, d, events);
+                let margin = g.min_margin.entry(id.clone()).or_insert(f64::INFINITY);
+                *margin = margin.min(e.voltage - V_LB);
+                *g.estimates.entry(id.clone()).or_insert(0) += 1;
+                g.latest.insert(id, (e.stamp, e.phase));
+            })
+            .await
+            .expect("estimate subscriber");
+        Self {
+            session,
+            measured,
+            _sub: sub,
+        }
+    }
+
+    /// Runs `f` on the measurements so far.
+    pub fn with<T>(&self, f: impl FnOnce(&Measured) -> T) -> T {
+        f(&self.measured.lock().unwrap_or_else(|p| p.into_inner()))
+    }
+
+    /// Waits (polling, with `deadline`) until every robot in `robots` has arrived at least
+    /// `cycles` times, checking that the swarm's children stay up.
+    pub async fn wait_cycles(
+        &self,
+        swarm: &mut Swarm,
+        robots: &[String],
+        cycles: u32,
+        deadline: Duration,
+    ) {
+        let end = std::time::Instant::now() + deadline;
+        loop {
+            swarm.assert_running();
+            let done = self.with(|m| robots.iter().all(|r| m.cycles(r) >= cycles));
+            if done {
+                return;
+            }
+            let now = std::time::Instant::now();
+            assert!(
+                now < end,
+                "timed out after {deadline:?} waiting for {cycles} cycles of {robots:?}; cycles so far: {:?}\n{}",
+                self.with(|m| robots.iter().map(|r| (r.clone(), m.cycles(r))).collect::<Vec<_>>()),
+                swarm.logs()
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+
+    /// Asserts the three guarantees on everything measured: no `V < V_lb`, never two robots
+    /// inside, and every separation whose later arrival is not `exempt` (a robot's first
+    /// arrival, or pairs the caller excuses) at least `δ_t − tol`.
+    pub fn assert_guarantees(&self, spec: &SwarmSpec, exempt: impl Fn(&Separation) -> bool) {
+        let tol = spec.tolerance();
+        self.with(|m| {
+            let margin = m.min_margin();
+            assert!(
+                margin >= 0.0,
+                "a battery fell below V_lb: least V - V_lb = {margin} V (per robot {:?})",
+                m.min_margin
+            );
+            assert_eq!(
+                m.tracker.overlaps(),
+                0,
+                "two robots were inside at once: {:?}",
+                m.events
+                    .iter()
+                    .filter(|e| matches!(e, OccupancyEvent::Overlap { .. }))
+                    .collect::<Vec<_>>()
+            );
+            let bad: Vec<&Separation> = m
+                .separations()
+                .iter()
+                .filter(|s| !s.first_cycle && !exempt(s))
+                .filter(|s| s.separation < spec.delta_t - tol)
+                .collect();
+            assert!(
+                bad.is_empty(),
+                "consecutive arrivals closer than δ_t − tol = {} − {tol:.2} s (tol = 2 (T_g + T_c), \
+                 T_g = {:.2} s, T_c = {:.2} s on the fleet clock): {bad:?}",
+                spec.delta_t,
+                spec.gossip_period(),
+                spec.control_period()
+            );
+        });
+    }
+}

@@ -1,0 +1,153 @@
+//! Swarm test 4: SIGKILL the station mid-run and restart it. The fleet is unaffected (the
+//! robots keep coordinating and charging: the station only observes), and the station's
+//! durable log shows no lost event: its sequence numbers run on without a gap across the
+//! restart, every line is intact, and every arrival the fleet made while the station was up
+//! is in it.
+
+use std::time::{Duration, Instant};
+
+use homeward_common::occupancy::OccupancyEvent;
+use homeward_tests::swarm::{Recorder, Swarm, SwarmSpec};
+
+/// As swarm test 1: Table 5.2's battery, 3 robots, `δ_t` 200 s (`δ_t,cr` ≈ 248 s), clock ×40.
+/// `tol = 2 (T_g + T_c)`, `T_g = 40 / 20 Hz = 2 s`, `T_c = 40 / 100 Hz = 0.4 s`: `tol = 4.8 s`.
+const SPEC: SwarmSpec = SwarmSpec {
+    robots: 3,
+    speedup: 40.0,
+    control_rate_hz: 100.0,
+    gossip_rate_hz: 20.0,
+    delta_t: 200.0,
+    t_ch: 25.0,
+    k_e: 0.00195,
+    radius: 0.3,
+};
+
+/// A cycle (≈ 745 s fleet) at ×40 is ≈ 19 s of wall time; allow two.
+const CYCLE_WAIT: Duration = Duration::from_secs(60);
+
+/// The text of a log without its terminal colour sequences (`ESC [ … m`).
+fn strip_ansi(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    let mut chars = s.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for d in chars.by_ref() {
+                if d == 'm' {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+fn fleet_now(swarm: &Swarm) -> f64 {
+    swarm.spec.speedup * (homeward_transport::clock::wall_unix_now() - swarm.epoch)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_fleet_outlives_a_station_crash_and_the_log_loses_nothing() {
+    let mut swarm = Swarm::new(SPEC);
+    swarm.start_all();
+    let recorder = Recorder::connect(&swarm).await;
+    let robots = swarm.robot_ids();
+    recorder
+        .wait_cycles(&mut swarm, &robots, 1, Duration::from_secs(90))
+        .await;
+
+    // Crash the station.
+    if let Some(station) = swarm.station.as_mut() {
+        station.kill();
+    }
+    let down_at = fleet_now(&swarm);
+    let logged_before = swarm.log_records().len();
+    assert!(logged_before >= 3, "the station logged the first arrivals");
+    let station_child = swarm.station.take();
+    drop(station_child);
+
+    // The fleet keeps coordinating and charging without it.
+    let before: Vec<u32> = recorder.with(|m| robots.iter().map(|r| m.cycles(r)).collect());
+    for (r, c) in robots.iter().zip(&before) {
+        recorder
+            .wait_cycles(&mut swarm, std::slice::from_ref(r), c + 1, CYCLE_WAIT)
+            .await;
+    }
+    recorder.assert_guarantees(&SPEC, |_| false);
+
+    // Restart it on the same port and log; it restores its history and logs on.
+    swarm.start_station();
+    let up_wall = Instant::now();
+    let up_at = fleet_now(&swarm);
+    let end = up_wall + CYCLE_WAIT;
+    loop {
+        swarm.assert_running();
+        let n_new = swarm.log_records().len() - logged_before;
+        if n_new >= 2 {
+            break;
+        }
+        assert!(
+            Instant::now() < end,
+            "the restarted station logged no new event:\n{}",
+            swarm.logs()
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let station_log = strip_ansi(&swarm.station.as_ref().map(|s| s.log()).unwrap_or_default());
+    assert!(
+        station_log.contains(&format!("restored={logged_before}")),
+        "the restarted station restored its {logged_before} records:\n{station_log}"
+    );
+    recorder.assert_guarantees(&SPEC, |_| false);
+
+    // No lost event: every line intact, seq 1, 2, 3, … across the restart.
+    let text = std::fs::read_to_string(&swarm.log_path).expect("the log");
+    let records = swarm.log_records();
+    assert_eq!(
+        records.len(),
+        text.lines().count(),
+        "every line is a record"
+    );
+    for (k, r) in records.iter().enumerate() {
+        assert_eq!(
+            r["seq"].as_u64(),
+            Some(k as u64 + 1),
+            "sequence numbers run on without a gap: {r}"
+        );
+    }
+    // Every arrival the fleet made while the station was up (away from the two edges by two
+    // gossip periods, the dating tolerance of one arrival) is in the log.
+    let margin = 2.0 * SPEC.gossip_period();
+    let logged: Vec<(String, f64)> = records
+        .iter()
+        .filter(|r| r["event"]["kind"] == "arrival")
+        .filter_map(|r| {
+            Some((
+                r["event"]["robot"].as_str()?.to_owned(),
+                r["event"]["t"].as_f64()?,
+            ))
+        })
+        .collect();
+    let now = fleet_now(&swarm);
+    let seen: Vec<(String, f64)> = recorder.with(|m| {
+        m.events
+            .iter()
+            .filter_map(|e| match e {
+                OccupancyEvent::Arrival { t, robot, .. } => Some((robot.clone(), *t)),
+                _ => None,
+            })
+            .collect()
+    });
+    for (robot, t) in seen {
+        let station_up = t < down_at - margin || (t > up_at + margin && t < now - margin);
+        if station_up {
+            assert!(
+                logged
+                    .iter()
+                    .any(|(r, lt)| *r == robot && (lt - t).abs() <= margin),
+                "the arrival of {robot} at {t:.1} s (station up) is missing from the log: {logged:?}"
+            );
+        }
+    }
+}
