@@ -13,8 +13,8 @@ pub mod cbf;
 pub mod filter;
 pub mod ids;
 pub mod keys;
-pub mod peers;
 pub mod occupancy;
+pub mod peers;
 pub mod wire;
 
 /// A point or vector in the plane, metres or metres per second.

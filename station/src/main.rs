@@ -14,9 +14,9 @@ mod capacity_cli;
 mod demo;
 mod eventlog;
 mod log_cli;
+mod plots;
 mod run_cli;
 mod service;
-mod plots;
 mod simulate;
 
 /// The command ran, but the answer is negative (e.g. a limit is violated) or output failed.

@@ -38,7 +38,7 @@ pub struct RunArgs {
     /// Station centre `X,Y`, m (config `position`, default 0,0).
     #[arg(long, value_name = "X,Y", value_parser = parse_point, allow_hyphen_values = true)]
     pub position: Option<[f64; 2]>,
-    /// Charging radius δ, m (config `radius`, default 0.2).
+    /// Charging radius δ, m (config `radius`, default 0.3).
     #[arg(long, allow_negative_numbers = true)]
     pub radius: Option<f64>,
     /// Charging time T_ch, s (config `t_ch`, default 25).

@@ -21,13 +21,13 @@ pub const ENV_PREFIX: &str = "HOMEWARD_";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StationConfig {
-    /// Fleet id (one key chunk). Default `"fleet"`. Flag `--fleet`.
+    /// Fleet id (one key chunk). Default `"default"` (the agent's default). Flag `--fleet`.
     pub fleet: String,
     /// Station id (one key chunk). Default `"station"`. Flag `--station`.
     pub station: String,
     /// m, station centre `x_c` as `[x, y]`. Default `[0.0, 0.0]`. Flags `--x`, `--y`.
     pub position: [f64; 2],
-    /// m, charging radius `δ`: inside when `D ≤ radius`; > 0. Default 0.2. Flag `--radius`.
+    /// m, charging radius `δ`: inside when `D ≤ radius`; > 0. Default 0.3 (the agent's). Flag `--radius`.
     pub radius: f64,
     /// s, charging time `T_ch`; ≥ 0. Default 25 (Table 5.1). Flag `--t-ch`.
     pub t_ch: f64,
@@ -69,10 +69,10 @@ pub struct StationConfig {
 impl Default for StationConfig {
     fn default() -> Self {
         Self {
-            fleet: "fleet".into(),
+            fleet: "default".into(),
             station: "station".into(),
             position: [0.0, 0.0],
-            radius: 0.2,
+            radius: 0.3,
             t_ch: 25.0,
             delta_t: 165.0,
             queue_ring: 0.3,
