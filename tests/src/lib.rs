@@ -77,23 +77,34 @@ pub fn profile_dir() -> PathBuf {
 }
 
 /// The `homeward-agent` binary, built if needed (see the [crate docs](crate)).
+/// `HOMEWARD_AGENT_BIN` overrides.
 pub fn agent_bin() -> PathBuf {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        if let Some(p) = std::env::var_os("HOMEWARD_AGENT_BIN") {
-            return PathBuf::from(p);
-        }
+    workspace_bin("homeward-agent", "HOMEWARD_AGENT_BIN")
+}
+
+/// The `homeward-station` binary, built if needed like [`agent_bin`].
+/// `HOMEWARD_STATION_BIN` overrides.
+pub fn station_bin() -> PathBuf {
+    workspace_bin("homeward-station", "HOMEWARD_STATION_BIN")
+}
+
+/// The binary `name` of the workspace package of the same name: `$env_override` if set, else
+/// built (once per test process, a no-op when up to date) into `target/<profile>/`, because
+/// cargo does not build other packages' binaries for a test.
+fn workspace_bin(name: &str, env_override: &str) -> PathBuf {
+    static BINS: OnceLock<Mutex<BTreeMap<String, PathBuf>>> = OnceLock::new();
+    let bins = BINS.get_or_init(|| Mutex::new(BTreeMap::new()));
+    let mut bins = bins.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(bin) = bins.get(name) {
+        return bin.clone();
+    }
+    let bin = if let Some(p) = std::env::var_os(env_override) {
+        PathBuf::from(p)
+    } else {
         let dir = profile_dir();
         let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
         let mut cmd = Command::new(cargo);
-        cmd.args([
-            "build",
-            "--quiet",
-            "-p",
-            "homeward-agent",
-            "--bin",
-            "homeward-agent",
-        ]);
+        cmd.args(["build", "--quiet", "-p", name, "--bin", name]);
         if dir.file_name().is_some_and(|n| n == "release") {
             cmd.arg("--release");
         }
@@ -103,13 +114,14 @@ pub fn agent_bin() -> PathBuf {
         let status = cmd
             .current_dir(env!("CARGO_MANIFEST_DIR"))
             .status()
-            .expect("run cargo build for homeward-agent");
-        assert!(status.success(), "building homeward-agent failed: {status}");
-        let bin = dir.join("homeward-agent");
+            .unwrap_or_else(|e| panic!("run cargo build for {name}: {e}"));
+        assert!(status.success(), "building {name} failed: {status}");
+        let bin = dir.join(name);
         assert!(bin.exists(), "{} is missing after the build", bin.display());
         bin
-    })
-    .clone()
+    };
+    bins.insert(name.to_string(), bin.clone());
+    bin
 }
 
 /// A child process, killed and reaped on drop. Its stderr goes to a log file.

@@ -5,8 +5,6 @@
 
 use std::future::Future;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use homeward_common::ids::{FleetId, RobotId, StationId};
@@ -19,47 +17,9 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::Sample;
 use zenoh::Session;
 
-use crate::{free_port, profile_dir, unique, Child, DEADLINE};
+use crate::{free_port, unique, Child, DEADLINE};
 
-/// The `homeward-station` binary: `$HOMEWARD_STATION_BIN`, else built (once per test process,
-/// a no-op when up to date) into `target/<profile>/` like [`crate::agent_bin`].
-pub fn station_bin() -> PathBuf {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        if let Some(p) = std::env::var_os("HOMEWARD_STATION_BIN") {
-            return PathBuf::from(p);
-        }
-        let dir = profile_dir();
-        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.args([
-            "build",
-            "--quiet",
-            "-p",
-            "homeward-station",
-            "--bin",
-            "homeward-station",
-        ]);
-        if dir.file_name().is_some_and(|n| n == "release") {
-            cmd.arg("--release");
-        }
-        if let Some(target) = dir.parent() {
-            cmd.env("CARGO_TARGET_DIR", target);
-        }
-        let status = cmd
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .status()
-            .expect("run cargo build for homeward-station");
-        assert!(
-            status.success(),
-            "building homeward-station failed: {status}"
-        );
-        let bin = dir.join("homeward-station");
-        assert!(bin.exists(), "{} is missing after the build", bin.display());
-        bin
-    })
-    .clone()
-}
+pub use crate::station_bin;
 
 /// Polls the async condition `cond` every 20 ms until it returns `Some`, panicking with
 /// `what` after [`DEADLINE`] (the async sibling of [`crate::wait_until`]).

@@ -12,8 +12,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::process::Command;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use homeward_common::ids::FleetId;
@@ -22,48 +21,9 @@ use homeward_common::occupancy::{ArrivalTracker, OccupancyConfig, OccupancyEvent
 use homeward_common::wire::{self, Phase};
 use zenoh::Session;
 
-use crate::{free_port, profile_dir, unique, within, Child, DEADLINE};
+use crate::{free_port, unique, within, Child, DEADLINE};
 
-/// The `homeward-station` binary, built if needed (as [`crate::agent_bin`] does for the
-/// agent: cargo does not build other packages' binaries for a test). `HOMEWARD_STATION_BIN`
-/// overrides.
-pub fn station_bin() -> PathBuf {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        if let Some(p) = std::env::var_os("HOMEWARD_STATION_BIN") {
-            return PathBuf::from(p);
-        }
-        let dir = profile_dir();
-        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.args([
-            "build",
-            "--quiet",
-            "-p",
-            "homeward-station",
-            "--bin",
-            "homeward-station",
-        ]);
-        if dir.file_name().is_some_and(|n| n == "release") {
-            cmd.arg("--release");
-        }
-        if let Some(target) = dir.parent() {
-            cmd.env("CARGO_TARGET_DIR", target);
-        }
-        let status = cmd
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .status()
-            .expect("run cargo build for homeward-station");
-        assert!(
-            status.success(),
-            "building homeward-station failed: {status}"
-        );
-        let bin = dir.join("homeward-station");
-        assert!(bin.exists(), "{} is missing after the build", bin.display());
-        bin
-    })
-    .clone()
-}
+pub use crate::station_bin;
 
 /// The fleet's parameters. Battery: Table 5.2 (`V0` 8.1, `k_b` 1.1911, `V_lb` 7.2) with
 /// `k_e`.
