@@ -75,10 +75,14 @@ fn panel(
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..t_max, lo..hi)
         .map_err(draw_err(path))?;
+    // Enough decimals for the span (h_c hovers within millis of 0 once V_m sits at V_lb).
+    let decimals = (2.0 - (hi - lo).max(1e-12).log10().floor()).clamp(1.0, 8.0) as usize;
+    let y_fmt = |v: &f64| format!("{v:.decimals$}");
     chart
         .configure_mesh()
         .x_desc("time (s)")
         .y_desc(y_label)
+        .y_label_formatter(&y_fmt)
         .draw()
         .map_err(draw_err(path))?;
     for (k, line) in lines.iter().enumerate() {
@@ -185,7 +189,7 @@ pub fn separation_boxplot(summaries: &[ScenarioSummary], path: &Path) -> Result<
     root.fill(&WHITE).map_err(draw_err(path))?;
     let mut chart = ChartBuilder::on(&root)
         .caption(
-            "Consecutive-arrival error ΔT − δ_t after the first cycle (red dot: −1 % δ_t)",
+            "Consecutive-arrival error ΔT − δ_t after the first cycle (o: beyond 1.5 IQR; red dot: −1 % δ_t)",
             ("sans-serif", 18),
         )
         .margin(12)
@@ -207,6 +211,19 @@ pub fn separation_boxplot(summaries: &[ScenarioSummary], path: &Path) -> Result<
                 .map(|(l, q)| Boxplot::new_vertical(SegmentValue::CenterOf(l), q).width(40)),
         )
         .map_err(draw_err(path))?;
+    // The whiskers stop at 1.5 IQR; every error beyond them is drawn, so the minimum shows.
+    for ((l, s), q) in labels.iter().zip(&with_data).zip(&quartiles) {
+        let [low, _, _, _, high] = q.values();
+        chart
+            .draw_series(
+                s.separation_errors
+                    .iter()
+                    .map(|e| *e as f32)
+                    .filter(|e| *e < low || *e > high)
+                    .map(|e| Circle::new((SegmentValue::CenterOf(l), e), 3, BLACK)),
+            )
+            .map_err(draw_err(path))?;
+    }
     for (l, s) in labels.iter().zip(&with_data) {
         let tol = (-0.01 * s.delta_t) as f32;
         chart
