@@ -251,6 +251,10 @@ pub struct StationSettings {
     pub center: [f64; 2],
     /// m, charging radius `δ`, > 0. Default 0.3.
     pub radius: f64,
+    /// s (fleet clock), charging time `T_ch` (the battery swap), > 0. Schedules the initial
+    /// `V_m` (first arrivals `δ_t,cr` apart) and, with `--sim`, how long the dock holds the
+    /// robot. Default 25.
+    pub t_ch: f64,
 }
 
 impl Default for StationSettings {
@@ -258,6 +262,7 @@ impl Default for StationSettings {
         Self {
             center: [0.0, 0.0],
             radius: 0.3,
+            t_ch: 25.0,
         }
     }
 }
@@ -278,8 +283,6 @@ pub struct SimSettings {
     pub truth: Option<BatterySettings>,
     /// V, standard deviation of the voltage measurement noise. Default 0.
     pub noise_std: f64,
-    /// s (fleet clock), time held in the station before the battery swap `T_ch`. Default 25.
-    pub t_ch: f64,
     /// Kinematics: `{ type = "single_integrator" }` (default) or
     /// `{ type = "unicycle", handle = 0.05 }`.
     pub kinematics: Kinematics,
@@ -299,7 +302,6 @@ impl Default for SimSettings {
             initial_voltage: None,
             truth: None,
             noise_std: 0.0,
-            t_ch: 25.0,
             kinematics: Kinematics::SingleIntegrator,
             arena: Arena::default(),
             mission: MissionConfig {
@@ -391,7 +393,11 @@ impl AgentConfig {
     /// V, the initial `V_m`.
     pub fn initial_v_m(&self, params: &AgentParams) -> f64 {
         self.model.initial_v_m.unwrap_or_else(|| {
-            params.initial_v_m(self.model.fleet_index, self.model.fleet_size, self.sim.t_ch)
+            params.initial_v_m(
+                self.model.fleet_index,
+                self.model.fleet_size,
+                self.station.t_ch,
+            )
         })
     }
 
@@ -441,6 +447,7 @@ impl Validate for AgentConfig {
                 ));
             }
         }
+        positive("station.t_ch", self.station.t_ch)?;
         if self.model.fleet_size == 0 {
             return Err(ConfigError::invalid("model.fleet_size", "must be >= 1"));
         }
@@ -476,7 +483,6 @@ impl Validate for AgentConfig {
                 format!("must be finite and >= 0, got {}", s.noise_std),
             ));
         }
-        positive("sim.t_ch", s.t_ch)?;
         if let Kinematics::Unicycle { handle } = s.kinematics {
             positive("sim.kinematics.handle", handle)?;
         }

@@ -72,7 +72,7 @@ impl SimRobot {
             rng,
             station,
             radius: cfg.station.radius,
-            t_ch: s.t_ch,
+            t_ch: cfg.station.t_ch,
             charges: 0,
         })
     }

@@ -437,7 +437,7 @@ impl Plan {
                 k_e: truth.k_e(),
             });
             c.sim.noise_std = scenario.truth.noise_std;
-            c.sim.t_ch = scenario.station.t_ch;
+            c.station.t_ch = scenario.station.t_ch;
             c.sim.kinematics = scenario.body.kinematics;
             c.sim.arena = scenario.arena;
             c.sim.mission = scenario.mission.clone();

@@ -173,7 +173,7 @@ impl Swarm {
             format!("model.fleet_index={k}"),
             format!("model.fleet_size={}", s.robots),
             format!("station.radius={}", s.radius),
-            format!("sim.t_ch={}", s.t_ch),
+            format!("station.t_ch={}", s.t_ch),
             members,
         ];
         let mut args: Vec<String> = [
