@@ -243,29 +243,11 @@ impl Default for ModelSettings {
     }
 }
 
-/// `[station]`: the charging station.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct StationSettings {
-    /// m, centre `x_c` `[x, y]`. Default `[0, 0]`.
-    pub center: [f64; 2],
-    /// m, charging radius `δ`, > 0. Default 0.3.
-    pub radius: f64,
-    /// s (fleet clock), charging time `T_ch` (the battery swap), > 0. Schedules the initial
-    /// `V_m` (first arrivals `δ_t,cr` apart) and, with `--sim`, how long the dock holds the
-    /// robot. Default 25.
-    pub t_ch: f64,
-}
-
-impl Default for StationSettings {
-    fn default() -> Self {
-        Self {
-            center: [0.0, 0.0],
-            radius: 0.3,
-            t_ch: 25.0,
-        }
-    }
-}
+/// `[station]`: the charging station — the simulator's station table, so that a scenario's
+/// station and an agent's are one type: `center` (m, default `[0, 0]`), `radius` (m, charging
+/// radius `δ`, > 0, default 0.3), `t_ch` (s fleet, charging time `T_ch`, > 0, default 25; it
+/// schedules the initial `V_m` and, with `--sim`, how long the dock holds the robot).
+pub type StationSettings = homeward_common::sim::scenario::StationConfig;
 
 /// `[sim]`: the embedded simulated robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

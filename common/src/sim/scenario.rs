@@ -95,7 +95,7 @@ impl Default for AgentConfig {
     }
 }
 
-/// The charging station.
+/// The charging station (a scenario's `[station]`, and the agent daemon's).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StationConfig {
@@ -103,7 +103,8 @@ pub struct StationConfig {
     pub center: [f64; 2],
     /// m, charging radius `δ`. Default 0.3.
     pub radius: f64,
-    /// s, time held inside before the battery swap, `T_ch`. Default 25.
+    /// s, time held inside before the battery swap, `T_ch`. Default 25. The agent also uses it
+    /// to schedule the initial `V_m` (`AgentParams::initial_v_m`).
     pub t_ch: f64,
 }
 
