@@ -11,10 +11,14 @@ pub mod battery;
 pub mod capacity;
 pub mod cbf;
 pub mod filter;
+pub mod homing;
 pub mod ids;
 pub mod keys;
 pub mod occupancy;
+pub mod path;
 pub mod peers;
+pub mod power;
+pub mod unicycle;
 pub mod wire;
 
 /// A point or vector in the plane, metres or metres per second.

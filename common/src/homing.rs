@@ -1,0 +1,738 @@
+//! FW2 (thesis chapter 6): energy sufficiency along a path planner's path to the station.
+//!
+//! A reference point `x_r = p(s)` slides along the smoothed path; the energy barrier `h_e`
+//! (6.15)/(6.56) moves it (through `η = ṡ`) as the energy budget runs down, and the tracking
+//! barrier `h_d` (6.19) keeps the robot within `d` of it. While `s ≤ ε_a` the first waypoint
+//! tracks the robot (6.37); once the reference moves the path freezes (6.38) and new plans
+//! are only admitted through Algorithm 2 (otherwise Sequential Path Construction (6.43)).
+//!
+//! The QP (6.41)–(6.42), or (6.73) for a unicycle, runs in the core [`SafetyFilter`] over
+//! `z = [η, u_x, u_y]` with the speed limit as a cone. There is one stage: Lemma 12 makes the
+//! rows jointly feasible for the model; when the plant cannot follow (a unicycle turning) and
+//! they are not, the fallback keeps the reference at the pace the energy row demands and
+//! chases it at full speed. Dropping a row instead would let the reference walk backwards.
+//!
+//! [`ReturnPolicy::Threshold`] is the thesis's baseline (6.76): the reference runs home at
+//! `v_r` once the remaining energy share falls to `τ`.
+
+use crate::cbf::ChargingStation;
+use crate::filter::{
+    FilterOutcome, FilterSettings, Objective, Resolution, Row, RowClass, SafetyFilter, SpeedLimit,
+};
+use crate::path::{sequential_path, PathError, SmoothPath, Smoothing, TurnProfile, TurningReserve};
+use crate::power::{PowerError, PowerModel, ReturnStability, UnicyclePower};
+use crate::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// Why the parameters were refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HomingError {
+    #[error(transparent)]
+    Power(#[from] PowerError),
+    #[error(transparent)]
+    Path(#[from] PathError),
+    #[error("`{field}` = {value}: {reason}")]
+    Invalid {
+        field: &'static str,
+        value: f64,
+        reason: &'static str,
+    },
+}
+
+fn check(
+    field: &'static str,
+    value: f64,
+    ok: bool,
+    reason: &'static str,
+) -> Result<(), HomingError> {
+    if value.is_finite() && ok {
+        Ok(())
+    } else {
+        Err(HomingError::Invalid {
+            field,
+            value,
+            reason,
+        })
+    }
+}
+
+/// The robot's motion and power model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RobotModel {
+    /// `ẋ = u`, `P(u)` of (6.5).
+    SingleIntegrator { power: PowerModel },
+    /// A unicycle driven through the handle map (6.49)–(6.50), `P_u(v, ω)` of (6.51), with the
+    /// turning reserve `δ̃` of (6.54).
+    Unicycle {
+        power: UnicyclePower,
+        reserve: TurningReserve,
+    },
+}
+
+impl Default for RobotModel {
+    fn default() -> Self {
+        Self::Unicycle {
+            power: UnicyclePower::default(),
+            reserve: TurningReserve::default(),
+        }
+    }
+}
+
+impl RobotModel {
+    /// The straight-line model `P(u)` the barrier prices the return with.
+    pub fn linear(&self) -> PowerModel {
+        match self {
+            Self::SingleIntegrator { power } => *power,
+            Self::Unicycle { power, .. } => power.linear(),
+        }
+    }
+}
+
+/// Class-K gains of the three barriers (1/s).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HomingGains {
+    /// `γ_e` of (6.16).
+    pub gamma_e: f64,
+    /// `γ_b` of (6.18).
+    pub gamma_b: f64,
+    /// `γ_d` of (6.20).
+    pub gamma_d: f64,
+}
+
+impl Default for HomingGains {
+    fn default() -> Self {
+        Self {
+            gamma_e: 1.0,
+            gamma_b: 1.0,
+            gamma_d: 1.0,
+        }
+    }
+}
+
+/// When the reference point starts home.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ReturnPolicy {
+    /// The energy barrier decides (ES-CBF).
+    EsCbf,
+    /// Baseline (6.76): home at `v_r` once `(E_nom − E)/E_nom ≤ tau`.
+    Threshold { tau: f64 },
+}
+
+/// Everything FW2 needs to know, validated by [`HomingParams::validate`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HomingParams {
+    /// J, the energy budget `E_nom`.
+    pub e_nom: f64,
+    /// m/s, the return speed `v_r`.
+    pub v_r: f64,
+    /// m/s, the speed limit `u_max`.
+    pub u_max: f64,
+    /// The station centre (the path's last waypoint) and its radius `δ`.
+    pub station: ChargingStation,
+    /// m, the tracking distance `d`, `0 < d < δ` (6.19).
+    pub tracking: f64,
+    /// m, `δ_m ≤ δ − d` (6.30); `None` takes `δ − d`.
+    pub delta_m: Option<f64>,
+    pub gains: HomingGains,
+    /// 1/s, `k_w` of (6.37): how fast the first waypoint follows the robot.
+    pub track_gain: f64,
+    /// m, the path freezes once the reference is this far along it: `ε_a = this / L` (6.38).
+    /// Must be well below `d` (Proposition 3).
+    pub freeze_distance: f64,
+    /// `κ` of SPC (6.43).
+    pub kappa: f64,
+    /// J, kept back from `E_nom`: the CBF condition holds in continuous time, but between
+    /// samples the robot draws up to `P dt` before the next correction.
+    pub energy_margin: f64,
+    pub smoothing: Smoothing,
+    pub robot: RobotModel,
+}
+
+impl Default for HomingParams {
+    fn default() -> Self {
+        Self {
+            e_nom: 12_000.0,
+            v_r: 0.5,
+            u_max: 1.0,
+            station: ChargingStation {
+                center: Vec2::zeros(),
+                radius: 1.0,
+            },
+            tracking: 0.5,
+            delta_m: None,
+            gains: HomingGains::default(),
+            track_gain: 10.0,
+            freeze_distance: 0.05,
+            kappa: 0.9,
+            energy_margin: 10.0,
+            smoothing: Smoothing::default(),
+            robot: RobotModel::default(),
+        }
+    }
+}
+
+impl HomingParams {
+    /// `δ_m`, m.
+    pub fn delta_m(&self) -> f64 {
+        self.delta_m.unwrap_or(self.station.radius - self.tracking)
+    }
+
+    /// Refuse what would break the guarantee; report Lemma 12's margins.
+    pub fn validate(&self) -> Result<ReturnStability, HomingError> {
+        check("e_nom", self.e_nom, self.e_nom > 0.0, "must be positive")?;
+        let delta = self.station.radius;
+        check("station.radius", delta, delta > 0.0, "must be positive")?;
+        check(
+            "station.center.x",
+            self.station.center.x,
+            true,
+            "must be finite",
+        )?;
+        check(
+            "station.center.y",
+            self.station.center.y,
+            true,
+            "must be finite",
+        )?;
+        check(
+            "tracking",
+            self.tracking,
+            self.tracking > 0.0 && self.tracking < delta,
+            "the tracking distance d must satisfy 0 < d < δ (6.19)",
+        )?;
+        let dm = self.delta_m();
+        check(
+            "delta_m",
+            dm,
+            dm >= 0.0 && dm <= delta - self.tracking + 1e-12,
+            "must satisfy 0 ≤ δ_m ≤ δ − d (6.30)",
+        )?;
+        for (field, g) in [
+            ("gains.gamma_e", self.gains.gamma_e),
+            ("gains.gamma_b", self.gains.gamma_b),
+            ("gains.gamma_d", self.gains.gamma_d),
+            ("track_gain", self.track_gain),
+        ] {
+            check(field, g, g > 0.0, "must be positive")?;
+        }
+        check(
+            "freeze_distance",
+            self.freeze_distance,
+            self.freeze_distance > 0.0 && self.freeze_distance < self.tracking,
+            "must satisfy 0 < freeze_distance < d (Proposition 3: ε_a ≪ ε̄_a)",
+        )?;
+        check(
+            "kappa",
+            self.kappa,
+            self.kappa > 0.0 && self.kappa < 1.0,
+            "SPC needs 0 < κ < 1 (6.43)",
+        )?;
+        check(
+            "energy_margin",
+            self.energy_margin,
+            self.energy_margin >= 0.0 && self.energy_margin < self.e_nom,
+            "must be in [0, e_nom)",
+        )?;
+        self.smoothing.validate()?;
+        match &self.robot {
+            RobotModel::SingleIntegrator { power } => power.validate()?,
+            RobotModel::Unicycle { power, reserve } => {
+                power.validate()?;
+                reserve.validate()?;
+            }
+        }
+        Ok(self.robot.linear().check_return(self.v_r, self.u_max)?)
+    }
+}
+
+impl ReturnPolicy {
+    pub fn validate(&self) -> Result<(), HomingError> {
+        match *self {
+            Self::EsCbf => Ok(()),
+            Self::Threshold { tau } => {
+                check("tau", tau, tau > 0.0 && tau < 1.0, "must be in (0, 1)")
+            }
+        }
+    }
+}
+
+/// What Algorithm 2 did with a planner's path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Admission {
+    /// The candidate replaced the path.
+    Admitted,
+    /// The candidate would break (6.47a) or (6.47b): the old path was extended by SPC.
+    Sequential { h_e: f64 },
+    /// The path is frozen (`ζ(s) = 1`): the candidate was ignored.
+    Frozen,
+    /// The candidate is not a path (too few waypoints, zero length, not finite).
+    Invalid { reason: String },
+}
+
+/// One control step's input.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HomingInput {
+    /// m, the controlled point (the handle point for a unicycle).
+    pub position: Vec2,
+    /// J, energy consumed since the last charge, `E`.
+    pub energy: f64,
+    /// W, the power drawn now (measured, or the model at the last command).
+    pub power: f64,
+    /// m/s, the mission's nominal command.
+    pub nominal: Vec2,
+}
+
+/// One control step's result.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HomingStep {
+    /// m/s, the safe command.
+    pub u: [f64; 2],
+    /// 1/s, `η = ṡ`.
+    pub eta: f64,
+    /// The path parameter after the step.
+    pub s: f64,
+    /// m, the reference point `x_r = p(s)` before the step.
+    pub reference: [f64; 2],
+    /// J, `h_e` (6.15)/(6.56).
+    pub h_e: f64,
+    /// `h_b = s`.
+    pub h_b: f64,
+    /// m², `h_d` (6.19).
+    pub h_d: f64,
+    /// m, the path length `L`.
+    pub length: f64,
+    /// m, `L (1 − s)`.
+    pub remaining: f64,
+    /// m/s, `L̇` (6.32).
+    pub l_dot: f64,
+    /// W, the turning power reserved at `s` (0 for a single integrator).
+    pub reserve: f64,
+    /// `ζ(s)`: the path is frozen.
+    pub frozen: bool,
+    /// The reference is heading home (ES-CBF: `η > 0`; baseline: past `τ`).
+    pub returning: bool,
+    pub resolution: Resolution,
+}
+
+/// Running totals, for status feeds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct HomingCounters {
+    pub steps: u64,
+    pub admitted: u64,
+    pub sequential: u64,
+    pub frozen_refusals: u64,
+    pub invalid_paths: u64,
+    pub relaxations: u64,
+    pub fallbacks: u64,
+}
+
+/// The FW2 controller of one robot.
+#[derive(Debug, Clone)]
+pub struct Homing {
+    params: HomingParams,
+    policy: ReturnPolicy,
+    stability: ReturnStability,
+    filter: SafetyFilter,
+    path: Option<Track>,
+    s: f64,
+    /// Baseline: `η = v_r / L` once returning.
+    baseline_eta: Option<f64>,
+    counters: HomingCounters,
+    rows: Vec<Row>,
+}
+
+/// The active path: raw waypoints (the first one tracks the robot) and their smoothing.
+#[derive(Debug, Clone)]
+struct Track {
+    raw: Vec<Vec2>,
+    smooth: SmoothPath,
+    scratch: SmoothPath,
+    turn: TurnProfile,
+}
+
+impl Track {
+    fn new(raw: Vec<Vec2>, params: &HomingParams) -> Result<Self, PathError> {
+        let smooth = SmoothPath::new(&raw, params.smoothing)?;
+        let mut turn = TurnProfile::default();
+        if let RobotModel::Unicycle { power, reserve } = &params.robot {
+            turn.rebuild(&smooth, power, reserve, params.v_r, params.tracking);
+        }
+        Ok(Self {
+            raw,
+            scratch: smooth.clone(),
+            smooth,
+            turn,
+        })
+    }
+
+    fn refresh(&mut self, params: &HomingParams) -> Result<(), PathError> {
+        self.smooth.rebuild(&self.raw)?;
+        if let RobotModel::Unicycle { power, reserve } = &params.robot {
+            self.turn
+                .rebuild(&self.smooth, power, reserve, params.v_r, params.tracking);
+        }
+        Ok(())
+    }
+}
+
+impl Homing {
+    /// A controller for a robot at `position`; its first path is the straight line home,
+    /// until a planner offers one.
+    pub fn new(
+        params: HomingParams,
+        policy: ReturnPolicy,
+        position: Vec2,
+    ) -> Result<Self, HomingError> {
+        let stability = params.validate()?;
+        policy.validate()?;
+        let mut homing = Self {
+            params,
+            policy,
+            stability,
+            filter: SafetyFilter::new(FilterSettings::default()),
+            path: None,
+            s: 0.0,
+            baseline_eta: None,
+            counters: HomingCounters::default(),
+            rows: Vec::with_capacity(4),
+        };
+        homing.straight_path(position);
+        Ok(homing)
+    }
+
+    pub fn params(&self) -> &HomingParams {
+        &self.params
+    }
+
+    pub fn policy(&self) -> ReturnPolicy {
+        self.policy
+    }
+
+    /// Lemma 12's figures for this configuration.
+    pub fn stability(&self) -> ReturnStability {
+        self.stability
+    }
+
+    pub fn counters(&self) -> HomingCounters {
+        self.counters
+    }
+
+    /// The path parameter `s`.
+    pub fn s(&self) -> f64 {
+        self.s
+    }
+
+    /// The smoothed path, if any.
+    pub fn path(&self) -> Option<&SmoothPath> {
+        self.path.as_ref().map(|t| &t.smooth)
+    }
+
+    /// `ζ(s)` (6.38): the path no longer follows the robot.
+    pub fn frozen(&self) -> bool {
+        match self.policy {
+            ReturnPolicy::Threshold { .. } => self.baseline_eta.is_some(),
+            ReturnPolicy::EsCbf => self
+                .path
+                .as_ref()
+                .is_some_and(|t| self.s * t.smooth.length() > self.params.freeze_distance),
+        }
+    }
+
+    /// Inside the charging region.
+    pub fn arrived(&self, position: Vec2) -> bool {
+        self.params.station.contains(position)
+    }
+
+    /// After a charge: the reference starts over at the robot, on the straight line home.
+    pub fn reset(&mut self, position: Vec2) {
+        self.s = 0.0;
+        self.baseline_eta = None;
+        self.straight_path(position);
+    }
+
+    fn straight_path(&mut self, position: Vec2) {
+        let raw = vec![position, self.params.station.center];
+        self.path = Track::new(raw, &self.params).ok();
+    }
+
+    /// `h_e` (6.15)/(6.56) of `track` at `s` with energy `energy` consumed. The rows enforce
+    /// `h_e − energy_margin ≥ 0`.
+    fn energy_barrier(&self, track: &Track, s: f64, energy: f64) -> f64 {
+        let c = self.params.robot.linear().per_metre(self.params.v_r);
+        let reserve = match self.params.robot {
+            RobotModel::Unicycle { .. } => track.turn.integral(s),
+            RobotModel::SingleIntegrator { .. } => 0.0,
+        };
+        self.params.e_nom
+            - energy
+            - c * (track.smooth.remaining(s) - self.params.delta_m())
+            - reserve
+    }
+
+    /// Algorithm 2: admit `candidate` (robot first, station last) if the path is not frozen
+    /// and the candidate keeps (6.47a) `h_e ≥ 0` and (6.47b) the energy row at the nominal
+    /// `(η, u) = (0, u_nom)`; otherwise extend the current path by SPC. The candidate's first
+    /// waypoint is replaced by the robot's position. `nominal_power` is `P(u_nom)`, W.
+    pub fn offer(
+        &mut self,
+        candidate: &[Vec2],
+        position: Vec2,
+        energy: f64,
+        nominal_power: f64,
+    ) -> Admission {
+        if self.frozen() {
+            self.counters.frozen_refusals += 1;
+            return Admission::Frozen;
+        }
+        let mut raw = Vec::with_capacity(candidate.len());
+        raw.push(position);
+        raw.extend_from_slice(candidate.get(1..).unwrap_or(&[]));
+        let track = match Track::new(raw, &self.params) {
+            Ok(t) => t,
+            Err(e) => {
+                self.counters.invalid_paths += 1;
+                return Admission::Invalid {
+                    reason: e.to_string(),
+                };
+            }
+        };
+        if self.policy == ReturnPolicy::EsCbf {
+            {
+                let h_e = self.energy_barrier(&track, self.s, energy);
+                // (6.47b) with η_nom = 0 and L̇ = 0 (w_1 is at the robot).
+                let h = h_e - self.params.energy_margin;
+                let ok = h >= 0.0 && -nominal_power >= -self.params.gains.gamma_e * h;
+                if !ok && self.path.is_some() {
+                    self.counters.sequential += 1;
+                    let kappa = self.params.kappa;
+                    if let Some(current) = self.path.as_mut() {
+                        if current.raw.len() < crate::wire::MAX_PATH_WAYPOINTS {
+                            current.raw = sequential_path(&current.raw, kappa);
+                            // The inserted point is collinear: the smoothing cannot fail.
+                            let _ = current.refresh(&self.params);
+                        }
+                    }
+                    return Admission::Sequential { h_e };
+                }
+            }
+        }
+        self.counters.admitted += 1;
+        self.path = Some(track);
+        Admission::Admitted
+    }
+
+    /// One control step of `dt` seconds: solve the QP at the current state, then advance `s`
+    /// and the first waypoint.
+    pub fn step(&mut self, input: &HomingInput, dt: f64) -> HomingStep {
+        self.counters.steps += 1;
+        let x = input.position;
+        if self.path.is_none() {
+            self.straight_path(x);
+        }
+        let p = self.params;
+        let Some(track) = self.path.as_ref() else {
+            // At the station centre: nothing to guard.
+            return self.pass_through(input);
+        };
+        let linear = p.robot.linear();
+        let c = linear.per_metre(p.v_r);
+        let l = track.smooth.length();
+        let s = self.s;
+
+        if let ReturnPolicy::Threshold { tau } = self.policy {
+            if self.baseline_eta.is_none() && (p.e_nom - input.energy) / p.e_nom <= tau {
+                self.baseline_eta = Some(p.v_r / l);
+            }
+        }
+        let frozen = self.frozen();
+        let x_r = track.smooth.point(s);
+        let tangent = track.smooth.tangent(s);
+        let e = x - x_r;
+
+        // First-waypoint tracking (6.37) and its effect on L (6.32) and on x_r (6.34).
+        let w1 = track.raw[0];
+        let xi = if frozen {
+            Vec2::zeros()
+        } else {
+            -p.track_gain * (w1 - x)
+        };
+        let first = track.smooth.waypoints()[1] - track.smooth.waypoints()[0];
+        let l_dot = if first.norm() > 0.0 {
+            -first.normalize().dot(&xi)
+        } else {
+            0.0
+        };
+        let dxr_dt = self.reference_drift(track, xi, s);
+
+        let reserve_power = match p.robot {
+            RobotModel::Unicycle { .. } => track.turn.power(s),
+            RobotModel::SingleIntegrator { .. } => 0.0,
+        };
+        let delta_tilde = match p.robot {
+            RobotModel::Unicycle { .. } => track.turn.value(s),
+            RobotModel::SingleIntegrator { .. } => 0.0,
+        };
+        let h_e = self.energy_barrier(track, s, input.energy);
+        let h_b = s;
+        let h_d = 0.5 * (p.tracking * p.tracking - e.norm_squared());
+
+        // Rows over z = [η, u_x, u_y].
+        self.rows.clear();
+        let tracking_row = Row {
+            a: [e.dot(&tangent), -e.x, -e.y],
+            rhs: -p.gains.gamma_d * h_d - e.dot(&dxr_dt),
+            class: RowClass::PathTracking,
+            stages: 0,
+        };
+        let (nominal_eta, stages, fallback_eta) = match (self.policy, self.baseline_eta) {
+            (ReturnPolicy::EsCbf, _) => {
+                // (6.36)/(6.57): (cL + δ̃) η ≥ −γ_e h_e + P + c L̇ (1 − s).
+                self.rows.push(Row {
+                    a: [c * l + delta_tilde, 0.0, 0.0],
+                    rhs: -p.gains.gamma_e * (h_e - p.energy_margin)
+                        + input.power
+                        + c * l_dot * (1.0 - s),
+                    class: RowClass::PathEnergy,
+                    stages: 0b1,
+                });
+                self.rows.push(Row {
+                    a: [1.0, 0.0, 0.0],
+                    rhs: -p.gains.gamma_b * h_b,
+                    class: RowClass::PathProgress,
+                    stages: 0b1,
+                });
+                self.rows.push(Row {
+                    stages: 0b1,
+                    ..tracking_row
+                });
+                // Fallback: the reference keeps the pace the energy row demands (never
+                // backwards), and the robot chases it at full speed.
+                let energy_row = self.rows[0];
+                let pace = (energy_row.rhs / energy_row.a[0]).max(-p.gains.gamma_b * h_b);
+                (0.0, 1, pace)
+            }
+            (ReturnPolicy::Threshold { .. }, eta_b) => {
+                let eta = eta_b.unwrap_or(0.0);
+                for sign in [1.0, -1.0] {
+                    self.rows.push(Row {
+                        a: [sign, 0.0, 0.0],
+                        rhs: sign * eta,
+                        class: RowClass::PathProgress,
+                        stages: 0b1,
+                    });
+                }
+                self.rows.push(Row {
+                    stages: 0b1,
+                    ..tracking_row
+                });
+                (eta, 1, eta)
+            }
+        };
+        let objective = Objective {
+            weights: [1.0, 1.0, 1.0],
+            nominal: [nominal_eta, input.nominal.x, input.nominal.y],
+            speed_limit: Some(SpeedLimit {
+                max: p.u_max,
+                axes: [1, 2],
+            }),
+        };
+        let chase = if e.norm() > 1e-9 {
+            -e.normalize() * p.u_max
+        } else {
+            Vec2::zeros()
+        };
+        let out: FilterOutcome = self.filter.filter(
+            &objective,
+            &self.rows,
+            stages,
+            [fallback_eta, chase.x, chase.y],
+        );
+        match out.resolution {
+            Resolution::Relaxed { .. } => self.counters.relaxations += 1,
+            Resolution::Fallback { .. } => self.counters.fallbacks += 1,
+            _ => {}
+        }
+        let eta = out.z[0];
+        let u = Vec2::new(out.z[1], out.z[2]);
+
+        // Advance s (6.14) and the first waypoint (6.37), integrated exactly for this step.
+        self.s = (s + eta * dt).clamp(0.0, 1.0);
+        if !frozen {
+            if let Some(track) = self.path.as_mut() {
+                track.raw[0] = x + (w1 - x) * (-p.track_gain * dt).exp();
+                if track.refresh(&p).is_err() {
+                    // w_1 reached the station: keep the last good smoothing.
+                    track.raw[0] = w1;
+                }
+            }
+        }
+        HomingStep {
+            u: [u.x, u.y],
+            eta,
+            s: self.s,
+            reference: [x_r.x, x_r.y],
+            h_e,
+            h_b,
+            h_d,
+            length: l,
+            remaining: l * (1.0 - s),
+            l_dot,
+            reserve: reserve_power,
+            frozen,
+            returning: match self.policy {
+                ReturnPolicy::EsCbf => eta > 0.0 && s > 0.0 || frozen,
+                ReturnPolicy::Threshold { .. } => self.baseline_eta.is_some(),
+            },
+            resolution: out.resolution,
+        }
+    }
+
+    /// `∂x_r/∂t` (6.34)–(6.35) while `w_1` moves with velocity `ξ`: the derivative of `p(s)`
+    /// with respect to `w_1` along `ξ`, by central differences on the exact smoothing. (6.35)
+    /// keeps only the knot terms; this also has the direct term of `w̄_1`, which is most of it
+    /// at `s = 0`, where `x_r = w_1`.
+    fn reference_drift(&self, track: &Track, xi: Vec2, s: f64) -> Vec2 {
+        let speed = xi.norm();
+        if speed == 0.0 {
+            return Vec2::zeros();
+        }
+        let h = 1e-6 * (1.0 + track.smooth.length()) / speed;
+        let mut scratch = track.scratch.clone();
+        let mut raw = track.raw.clone();
+        let w1 = raw[0];
+        raw[0] = w1 + h * xi;
+        if scratch.rebuild(&raw).is_err() {
+            return Vec2::zeros();
+        }
+        let ahead = scratch.point(s);
+        raw[0] = w1 - h * xi;
+        if scratch.rebuild(&raw).is_err() {
+            return Vec2::zeros();
+        }
+        (ahead - scratch.point(s)) / (2.0 * h)
+    }
+
+    fn pass_through(&self, input: &HomingInput) -> HomingStep {
+        HomingStep {
+            u: [input.nominal.x, input.nominal.y],
+            eta: 0.0,
+            s: self.s,
+            reference: [input.position.x, input.position.y],
+            h_e: self.params.e_nom - input.energy,
+            h_b: self.s,
+            h_d: 0.5 * self.params.tracking * self.params.tracking,
+            length: 0.0,
+            remaining: 0.0,
+            l_dot: 0.0,
+            reserve: 0.0,
+            frozen: false,
+            returning: false,
+            resolution: Resolution::PassedThrough,
+        }
+    }
+}
