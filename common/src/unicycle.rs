@@ -10,7 +10,9 @@ use serde::{Deserialize, Serialize};
 pub struct HandleMap {
     /// m, `ℓ`, from the wheel centre to the handle point.
     pub handle: f64,
-    /// Drive backwards when `v < 0` (6.50), turning with `ω v/|v|`.
+    /// Turn with `ω v/|v|` when `v < 0` (6.50). That makes the point `ℓ` *behind* the wheel
+    /// centre follow `u` while reversing, so the controlled point jumps by `2ℓ`; off by
+    /// default, and the handle point then follows `u` exactly in both directions.
     pub reversing: bool,
     /// rad/s, the largest `|ω|` the drive delivers.
     pub omega_max: f64,
@@ -92,7 +94,10 @@ mod tests {
 
     #[test]
     fn reversing_flips_the_turn_and_the_clamp_holds() {
-        let map = HandleMap::default();
+        let map = HandleMap {
+            reversing: true,
+            ..HandleMap::default()
+        };
         // Command straight behind a robot facing +x, slightly to its left.
         let (v, w) = map.inputs(0.0, Vec2::new(-0.5, 0.05));
         assert!(v < 0.0);
