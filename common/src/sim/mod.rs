@@ -9,10 +9,16 @@
 //! * [`scenario`]: every parameter of a fleet, and the built-in scenarios.
 //! * [`fleet`]: the lockstep runner of one scenario and seed.
 //! * [`campaign`]: scenarios × seeds, outputs and summaries.
+//! * [`maze`]: 30 m × 30 m occupancy-grid worlds (corridors, rooms, cave) from fixed seeds.
+//! * [`planner`]: A* with line-of-sight shortening, and the homing planner over what is known.
+//! * [`explore`]: lidar sensing into a knowledge grid, and a frontier exploration mission.
 
 pub mod campaign;
+pub mod explore;
 pub mod fleet;
 pub mod gossip;
+pub mod maze;
 pub mod mission;
+pub mod planner;
 pub mod plant;
 pub mod scenario;
