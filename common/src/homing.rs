@@ -339,6 +339,8 @@ pub struct Homing {
     stability: ReturnStability,
     filter: SafetyFilter,
     path: Option<Track>,
+    /// Buffers for the finite differences of `path_drift`.
+    scratch: Option<Track>,
     s: f64,
     /// Baseline: `η = v_r / L` once returning.
     baseline_eta: Option<f64>,
@@ -351,7 +353,6 @@ pub struct Homing {
 struct Track {
     raw: Vec<Vec2>,
     smooth: SmoothPath,
-    scratch: SmoothPath,
     turn: TurnProfile,
 }
 
@@ -362,12 +363,7 @@ impl Track {
         if let RobotModel::Unicycle { power, reserve } = &params.robot {
             turn.rebuild(&smooth, power, reserve, params.v_r, params.tracking);
         }
-        Ok(Self {
-            raw,
-            scratch: smooth.clone(),
-            smooth,
-            turn,
-        })
+        Ok(Self { raw, smooth, turn })
     }
 
     fn refresh(&mut self, params: &HomingParams) -> Result<(), PathError> {
@@ -396,6 +392,7 @@ impl Homing {
             stability,
             filter: SafetyFilter::new(FilterSettings::default()),
             path: None,
+            scratch: None,
             s: 0.0,
             baseline_eta: None,
             counters: HomingCounters::default(),
@@ -463,15 +460,7 @@ impl Homing {
     /// `h_e` (6.15)/(6.56) of `track` at `s` with energy `energy` consumed. The rows enforce
     /// `h_e − energy_margin ≥ 0`.
     fn energy_barrier(&self, track: &Track, s: f64, energy: f64) -> f64 {
-        let c = self.params.robot.linear().per_metre(self.params.v_r);
-        let reserve = match self.params.robot {
-            RobotModel::Unicycle { .. } => track.turn.integral(s),
-            RobotModel::SingleIntegrator { .. } => 0.0,
-        };
-        self.params.e_nom
-            - energy
-            - c * (track.smooth.remaining(s) - self.params.delta_m())
-            - reserve
+        self.params.e_nom - energy - price(&self.params, track, s)
     }
 
     /// Algorithm 2: admit `candidate` (robot first, station last) if the path is not frozen
@@ -567,7 +556,8 @@ impl Homing {
         } else {
             0.0
         };
-        let dxr_dt = self.reference_drift(track, xi, s);
+        let scratch = self.scratch.get_or_insert_with(|| track.clone());
+        let (dxr_dt, dprice_dt) = path_drift(&p, track, scratch, xi, s);
 
         let reserve_power = match p.robot {
             RobotModel::Unicycle { .. } => track.turn.power(s),
@@ -591,12 +581,11 @@ impl Homing {
         };
         let (nominal_eta, stages, fallback_eta) = match (self.policy, self.baseline_eta) {
             (ReturnPolicy::EsCbf, _) => {
-                // (6.36)/(6.57): (cL + δ̃) η ≥ −γ_e h_e + P + c L̇ (1 − s).
+                // (6.36)/(6.57): (cL + δ̃) η ≥ −γ_e h_e + P + c L̇ (1 − s), the last term
+                // measured with the reserve's own drift (see `path_drift`).
                 self.rows.push(Row {
                     a: [c * l + delta_tilde, 0.0, 0.0],
-                    rhs: -p.gains.gamma_e * (h_e - p.energy_margin)
-                        + input.power
-                        + c * l_dot * (1.0 - s),
+                    rhs: -p.gains.gamma_e * (h_e - p.energy_margin) + input.power + dprice_dt,
                     class: RowClass::PathEnergy,
                     stages: 0b1,
                 });
@@ -641,10 +630,13 @@ impl Homing {
                 axes: [1, 2],
             }),
         };
-        let chase = if e.norm() > 1e-9 {
-            -e.normalize() * p.u_max
+        // Fallback command: follow the reference's velocity and close the gap, `ė = −γ_d e`,
+        // which satisfies the tracking row whenever the speed limit allows it.
+        let follow = tangent * fallback_eta + dxr_dt - p.gains.gamma_d * e;
+        let chase = if follow.norm() > p.u_max {
+            follow * (p.u_max / follow.norm())
         } else {
-            Vec2::zeros()
+            follow
         };
         let out: FilterOutcome = self.filter.filter(
             &objective,
@@ -692,31 +684,6 @@ impl Homing {
         }
     }
 
-    /// `∂x_r/∂t` (6.34)–(6.35) while `w_1` moves with velocity `ξ`: the derivative of `p(s)`
-    /// with respect to `w_1` along `ξ`, by central differences on the exact smoothing. (6.35)
-    /// keeps only the knot terms; this also has the direct term of `w̄_1`, which is most of it
-    /// at `s = 0`, where `x_r = w_1`.
-    fn reference_drift(&self, track: &Track, xi: Vec2, s: f64) -> Vec2 {
-        let speed = xi.norm();
-        if speed == 0.0 {
-            return Vec2::zeros();
-        }
-        let h = 1e-6 * (1.0 + track.smooth.length()) / speed;
-        let mut scratch = track.scratch.clone();
-        let mut raw = track.raw.clone();
-        let w1 = raw[0];
-        raw[0] = w1 + h * xi;
-        if scratch.rebuild(&raw).is_err() {
-            return Vec2::zeros();
-        }
-        let ahead = scratch.point(s);
-        raw[0] = w1 - h * xi;
-        if scratch.rebuild(&raw).is_err() {
-            return Vec2::zeros();
-        }
-        (ahead - scratch.point(s)) / (2.0 * h)
-    }
-
     fn pass_through(&self, input: &HomingInput) -> HomingStep {
         HomingStep {
             u: [input.nominal.x, input.nominal.y],
@@ -734,5 +701,48 @@ impl Homing {
             returning: false,
             resolution: Resolution::PassedThrough,
         }
+    }
+}
+
+/// J, what the barrier reserves for the way home from `p(s)`:
+/// `(P(v_r)/v_r)(L(1 − s) − δ_m) + ∫_s^1 δ̃` (6.15)/(6.56).
+fn price(params: &HomingParams, track: &Track, s: f64) -> f64 {
+    let c = params.robot.linear().per_metre(params.v_r);
+    let reserve = match params.robot {
+        RobotModel::Unicycle { .. } => track.turn.integral(s),
+        RobotModel::SingleIntegrator { .. } => 0.0,
+    };
+    c * (track.smooth.remaining(s) - params.delta_m()) + reserve
+}
+
+/// The effect of `w_1` moving with velocity `ξ` on the reference point and on the price, at
+/// fixed `s`: `(∂x_r/∂t, ∂price/∂t)` by central differences on the exact smoothing.
+///
+/// `∂x_r/∂t` is (6.34)–(6.35); (6.35) keeps only the knot terms, this also has the direct
+/// term of `w̄_1`, which is most of it at `s = 0` where `x_r = w_1`. `∂price/∂t` is the
+/// `(P(v_r)/v_r) L̇ (1 − s)` of (6.36) plus what (6.36) leaves out: the turning reserve's own
+/// dependence on `L` and on the knots (its `Δ_ε` floor alone costs `Δ_ε/v_r` per metre).
+fn path_drift(
+    params: &HomingParams,
+    track: &Track,
+    scratch: &mut Track,
+    xi: Vec2,
+    s: f64,
+) -> (Vec2, f64) {
+    let speed = xi.norm();
+    if speed == 0.0 {
+        return (Vec2::zeros(), 0.0);
+    }
+    let h = 1e-6 * (1.0 + track.smooth.length()) / speed;
+    let mut probe = |offset: f64| -> Option<(Vec2, f64)> {
+        scratch.raw.clear();
+        scratch.raw.extend_from_slice(&track.raw);
+        scratch.raw[0] += offset * xi;
+        scratch.refresh(params).ok()?;
+        Some((scratch.smooth.point(s), price(params, scratch, s)))
+    };
+    match (probe(h), probe(-h)) {
+        (Some((xa, pa)), Some((xb, pb))) => ((xa - xb) / (2.0 * h), (pa - pb) / (2.0 * h)),
+        _ => (Vec2::zeros(), 0.0),
     }
 }

@@ -13,6 +13,7 @@ use clap::{Parser, Subcommand};
 mod capacity_cli;
 mod demo;
 mod eventlog;
+mod explore;
 mod log_cli;
 mod plots;
 mod run_cli;
@@ -44,6 +45,9 @@ enum Command {
     Log(log_cli::LogArgs),
     /// Simulate FW1 fleet campaigns (scenarios x seeds): CSV/JSON per run, summary.json, SVG plots.
     Simulate(Box<simulate::SimulateArgs>),
+    /// FW2 campaign (thesis section 6.7): ES-CBF vs the threshold baseline in generated mazes;
+    /// runs.jsonl, summary.json, area and energy-on-arrival plots.
+    Explore(Box<explore::ExploreArgs>),
     /// Run a whole fleet on this machine: one station and N `homeward-agent --sim` over Zenoh
     /// on 127.0.0.1, a live table, then report.json and plots (Ctrl-C stops and reports).
     Demo(Box<demo::DemoArgs>),
@@ -79,5 +83,6 @@ fn main() -> ExitCode {
         Command::Log(args) => log_cli::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Demo(args) => demo::run(&args),
+        Command::Explore(args) => explore::run(&args),
     }
 }

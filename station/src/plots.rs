@@ -1,11 +1,13 @@
 //! SVG plots of simulation campaigns: a sample run's voltages, `V_m`, distances to the station
 //! and least `h_c` over time (as the thesis's Figures 5.6 and 5.8), and the box plot of
-//! consecutive-arrival errors per scenario (Figure 5.9).
+//! consecutive-arrival errors per scenario (Figure 5.9); for FW2 the area covered and the
+//! energy on arrival per method (Figure 6.12).
 
 use std::path::Path;
 
 use homeward_common::sim::campaign::ScenarioSummary;
 use homeward_common::sim::fleet::Series;
+use homeward_common::sim::maze_campaign::{MazeCampaignSummary, MethodSummary};
 use plotters::prelude::*;
 
 /// Why a plot could not be drawn.
@@ -232,6 +234,139 @@ pub fn separation_boxplot(summaries: &[ScenarioSummary], path: &Path) -> Result<
                 4,
                 RED.filled(),
             )))
+            .map_err(draw_err(path))?;
+    }
+    root.present().map_err(draw_err(path))
+}
+
+/// Figure 6.12a: box plots of the area covered per method and return speed, every run drawn
+/// as a dot, red when it broke the energy budget, green otherwise.
+pub fn area_boxplot(summary: &MazeCampaignSummary, path: &Path) -> Result<(), PlotError> {
+    let groups: Vec<&MethodSummary> = summary
+        .groups
+        .iter()
+        .filter(|g| !g.area.is_empty())
+        .collect();
+    if groups.is_empty() {
+        return Err(PlotError::Empty("no runs"));
+    }
+    let labels: Vec<String> = groups
+        .iter()
+        .map(|g| format!("{} v_r={}", g.method, g.v_r))
+        .collect();
+    let (lo, hi) = range(groups.iter().flat_map(|g| g.area.iter().copied())).unwrap_or((0.0, 1.0));
+    let root = SVGBackend::new(path, (200 + 170 * labels.len() as u32, 650)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err(path))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Area covered per run (red: energy budget broken at some return; green: kept)",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(labels[..].into_segmented(), lo as f32..hi as f32)
+        .map_err(draw_err(path))?;
+    chart
+        .configure_mesh()
+        .y_desc("area covered (m²)")
+        .light_line_style(WHITE)
+        .draw()
+        .map_err(draw_err(path))?;
+    chart
+        .draw_series(labels.iter().zip(&groups).map(|(l, g)| {
+            Boxplot::new_vertical(SegmentValue::CenterOf(l), &Quartiles::new(&g.area)).width(50)
+        }))
+        .map_err(draw_err(path))?;
+    for (l, g) in labels.iter().zip(&groups) {
+        chart
+            .draw_series(g.area.iter().zip(&g.area_violated).map(|(a, bad)| {
+                let color = if *bad { RED } else { RGBColor(44, 160, 44) };
+                Circle::new((SegmentValue::CenterOf(l), *a as f32), 3, color.filled())
+            }))
+            .map_err(draw_err(path))?;
+    }
+    root.present().map_err(draw_err(path))
+}
+
+/// Figures 6.12b/c: histograms of the energy on arrival, one panel per return speed, one
+/// outline per method, with `EOA = 0` marked.
+pub fn eoa_histograms(summary: &MazeCampaignSummary, path: &Path) -> Result<(), PlotError> {
+    let mut speeds: Vec<f64> = summary.groups.iter().map(|g| g.v_r).collect();
+    speeds.dedup();
+    if speeds.is_empty() || summary.groups.iter().all(|g| g.eoa.is_empty()) {
+        return Err(PlotError::Empty("no arrivals"));
+    }
+    let root = SVGBackend::new(path, (900, 420 * speeds.len() as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err(path))?;
+    let panels = root.split_evenly((speeds.len(), 1));
+    for (panel, v_r) in panels.iter().zip(&speeds) {
+        let groups: Vec<&MethodSummary> = summary.groups.iter().filter(|g| g.v_r == *v_r).collect();
+        let (lo, hi) = range(
+            groups
+                .iter()
+                .flat_map(|g| g.eoa.iter().copied())
+                .chain([0.0]),
+        )
+        .unwrap_or((-1.0, 1.0));
+        let bins = 40;
+        let width = (hi - lo) / bins as f64;
+        let counts: Vec<Vec<usize>> = groups
+            .iter()
+            .map(|g| {
+                let mut c = vec![0usize; bins];
+                for e in &g.eoa {
+                    let k = (((e - lo) / width) as usize).min(bins - 1);
+                    c[k] += 1;
+                }
+                c
+            })
+            .collect();
+        let top = counts.iter().flatten().copied().max().unwrap_or(1).max(1) as f64 * 1.1;
+        let mut chart = ChartBuilder::on(panel)
+            .caption(
+                format!(
+                    "Energy on arrival, v_r = {v_r} m/s (E_nom = {:.0} J)",
+                    summary.e_nom
+                ),
+                ("sans-serif", 18),
+            )
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(50)
+            .build_cartesian_2d(lo..hi, 0.0..top)
+            .map_err(draw_err(path))?;
+        chart
+            .configure_mesh()
+            .x_desc("EOA = E_nom − E at arrival (J)")
+            .y_desc("returns")
+            .draw()
+            .map_err(draw_err(path))?;
+        for (k, (g, c)) in groups.iter().zip(&counts).enumerate() {
+            let color = PALETTE[k % PALETTE.len()];
+            let outline = c.iter().enumerate().flat_map(|(i, n)| {
+                let x0 = lo + i as f64 * width;
+                [(x0, *n as f64), (x0 + width, *n as f64)]
+            });
+            chart
+                .draw_series(LineSeries::new(outline, color.stroke_width(2)))
+                .map_err(draw_err(path))?
+                .label(g.method.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+        }
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, 0.0), (0.0, top)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(draw_err(path))?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
             .map_err(draw_err(path))?;
     }
     root.present().map_err(draw_err(path))

@@ -30,6 +30,13 @@ pub enum CampaignError {
         #[source]
         source: SimError,
     },
+    #[error("maze `{maze}`, seed {seed}: {source}")]
+    Exploration {
+        maze: String,
+        seed: u64,
+        #[source]
+        source: super::exploration::ExplorationError,
+    },
     #[error("cannot write `{path}`: {source}")]
     Io {
         path: PathBuf,

@@ -12,12 +12,16 @@
 //! * [`maze`]: 30 m × 30 m occupancy-grid worlds (corridors, rooms, cave) from fixed seeds.
 //! * [`planner`]: A* with line-of-sight shortening, and the homing planner over what is known.
 //! * [`explore`]: lidar sensing into a knowledge grid, and a frontier exploration mission.
+//! * [`exploration`]: one FW2 run in a maze: explore, re-plan home, return, swap, repeat.
+//! * [`maze_campaign`]: ES-CBF against the threshold baseline over mazes × seeds (§6.7).
 
 pub mod campaign;
 pub mod explore;
+pub mod exploration;
 pub mod fleet;
 pub mod gossip;
 pub mod maze;
+pub mod maze_campaign;
 pub mod mission;
 pub mod planner;
 pub mod plant;
