@@ -8,8 +8,11 @@ use std::collections::BTreeSet;
 use homeward_common::agent::{AgentParams, Gains};
 use homeward_common::battery::ExponentialBattery;
 use homeward_common::cbf::ChargingStation;
+use homeward_common::homing::{HomingError, HomingGains, HomingParams, ReturnPolicy, RobotModel};
 use homeward_common::ids::{FleetId, RobotId};
+use homeward_common::path::{PathError, Smoothing};
 use homeward_common::peers::PeerTableConfig;
+use homeward_common::power::{PowerError, ReturnStability};
 use homeward_common::sim::mission::{Arena, MissionConfig, MissionKind};
 use homeward_common::sim::plant::Kinematics;
 use homeward_common::Vec2;
@@ -32,6 +35,9 @@ pub struct AgentConfig {
     /// Robot id, one key chunk, unique in the fleet. Default `"r1"`. Flag `--robot`,
     /// env `HOMEWARD_ROBOT`.
     pub robot: RobotId,
+    /// `"voltage"` (FW1, default: the battery-voltage filter and the arrival gossip) or
+    /// `"path"` (FW2: energy sufficiency along a planner's path, `[path]`).
+    pub mode: Mode,
     /// The shared fleet clock.
     pub clock: ClockSettings,
     /// The control loop.
@@ -46,6 +52,8 @@ pub struct AgentConfig {
     pub model: ModelSettings,
     /// The charging station.
     pub station: StationSettings,
+    /// FW2 (`mode = "path"`).
+    pub path: PathSettings,
     /// The embedded simulated robot (`--sim`).
     pub sim: SimSettings,
     /// Zenoh.
@@ -59,6 +67,7 @@ impl Default for AgentConfig {
         Self {
             fleet: FleetId::new("default").unwrap_or_else(|_| unreachable!("valid literal")),
             robot: RobotId::new("r1").unwrap_or_else(|_| unreachable!("valid literal")),
+            mode: Mode::Voltage,
             clock: ClockSettings::default(),
             control: ControlSettings::default(),
             gossip: GossipSettings::default(),
@@ -66,10 +75,109 @@ impl Default for AgentConfig {
             status: StatusSettings::default(),
             model: ModelSettings::default(),
             station: StationSettings::default(),
+            path: PathSettings::default(),
             sim: SimSettings::default(),
             zenoh: ZenohSettings::default(),
             log: LogSettings::default(),
         }
+    }
+}
+
+/// Which framework the agent runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// FW1 (chapter 5): voltage barrier, coordination of arrivals by gossip.
+    Voltage,
+    /// FW2 (chapter 6): energy barrier along `robot/<robot>/path`; single robot, no gossip.
+    Path,
+}
+
+/// `[path]`: FW2's parameters, the core's `HomingParams` without the station (from
+/// `[station]`) and the speed limit (`model.u_max`), plus the return policy. Validated
+/// (Lemma 12 included) only when `mode = "path"`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PathSettings {
+    /// J, the energy budget `E_nom`. Default 12000.
+    pub e_nom: f64,
+    /// m/s, return speed `v_r` of the reference; `v_r ≤ sqrt(m0/m2) ≤ model.u_max`
+    /// (Lemma 12). Default 0.5.
+    pub v_r: f64,
+    /// m, tracking distance `d`, `0 < d < station.radius` (6.19). Default 0.15.
+    pub tracking: f64,
+    /// m, `δ_m ≤ δ − d` (6.30). Unset (default): `δ − d`.
+    pub delta_m: Option<f64>,
+    /// 1/s, class-K gains `gamma_e`, `gamma_b`, `gamma_d` of (6.16), (6.18), (6.20). Default 1.
+    pub gains: HomingGains,
+    /// 1/s, `k_w` of (6.37). Default 10.
+    pub track_gain: f64,
+    /// m, the path freezes once the reference is this far along it (6.38); `< tracking`.
+    /// Default 0.05.
+    pub freeze_distance: f64,
+    /// `κ` of SPC (6.43), in (0, 1). Default 0.9.
+    pub kappa: f64,
+    /// J, kept back from `E_nom` for sampling (`P dt` per tick). Default 10.
+    pub energy_margin: f64,
+    /// Path smoothing (6.6)–(6.10): `sharpness` 1/m (10), `end_stretch` (20).
+    pub smoothing: Smoothing,
+    /// Motion and power model: `{ type = "unicycle", power = {...}, reserve = {...} }`
+    /// (default: the Scout Mini fit (6.75) + 20 W, handle 0.3 m) or
+    /// `{ type = "single_integrator", power = { m0, m1, m2 } }`.
+    pub robot: RobotModel,
+    /// `{ type = "es_cbf" }` (default) or `{ type = "threshold", tau = 0.3 }` (baseline 6.76).
+    pub policy: ReturnPolicy,
+}
+
+impl Default for PathSettings {
+    fn default() -> Self {
+        let h = HomingParams::default();
+        Self {
+            e_nom: h.e_nom,
+            v_r: h.v_r,
+            // Below the default station radius (0.3 m): (6.19) needs d < δ.
+            tracking: 0.15,
+            delta_m: h.delta_m,
+            gains: h.gains,
+            track_gain: h.track_gain,
+            freeze_distance: h.freeze_distance,
+            kappa: h.kappa,
+            energy_margin: h.energy_margin,
+            smoothing: h.smoothing,
+            robot: h.robot,
+            policy: ReturnPolicy::EsCbf,
+        }
+    }
+}
+
+/// The configuration field a core FW2 error is about.
+fn homing_field(e: &HomingError) -> String {
+    match e {
+        HomingError::Invalid { field, .. } => match *field {
+            "station.radius" => "station.radius".to_owned(),
+            f if f.starts_with("station.center") => "station.center".to_owned(),
+            "tau" => "path.policy.tau".to_owned(),
+            f => format!("path.{f}"),
+        },
+        HomingError::Power(p) => match p {
+            PowerError::ReturnSpeedUnstable { .. } => "path.v_r".to_owned(),
+            PowerError::SpeedLimitTooLow { .. } => "model.u_max".to_owned(),
+            PowerError::NotFinite { name, .. } | PowerError::NotPositive { name, .. } => {
+                match *name {
+                    "v_r" => "path.v_r".to_owned(),
+                    "u_max" => "model.u_max".to_owned(),
+                    n => format!("path.robot.{n}"),
+                }
+            }
+            PowerError::TurningPowerDecreasing { .. } => "path.robot.power.omega_max".to_owned(),
+        },
+        HomingError::Path(PathError::NotPositive { name, .. }) => {
+            match name.strip_prefix("turning.") {
+                Some(rest) => format!("path.robot.reserve.{rest}"),
+                None => format!("path.{name}"),
+            }
+        }
+        HomingError::Path(_) => "path".to_owned(),
     }
 }
 
@@ -354,6 +462,42 @@ impl AgentConfig {
         Ok(p)
     }
 
+    /// FW2's parameters (validated, Lemma 12 included) and Lemma 12's figures.
+    pub fn homing_params(&self) -> Result<(HomingParams, ReturnStability), ConfigError> {
+        let p = &self.path;
+        let Some(u_max) = self.model.u_max else {
+            return Err(ConfigError::invalid(
+                "model.u_max",
+                "path mode needs a speed limit: Lemma 12 checks v_r <= sqrt(m0/m2) <= u_max",
+            ));
+        };
+        let h = HomingParams {
+            e_nom: p.e_nom,
+            v_r: p.v_r,
+            u_max,
+            station: ChargingStation {
+                center: Vec2::new(self.station.center[0], self.station.center[1]),
+                radius: self.station.radius,
+            },
+            tracking: p.tracking,
+            delta_m: p.delta_m,
+            gains: p.gains,
+            track_gain: p.track_gain,
+            freeze_distance: p.freeze_distance,
+            kappa: p.kappa,
+            energy_margin: p.energy_margin,
+            smoothing: p.smoothing,
+            robot: p.robot,
+        };
+        let stability = h
+            .validate()
+            .map_err(|e| ConfigError::invalid(homing_field(&e), e.to_string()))?;
+        p.policy
+            .validate()
+            .map_err(|e| ConfigError::invalid(homing_field(&e), e.to_string()))?;
+        Ok((h, stability))
+    }
+
     /// s (fleet clock), the effective staleness age.
     pub fn max_age(&self) -> f64 {
         self.peers
@@ -443,6 +587,9 @@ impl Validate for AgentConfig {
             ));
         }
         let params = self.agent_params()?;
+        if self.mode == Mode::Path {
+            self.homing_params()?;
+        }
         if let Some(v) = self.model.initial_v_m {
             if !(v.is_finite() && v > params.v_m_floor() && v < params.v_m_max) {
                 return Err(ConfigError::invalid(
@@ -528,6 +675,50 @@ mod tests {
             .load::<AgentConfig>()
             .expect_err("too small");
         assert!(e.to_string().contains("peers.max_age_s"), "{e}");
+    }
+
+    #[test]
+    fn path_mode_is_validated_with_lemma_12() {
+        let load = |sets: &[&str]| {
+            Loader::new(ENV_PREFIX)
+                .overrides(
+                    sets.iter()
+                        .map(|s| Override::parse_assignment("--set", s).expect("assignment")),
+                )
+                .load::<AgentConfig>()
+        };
+        // The FW1 speed limit (0.3 m/s) is below the Scout Mini's sqrt(m0/m2) ≈ 0.87 m/s.
+        let e = load(&["mode=path"]).expect_err("u_max too low");
+        assert!(e.to_string().contains("model.u_max"), "{e}");
+        let c = load(&["mode=path", "model.u_max=1.0"]).expect("valid");
+        assert_eq!(c.mode, Mode::Path);
+        let (h, st) = c.homing_params().expect("valid");
+        assert!((h.u_max - 1.0).abs() < 1e-12 && st.v_star > 0.8);
+        let e = load(&["mode=path", "model.u_max=1.0", "path.v_r=0.95"]).expect_err("unstable");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("path.v_r") && msg.contains("Lemma 12"),
+            "{msg}"
+        );
+        let e = load(&["mode=path", "model.u_max=1.0", "path.tracking=0.4"]).expect_err("d > δ");
+        assert!(e.to_string().contains("path.tracking"), "{e}");
+        let e = load(&[
+            "mode=path",
+            "model.u_max=1.0",
+            "path.policy={ type = \"threshold\", tau = 1.5 }",
+        ])
+        .expect_err("tau");
+        assert!(e.to_string().contains("path.policy.tau"), "{e}");
+        let c = load(&[
+            "mode=path",
+            "model.u_max=1.0",
+            "path.robot={ type = \"single_integrator\", power = { m0 = 21.234, m1 = 31.4578, m2 = 27.8126 } }",
+            "path.policy={ type = \"threshold\", tau = 0.3 }",
+        ])
+        .expect("valid");
+        assert!(matches!(c.path.robot, RobotModel::SingleIntegrator { .. }));
+        // Voltage mode ignores [path].
+        load(&["path.v_r=0.95"]).expect("FW1 unchanged");
     }
 
     #[test]

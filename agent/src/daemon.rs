@@ -9,12 +9,13 @@ use anyhow::{anyhow, Context};
 use homeward_common::agent::{
     Action, Agent, AgentParams, OwnState, PeerView, Relaxation, StepInput, StepOutput,
 };
+use homeward_common::cbf::ChargingStation;
 use homeward_common::filter::Resolution;
 use homeward_common::ids::RobotId;
 use homeward_common::keys;
 use homeward_common::peers::{Accepted, PeerTable, Reject};
 use homeward_common::wire::{
-    self, Command, CommandMode, Discharge, Estimate, Nominal, Phase, Telemetry,
+    self, Command, CommandMode, Discharge, Estimate, Nominal, PathMsg, Phase, Telemetry,
 };
 use homeward_common::Vec2;
 use homeward_transport::clock::FleetClock;
@@ -28,7 +29,8 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::{Locality, Sample};
 use zenoh::Session;
 
-use crate::config::{AgentConfig, TelemetryLossPolicy};
+use crate::config::{AgentConfig, Mode, TelemetryLossPolicy};
+use crate::path_mode::{PathMode, Tick};
 use crate::sim::SimRobot;
 use crate::status::{
     ControlCounters, DuplicateView, GossipCounters, PeerLine, PeersView, StateView, Status,
@@ -56,6 +58,8 @@ struct Daemon {
     seq: u64,
     table: PeerTable,
     sim: Option<SimRobot>,
+    /// FW2 (`mode = "path"`): replaces the FW1 step, its sim and its gossip.
+    path: Option<PathMode>,
     telemetry: Option<(Telemetry, Instant)>,
     nominal: Option<(Nominal, Instant)>,
     control: ControlCounters,
@@ -87,6 +91,7 @@ struct Io {
     estimates: Subscriber<RingChannelHandler<Sample>>,
     telemetry_sub: Option<Subscriber<RingChannelHandler<Sample>>>,
     nominal_sub: Option<Subscriber<RingChannelHandler<Sample>>>,
+    path_sub: Option<Subscriber<RingChannelHandler<Sample>>>,
     watch: Watch,
 }
 
@@ -153,7 +158,13 @@ pub async fn run(cfg: AgentConfig, session: Session, mut shutdown: Shutdown) -> 
     let params = cfg.agent_params()?;
     let incarnation: u64 = rand::random();
     let agent = Agent::new(cfg.robot.as_str(), params.clone()).context("building the agent")?;
-    let sim = if cfg.sim.enabled {
+    let path = if cfg.mode == Mode::Path {
+        Some(PathMode::new(&cfg)?)
+    } else {
+        None
+    };
+    let simulated = cfg.sim.enabled;
+    let sim = if simulated && path.is_none() {
         Some(SimRobot::new(&cfg)?)
     } else {
         None
@@ -205,7 +216,7 @@ pub async fn run(cfg: AgentConfig, session: Session, mut shutdown: Shutdown) -> 
             true,
         )
         .await?,
-        telemetry_pub: if sim.is_some() {
+        telemetry_pub: if simulated {
             Some(
                 publisher(
                     &session,
@@ -219,13 +230,18 @@ pub async fn run(cfg: AgentConfig, session: Session, mut shutdown: Shutdown) -> 
             None
         },
         estimates: subscriber(&session, keys::estimates_all(fleet), ESTIMATE_RING).await?,
-        telemetry_sub: if sim.is_none() {
+        telemetry_sub: if !simulated {
             Some(subscriber(&session, keys::telemetry(fleet, robot), IO_RING).await?)
         } else {
             None
         },
-        nominal_sub: if sim.is_none() {
+        nominal_sub: if !simulated {
             Some(subscriber(&session, keys::nominal(fleet, robot), IO_RING).await?)
+        } else {
+            None
+        },
+        path_sub: if path.is_some() {
+            Some(subscriber(&session, keys::path(fleet, robot), IO_RING).await?)
         } else {
             None
         },
@@ -235,6 +251,18 @@ pub async fn run(cfg: AgentConfig, session: Session, mut shutdown: Shutdown) -> 
 
     let initial_v_m = cfg.initial_v_m(&params);
     let start_position = sim.as_ref().map_or(Vec2::zeros(), |s| s.body.position);
+    if let Some(p) = path.as_ref() {
+        let st = p.stability();
+        tracing::info!(
+            e_nom = p.params().e_nom,
+            v_r = st.v_r,
+            v_star = st.v_star,
+            u_max = st.u_max,
+            disturbance_margin = st.disturbance_margin,
+            per_metre = st.per_metre,
+            "path mode (FW2): Lemma 12 holds; no arrival gossip"
+        );
+    }
     let mut d = Daemon {
         table: PeerTable::new(robot.clone(), incarnation, cfg.peer_table()),
         gossip: GossipCounters {
@@ -255,6 +283,7 @@ pub async fn run(cfg: AgentConfig, session: Session, mut shutdown: Shutdown) -> 
         last: None,
         seq: 0,
         sim,
+        path,
         telemetry: None,
         nominal: None,
         control: ControlCounters::default(),
@@ -267,7 +296,8 @@ pub async fn run(cfg: AgentConfig, session: Session, mut shutdown: Shutdown) -> 
         cfg,
     };
     tracing::info!(
-        fleet = %d.cfg.fleet, robot = %d.cfg.robot, incarnation, sim = d.sim.is_some(),
+        fleet = %d.cfg.fleet, robot = %d.cfg.robot, incarnation, sim = d.cfg.sim.enabled,
+        mode = ?d.cfg.mode,
         speedup = d.clock.speedup(), v_m = initial_v_m, "agent running"
     );
 
@@ -342,6 +372,10 @@ impl Daemon {
                     let s = s.map_err(|e| anyhow!("nominal subscriber closed: {e}"))?;
                     self.on_nominal(&s);
                 }
+                s = recv_opt(io.path_sub.as_ref()) => {
+                    let s = s.map_err(|e| anyhow!("path subscriber closed: {e}"))?;
+                    self.on_path(&s);
+                }
             }
         }
     }
@@ -408,6 +442,16 @@ impl Daemon {
 
     fn on_telemetry(&mut self, s: &Sample) {
         let bytes = s.payload().to_bytes();
+        if let Some(path) = self.path.as_mut() {
+            let refused = match wire::decode_json::<Telemetry>(&bytes) {
+                Ok(t) => path.on_telemetry(t).err(),
+                Err(e) => Some((Reject::from(&e).as_str(), e.to_string())),
+            };
+            if let Some((reason, detail)) = refused {
+                self.reject_io("telemetry", reason, &detail);
+            }
+            return;
+        }
         match wire::decode_json::<Telemetry>(&bytes) {
             Ok(t) if t.voltage.is_none() => {
                 self.reject_io("telemetry", "missing_voltage", "FW1 needs `voltage`")
@@ -422,6 +466,81 @@ impl Daemon {
             Err(e) => {
                 let reason = Reject::from(&e).as_str();
                 self.reject_io("telemetry", reason, &e.to_string());
+            }
+        }
+    }
+
+    /// A planner's path (FW2): decoded strictly, then offered to Algorithm 2.
+    fn on_path(&mut self, s: &Sample) {
+        let now = self.clock.now();
+        let bytes = s.payload().to_bytes();
+        let Some(path) = self.path.as_mut() else {
+            return;
+        };
+        let refused = match wire::decode_json::<PathMsg>(&bytes) {
+            Ok(msg) => path.on_path(&msg, now).err(),
+            Err(e) => Some((Reject::from(&e).as_str(), e.to_string())),
+        };
+        if let Some((reason, detail)) = refused {
+            self.reject_io("path", reason, &detail);
+        }
+    }
+
+    /// The mission's command if fresh, else zero.
+    fn fresh_nominal(&self) -> Vec2 {
+        let nominal_timeout = Duration::from_secs_f64(self.cfg.control.nominal_timeout_s);
+        self.nominal
+            .as_ref()
+            .filter(|(_, at)| at.elapsed() <= nominal_timeout)
+            .map_or(Vec2::zeros(), |(n, _)| Vec2::new(n.u[0], n.u[1]))
+    }
+
+    /// One FW2 tick: the homing filter, the command, and the sim's telemetry.
+    async fn path_tick(&mut self, io: &Io, now: f64, dt: f64) {
+        let nominal = self.fresh_nominal();
+        let timeout = Duration::from_secs_f64(self.cfg.control.telemetry_timeout_s);
+        let Some(path) = self.path.as_mut() else {
+            return;
+        };
+        match path.tick(now, dt, nominal, timeout) {
+            Tick::Lost { known } => {
+                let v_r = path.params().v_r;
+                let station = path.params().station;
+                let (u, mode) = self.telemetry_lost(known, station, v_r);
+                let vw = self.path.as_mut().and_then(|p| {
+                    p.commanded(u, mode);
+                    p.inputs(u)
+                });
+                self.publish_command_vw(io, now, u, vw, mode).await;
+            }
+            Tick::Command {
+                u,
+                vw,
+                mode,
+                telemetry,
+                qp_us,
+                fallback,
+            } => {
+                self.control.telemetry_lost = false;
+                self.control.steps += 1;
+                self.control.qp_us_last = qp_us;
+                self.control.qp_us_max = self.control.qp_us_max.max(qp_us);
+                self.qp_total_us += qp_us;
+                self.control.qp_us_mean = self.qp_total_us / self.control.steps as f64;
+                if fallback {
+                    self.control.fallbacks += 1;
+                }
+                self.publish_command_vw(io, now, u, vw, mode).await;
+                if let (Some(p), Some(t)) = (io.telemetry_pub.as_ref(), telemetry) {
+                    match wire::encode_json(&t) {
+                        Ok(bytes) => {
+                            if let Err(e) = p.put(bytes).await {
+                                tracing::debug!(error = %e, "telemetry put");
+                            }
+                        }
+                        Err(e) => tracing::warn!(error = %e, "sim telemetry not encodable"),
+                    }
+                }
             }
         }
     }
@@ -457,6 +576,11 @@ impl Daemon {
             _ => self.clock.fleet_span(period),
         };
         self.last_tick_fleet = Some(now);
+        if self.path.is_some() {
+            self.path_tick(io, now, dt).await;
+            self.account(start, lateness, period);
+            return Ok(());
+        }
 
         // Sense.
         let (position, voltage, u_nom) = if let Some(sim) = self.sim.as_mut() {
@@ -478,18 +602,17 @@ impl Daemon {
                 .filter(|(_, at)| at.elapsed() <= timeout)
                 .map(|(t, _)| (Vec2::new(t.position[0], t.position[1]), t.voltage));
             let Some((p, Some(v))) = fresh else {
-                self.telemetry_lost(io, now).await;
+                let known = self
+                    .telemetry
+                    .as_ref()
+                    .map(|(t, _)| Vec2::new(t.position[0], t.position[1]));
+                let (u, mode) = self.telemetry_lost(known, self.params.station, self.params.v_r);
+                self.publish_command(io, now, u, mode).await;
                 self.account(start, lateness, period);
                 return Ok(());
             };
             self.control.telemetry_lost = false;
-            let nominal_timeout = Duration::from_secs_f64(self.cfg.control.nominal_timeout_s);
-            let u = self
-                .nominal
-                .as_ref()
-                .filter(|(_, at)| at.elapsed() <= nominal_timeout)
-                .map_or(Vec2::zeros(), |(n, _)| Vec2::new(n.u[0], n.u[1]));
-            (p, v, u)
+            (p, v, self.fresh_nominal())
         };
         self.own.position = position;
         self.own.voltage = voltage;
@@ -591,6 +714,7 @@ impl Daemon {
                 heading: None,
                 voltage: Some(voltage),
                 energy: None,
+                power: None,
             };
             if let Ok(bytes) = wire::encode_json(&t) {
                 if let Err(e) = p.put(bytes).await {
@@ -610,29 +734,43 @@ impl Daemon {
         }
     }
 
-    async fn telemetry_lost(&mut self, io: &Io, now: f64) {
+    /// The `on_telemetry_loss` command from the last known position: a stop, or the straight
+    /// return to `station` at `v_r` (FW1's or FW2's).
+    fn telemetry_lost(
+        &mut self,
+        known: Option<Vec2>,
+        station: ChargingStation,
+        v_r: f64,
+    ) -> (Vec2, CommandMode) {
         self.control.telemetry_lost_ticks += 1;
         if !self.control.telemetry_lost {
             tracing::warn!(policy = ?self.cfg.control.on_telemetry_loss, "telemetry lost");
         }
         self.control.telemetry_lost = true;
-        let known = self
-            .telemetry
-            .as_ref()
-            .map(|(t, _)| Vec2::new(t.position[0], t.position[1]));
         let (command, mode) = match (self.cfg.control.on_telemetry_loss, known) {
-            (TelemetryLossPolicy::StraightReturn, Some(p)) => (
-                self.params.station.straight_return(p, self.params.v_r),
-                CommandMode::FallbackReturn,
-            ),
+            (TelemetryLossPolicy::StraightReturn, Some(p)) => {
+                (station.straight_return(p, v_r), CommandMode::FallbackReturn)
+            }
             _ => (Vec2::zeros(), CommandMode::Stop),
         };
         self.last_command = command;
-        self.publish_command(io, now, command, mode).await;
+        (command, mode)
     }
 
     async fn publish_command(&mut self, io: &Io, now: f64, u: Vec2, mode: CommandMode) {
-        let (v, omega) = match self.sim.as_ref().and_then(|s| s.body.unicycle_inputs(u)) {
+        let vw = self.sim.as_ref().and_then(|s| s.body.unicycle_inputs(u));
+        self.publish_command_vw(io, now, u, vw, mode).await;
+    }
+
+    async fn publish_command_vw(
+        &mut self,
+        io: &Io,
+        now: f64,
+        u: Vec2,
+        vw: Option<(f64, f64)>,
+        mode: CommandMode,
+    ) {
+        let (v, omega) = match vw {
             Some((v, w)) => (Some(v), Some(w)),
             None => (None, None),
         };
@@ -740,7 +878,7 @@ impl Daemon {
             incarnation: self.incarnation,
             now,
             uptime_s: self.started.elapsed().as_secs_f64(),
-            sim: self.sim.is_some(),
+            sim: self.cfg.sim.enabled,
             state: self.last.as_ref().map(|l| StateView {
                 stamp: l.stamp,
                 position: [l.position.x, l.position.y],
@@ -776,6 +914,7 @@ impl Daemon {
                     rejected: d.rejected,
                 })
                 .collect(),
+            path: self.path.as_ref().map(PathMode::view),
         }
     }
 

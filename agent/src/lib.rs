@@ -8,5 +8,6 @@
 pub mod cli;
 pub mod config;
 pub mod daemon;
+pub mod path_mode;
 pub mod sim;
 pub mod status;

@@ -4,6 +4,8 @@
 use std::collections::BTreeMap;
 
 use homeward_common::agent::Diagnostics;
+use homeward_common::homing::{Admission, HomingCounters, HomingStep, ReturnPolicy};
+use homeward_common::power::ReturnStability;
 use homeward_common::wire::{CommandMode, Phase};
 use serde::Serialize;
 
@@ -38,6 +40,84 @@ pub struct Status {
     pub rejected: BTreeMap<&'static str, BTreeMap<&'static str, u64>>,
     /// Robot ids claimed by two processes (including ours).
     pub duplicates: Vec<DuplicateView>,
+    /// FW2 (`mode = "path"` only; absent in voltage mode).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathView>,
+}
+
+/// FW2's state: the last step of the homing filter and the planner's admissions.
+#[derive(Debug, Clone, Serialize)]
+pub struct PathView {
+    /// s (fleet), stamp of the state the last step used.
+    pub stamp: Option<f64>,
+    /// m, the controlled point (handle point of a unicycle).
+    pub position: Option<[f64; 2]>,
+    /// rad (unicycles).
+    pub heading: Option<f64>,
+    /// J, energy consumed since the last charge `E`.
+    pub energy: Option<f64>,
+    /// W, power the last step priced (measured, or modelled at the last command).
+    pub power: Option<f64>,
+    /// J, `E_nom`.
+    pub e_nom: f64,
+    /// The return policy.
+    pub policy: ReturnPolicy,
+    /// The last step, flattened: `u`, `eta`, `s`, `reference`, `h_e`, `h_b`, `h_d`, `length`,
+    /// `remaining`, `l_dot`, `reserve`, `frozen`, `returning`, `resolution` (absent before the
+    /// first step).
+    #[serde(flatten)]
+    pub step: Option<HomingStep>,
+    /// J, the lowest `h_e` of any step so far.
+    pub min_h_e: Option<f64>,
+    /// m/s, the last command.
+    pub command: [f64; 2],
+    /// m/s, its forward speed (unicycles with a heading).
+    pub v: Option<f64>,
+    /// rad/s, its turn rate.
+    pub omega: Option<f64>,
+    /// How it was produced.
+    pub mode: CommandMode,
+    /// Planner paths by Algorithm 2's answer.
+    pub admissions: AdmissionCounters,
+    /// The last path offered.
+    pub last_admission: Option<AdmissionView>,
+    /// The core's running totals (steps, admissions, relaxations, fallbacks).
+    pub counters: HomingCounters,
+    /// Charges so far (sim: dock cycles; robot I/O: drops of the reported `energy`).
+    pub charges: u64,
+    /// Entries into the charging region.
+    pub arrivals: u64,
+    /// J, `E_nom − E` at the last arrival (EOA, section 6.7; < 0 is a violation).
+    pub energy_on_arrival: Option<f64>,
+    /// Lemma 12: `v_r`, `v_star` = sqrt(m0/m2), `u_max`, `disturbance_margin` Δ_p* (6.28) W,
+    /// `per_metre` P(v_r)/v_r J/m.
+    pub stability: ReturnStability,
+}
+
+/// Planner paths by Algorithm 2's answer.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct AdmissionCounters {
+    /// Replaced the path.
+    pub admitted: u64,
+    /// Refused by (6.47a)/(6.47b): the old path was extended by SPC (6.43).
+    pub sequential: u64,
+    /// Ignored: the path is frozen (6.38).
+    pub frozen: u64,
+    /// Not a path (e.g. zero length).
+    pub invalid: u64,
+}
+
+/// The last path offered.
+#[derive(Debug, Clone, Serialize)]
+pub struct AdmissionView {
+    /// s (fleet), when it was offered.
+    pub stamp: f64,
+    /// s (fleet), the planner's stamp.
+    pub plan_stamp: f64,
+    /// Its waypoint count.
+    pub waypoints: usize,
+    /// `{"kind": "admitted" | "sequential" (with `h_e`) | "frozen" | "invalid" (with `reason`)}`.
+    pub admission: Admission,
 }
 
 /// The robot's own state.

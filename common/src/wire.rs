@@ -38,9 +38,10 @@
 //!
 //! # Limits
 //!
-//! "Impossible" values refused everywhere: stamps below 0, voltages ≤ 0, a position coordinate
-//! beyond ±[`MAX_ABS_POSITION`] m, `|t_a|` beyond [`MAX_ABS_T_A`] s, a velocity component beyond
-//! ±[`MAX_ABS_SPEED`] m/s, a turn rate beyond ±[`MAX_ABS_OMEGA`] rad/s.
+//! "Impossible" values refused everywhere: stamps below 0, voltages ≤ 0, energies and powers
+//! below 0, a position coordinate beyond ±[`MAX_ABS_POSITION`] m, `|t_a|` beyond
+//! [`MAX_ABS_T_A`] s, a velocity component beyond ±[`MAX_ABS_SPEED`] m/s, a turn rate beyond
+//! ±[`MAX_ABS_OMEGA`] rad/s.
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -548,9 +549,12 @@ pub fn encode_json<T: Serialize + Validate>(msg: &T) -> Result<Vec<u8>, WireErro
 ///
 /// ```json
 /// {"stamp": 12.5, "position": [3.0, -4.0], "heading": 0.3, "voltage": 7.9}
+/// {"stamp": 12.5, "position": [3.0, -4.0], "heading": 0.3, "energy": 812.0, "power": 43.1}
 /// ```
 ///
-/// At least one of `voltage` (FW1) and `energy` (FW2) is required.
+/// At least one of `voltage` (FW1) and `energy` (FW2) is required. `position` is the
+/// controlled point (the handle point for a unicycle). `power` is optional: without it an FW2
+/// agent prices the energy row (6.36) with its power model at the last command.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Telemetry {
@@ -567,6 +571,9 @@ pub struct Telemetry {
     /// J, energy consumed since the last full charge (FW2); ≥ 0.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub energy: Option<f64>,
+    /// W, power drawn now, `P` of the energy row (6.36) (FW2); finite, ≥ 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub power: Option<f64>,
 }
 
 impl Validate for Telemetry {
@@ -581,6 +588,9 @@ impl Validate for Telemetry {
         }
         if let Some(e) = self.energy {
             non_negative("energy", e)?;
+        }
+        if let Some(p) = self.power {
+            non_negative("power", p)?;
         }
         if self.voltage.is_none() && self.energy.is_none() {
             return Err(invalid(
@@ -1098,6 +1108,7 @@ mod tests {
             heading: Some(f64::NAN),
             voltage: Some(7.0),
             energy: None,
+            power: None,
         };
         assert_eq!(t.validate(), Err(WireError::NonFinite { field: "heading" }));
         assert_eq!(
@@ -1119,6 +1130,20 @@ mod tests {
         t.energy = Some(f64::INFINITY);
         assert_eq!(t.validate(), Err(WireError::NonFinite { field: "energy" }));
         t.energy = Some(1.0);
+        t.power = Some(f64::NAN);
+        assert_eq!(t.validate(), Err(WireError::NonFinite { field: "power" }));
+        t.power = Some(-1.0);
+        assert!(matches!(
+            t.validate(),
+            Err(WireError::Invalid { field: "power", .. })
+        ));
+        t.power = Some(40.0);
+        let bytes = encode_json(&t).expect("valid");
+        assert!(std::str::from_utf8(&bytes)
+            .expect("utf-8")
+            .ends_with(r#""energy":1.0,"power":40.0}"#));
+        assert_eq!(decode_json::<Telemetry>(&bytes).expect("valid"), t);
+        t.power = None;
         t.stamp = f64::NAN;
         assert_eq!(t.validate(), Err(WireError::NonFinite { field: "stamp" }));
     }

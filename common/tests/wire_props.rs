@@ -218,9 +218,10 @@ proptest! {
         heading in proptest::option::of(-10.0..10.0f64),
         voltage in proptest::option::of(1e-3..100.0f64),
         energy in 0.0..1e6f64,
+        power in proptest::option::of(0.0..1e4f64),
     ) {
         let energy = if voltage.is_none() { Some(energy) } else { None };
-        let t = Telemetry { stamp, position, heading, voltage, energy };
+        let t = Telemetry { stamp, position, heading, voltage, energy, power };
         let bytes = encode_json(&t).expect("valid telemetry");
         let back: Telemetry = decode_json(&bytes).expect("decodes");
         prop_assert_eq!(back.heading.is_some(), t.heading.is_some());

@@ -87,6 +87,7 @@ fn the_deploy_agent_example_mentions_every_field() {
         ("peers", "max_age_s"),
         ("peers", "max_future_s"),
         ("model", "initial_v_m"),
+        ("path", "delta_m"),
         ("zenoh", "lease_ms"),
         ("zenoh", "config_file"),
     ] {
