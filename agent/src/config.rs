@@ -106,8 +106,11 @@ pub struct PathSettings {
     pub v_r: f64,
     /// m, tracking distance `d`, `0 < d < station.radius` (6.19). Default 0.15.
     pub tracking: f64,
-    /// m, `δ_m ≤ δ − d` (6.30). Unset (default): `δ − d`.
+    /// m, `δ_m ≤ δ − d` (6.30). Unset (default): `max(0, δ − d − lag_slack)`.
     pub delta_m: Option<f64>,
+    /// m, lag beyond `d` the return still tolerates (a turning unicycle trails the reference
+    /// by more than `d`). Default 0.3.
+    pub lag_slack: f64,
     /// 1/s, class-K gains `gamma_e`, `gamma_b`, `gamma_d` of (6.16), (6.18), (6.20). Default 1.
     pub gains: HomingGains,
     /// 1/s, `k_w` of (6.37). Default 10.
@@ -138,6 +141,7 @@ impl Default for PathSettings {
             // Below the default station radius (0.3 m): (6.19) needs d < δ.
             tracking: 0.15,
             delta_m: h.delta_m,
+            lag_slack: h.lag_slack,
             gains: h.gains,
             track_gain: h.track_gain,
             freeze_distance: h.freeze_distance,
@@ -481,6 +485,7 @@ impl AgentConfig {
             },
             tracking: p.tracking,
             delta_m: p.delta_m,
+            lag_slack: p.lag_slack,
             gains: p.gains,
             track_gain: p.track_gain,
             freeze_distance: p.freeze_distance,

@@ -7,10 +7,12 @@
 //! are only admitted through Algorithm 2 (otherwise Sequential Path Construction (6.43)).
 //!
 //! The QP (6.41)–(6.42), or (6.73) for a unicycle, runs in the core [`SafetyFilter`] over
-//! `z = [η, u_x, u_y]` with the speed limit as a cone. There is one stage: Lemma 12 makes the
-//! rows jointly feasible for the model; when the plant cannot follow (a unicycle turning) and
-//! they are not, the fallback keeps the reference at the pace the energy row demands and
-//! chases it at full speed. Dropping a row instead would let the reference walk backwards.
+//! `z = [η, u_x, u_y]` with the speed limit as a cone. Lemma 12 makes the rows jointly feasible
+//! for the model; when the plant cannot follow (a unicycle turning) they may need more than
+//! the speed limit, and the filter relaxes the cone instead (solve without it, scale the
+//! command down: `Relaxed { stage: 1 }`). Dropping a row would let the reference walk
+//! backwards. Only if that fails too does the fallback keep the reference at the energy
+//! row's pace and close the gap, `ė = −γ_d e`, at most at full speed.
 //!
 //! [`ReturnPolicy::Threshold`] is the thesis's baseline (6.76): the reference runs home at
 //! `v_r` once the remaining energy share falls to `τ`.
@@ -135,8 +137,12 @@ pub struct HomingParams {
     pub station: ChargingStation,
     /// m, the tracking distance `d`, `0 < d < δ` (6.19).
     pub tracking: f64,
-    /// m, `δ_m ≤ δ − d` (6.30); `None` takes `δ − d`.
+    /// m, `δ_m ≤ δ − d` (6.30); `None` takes `δ − d − lag_slack`.
     pub delta_m: Option<f64>,
+    /// m, how far beyond `d` the robot may lag the reference and still arrive inside its
+    /// budget: a unicycle turning at its rate limit falls behind by a few decimetres, which
+    /// Proposition 2 does not allow for. Costs `(P(v_r)/v_r) lag_slack` joules per return.
+    pub lag_slack: f64,
     pub gains: HomingGains,
     /// 1/s, `k_w` of (6.37): how fast the first waypoint follows the robot.
     pub track_gain: f64,
@@ -164,6 +170,7 @@ impl Default for HomingParams {
             },
             tracking: 0.5,
             delta_m: None,
+            lag_slack: 0.3,
             gains: HomingGains::default(),
             track_gain: 10.0,
             freeze_distance: 0.05,
@@ -203,6 +210,12 @@ impl HomingParams {
             self.tracking,
             self.tracking > 0.0 && self.tracking < delta,
             "the tracking distance d must satisfy 0 < d < δ (6.19)",
+        )?;
+        check(
+            "lag_slack",
+            self.lag_slack,
+            self.lag_slack >= 0.0,
+            "must be non-negative",
         )?;
         let dm = self.delta_m();
         check(
@@ -361,7 +374,14 @@ impl Track {
         let smooth = SmoothPath::new(&raw, params.smoothing)?;
         let mut turn = TurnProfile::default();
         if let RobotModel::Unicycle { power, reserve } = &params.robot {
-            turn.rebuild(&smooth, power, reserve, params.v_r, params.tracking);
+            turn.rebuild(
+                &smooth,
+                power,
+                reserve,
+                params.v_r,
+                params.tracking,
+                params.tracking + params.lag_slack,
+            );
         }
         Ok(Self { raw, smooth, turn })
     }
@@ -369,8 +389,14 @@ impl Track {
     fn refresh(&mut self, params: &HomingParams) -> Result<(), PathError> {
         self.smooth.rebuild(&self.raw)?;
         if let RobotModel::Unicycle { power, reserve } = &params.robot {
-            self.turn
-                .rebuild(&self.smooth, power, reserve, params.v_r, params.tracking);
+            self.turn.rebuild(
+                &self.smooth,
+                power,
+                reserve,
+                params.v_r,
+                params.tracking,
+                params.tracking + params.lag_slack,
+            );
         }
         Ok(())
     }
@@ -638,12 +664,37 @@ impl Homing {
         } else {
             follow
         };
-        let out: FilterOutcome = self.filter.filter(
-            &objective,
-            &self.rows,
-            stages,
-            [fallback_eta, chase.x, chase.y],
-        );
+        let fallback = [fallback_eta, chase.x, chase.y];
+        let mut out: FilterOutcome = self.filter.filter(&objective, &self.rows, stages, fallback);
+        if let Resolution::Fallback { .. } = out.resolution {
+            // The rows need more speed than the limit: solve them without the cone and scale
+            // the command down. Its direction then changes smoothly from one step to the
+            // next, where switching to a separate fallback law made a unicycle weave (and
+            // pay turning power for it).
+            let free = Objective {
+                speed_limit: None,
+                ..objective
+            };
+            let relaxed = self.filter.filter(&free, &self.rows, stages, fallback);
+            if matches!(
+                relaxed.resolution,
+                Resolution::PassedThrough | Resolution::Modified
+            ) {
+                let mut z = relaxed.z;
+                let speed = z[1].hypot(z[2]);
+                if speed > p.u_max {
+                    z[1] *= p.u_max / speed;
+                    z[2] *= p.u_max / speed;
+                }
+                out = FilterOutcome {
+                    z,
+                    resolution: Resolution::Relaxed { stage: 1 },
+                    solves: out.solves + relaxed.solves,
+                    iterations: out.iterations + relaxed.iterations,
+                    last_solve: relaxed.last_solve,
+                };
+            }
+        }
         match out.resolution {
             Resolution::Relaxed { .. } => self.counters.relaxations += 1,
             Resolution::Fallback { .. } => self.counters.fallbacks += 1,

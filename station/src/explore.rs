@@ -128,8 +128,13 @@ pub fn run(args: &ExploreArgs) -> ExitCode {
             ..exploration.clone()
         };
         let params = cfg.homing_params(mazes[0].station);
-        if let Err(e) = params.validate() {
-            return usage(format!("--v-r {v_r}: {e}"));
+        match params.validate() {
+            Ok(st) => eprintln!(
+                "v_r {v_r} m/s: Lemma 12 holds (v_r <= sqrt(m0/m2) = {:.3} <= u_max = {}); \
+                 power disturbance margin Delta_p* (6.28) = {:.1} W; return priced at {:.1} J/m",
+                st.v_star, st.u_max, st.disturbance_margin, st.per_metre
+            ),
+            Err(e) => return usage(format!("--v-r {v_r}: {e}")),
         }
     }
     for m in &methods {

@@ -2,11 +2,15 @@
 //!
 //! Around each interior waypoint `w_i` the robot spins; the energy barrier reserves
 //! `δ̃(s) = (L/v_r)(Σ P_i σ̃_i(s) + Δ_ε)` (6.69), in joules per unit of `s`, so that
-//! `δ̃ η` is a power. Each bump spans `d̃ = 2 max(d̃_a, d)` of path (Theorem 9) with
-//! `d̃_a = ℓ (π/2) ln(ψ_i/ε_ω)` (6.67); its height is the turning power at the largest turn rate
-//! of Lemma 15, `ω_i = (v_r/ℓ) sin ψ_i` (6.58).
+//! `δ̃ η` is a power. Each bump's height is the turning power at the largest turn rate of
+//! Lemma 15, `ω_i = (v_r/ℓ) sin ψ_i` (6.58), with `d̃_a = ℓ (π/2) ln(ψ_i/ε_ω)` (6.67).
 //!
 //! Choices:
+//! * The bump starts `max(d̃_a, d)` before the waypoint, as in Theorem 9's `d̃ = 2 max(d̃_a, d)`,
+//!   but ends `d̃_a + trail` after it: the robot trails the reference by up to `d` (more when a
+//!   unicycle is turning at its limit), so it starts its turn that much later than the
+//!   reference passes `w_i`, and needs `d̃_a` of its own travel to attenuate it. The symmetric
+//!   window let the reserve end while the robot was still turning.
 //! * `P_i` is the turning *excess* `P_u(v, ω_i) − P_u(v, 0) = m'_u1|ω_i| + m'_u2 ω_i²`, which is
 //!   `Δ_ω` as (6.52) defines it; (6.62) writes `P_u(0, ω_i)`, which also counts the idle power
 //!   `m_u0` that the straight-line term `P(v_r)/v_r` already pays for.
@@ -85,16 +89,18 @@ pub struct TurnProfile {
 }
 
 impl TurnProfile {
-    /// The reserve for `path` at return speed `v_r` with tracking distance `d`.
+    /// The reserve for `path` at return speed `v_r`, tracking distance `d`, for a robot that
+    /// trails the reference by up to `trail ≥ d`.
     pub fn new(
         path: &SmoothPath,
         power: &UnicyclePower,
         reserve: &TurningReserve,
         v_r: f64,
         d: f64,
+        trail: f64,
     ) -> Self {
         let mut profile = Self::default();
-        profile.rebuild(path, power, reserve, v_r, d);
+        profile.rebuild(path, power, reserve, v_r, d, trail);
         profile
     }
 
@@ -106,6 +112,7 @@ impl TurnProfile {
         reserve: &TurningReserve,
         v_r: f64,
         d: f64,
+        trail: f64,
     ) {
         let l = path.length();
         self.scale = l / v_r;
@@ -118,9 +125,9 @@ impl TurnProfile {
             if p_i <= 0.0 {
                 continue;
             }
-            let width = 2.0 * reserve.attenuation_distance(psi).max(d) / l;
+            let d_a = reserve.attenuation_distance(psi);
             let s_i = knots[k + 1];
-            let (lo, hi) = (s_i - 0.5 * width, s_i + 0.5 * width);
+            let (lo, hi) = (s_i - d_a.max(d) / l, s_i + (d_a + trail) / l);
             let norm = 1.0 / (self.beta * -(-self.beta * (hi - lo)).exp_m1());
             self.bumps.push(Bump {
                 lo,
@@ -194,7 +201,7 @@ mod tests {
         let power = UnicyclePower::default();
         let r = TurningReserve::default();
         let v_r = 0.5;
-        let t = TurnProfile::new(&p, &power, &r, v_r, 0.5);
+        let t = TurnProfile::new(&p, &power, &r, v_r, 0.5, 0.5);
         assert_eq!(t.bumps.len(), 2);
         // At the right-angle corner: ω = (v_r/ℓ) sin(π/2) = 1.67 rad/s, clamped to 0.8.
         let s1 = p.knots()[1];
@@ -202,11 +209,16 @@ mod tests {
         assert!((t.power(s1) - expect).abs() < 1e-3 * expect);
         // Far from corners only the floor Δ_ε remains.
         assert!((t.power(0.1) - t.floor).abs() < 1e-9);
-        // The bump covers d̃ = 2 max(d̃_a, d) of path around the knot.
+        // The bump covers max(d̃_a, d) before the knot and d̃_a + trail after it.
         let da = r.attenuation_distance(FRAC_PI_2);
-        let half = da.max(0.5) / p.length();
-        assert!(t.power(s1 + 0.5 * half) > 0.9 * expect);
-        assert!(t.power(s1 + 1.5 * half) - t.floor < 0.1 * (expect - t.floor));
+        let (before, after) = (da.max(0.5) / p.length(), (da + 0.5) / p.length());
+        for (inside, outside) in [
+            (s1 - 0.5 * before, s1 - 1.5 * before),
+            (s1 + 0.7 * after, s1 + 1.3 * after),
+        ] {
+            assert!(t.power(inside) > 0.9 * expect);
+            assert!(t.power(outside) - t.floor < 0.1 * (expect - t.floor));
+        }
     }
 
     #[test]
@@ -218,6 +230,7 @@ mod tests {
             &TurningReserve::default(),
             0.3,
             0.5,
+            0.8,
         );
         for s in [0.0, 0.2, p.knots()[1], 0.7, 0.99, 1.0] {
             // Composite Simpson on a fine grid.

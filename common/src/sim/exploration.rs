@@ -44,7 +44,8 @@ pub struct ExplorationConfig {
     pub tracking: f64,
     /// s, the planner's period `T`.
     pub replan_period: f64,
-    /// m, obstacle clearance of the homing planner.
+    /// m, obstacle clearance of the homing planner: the robot may trail the path by
+    /// `tracking + lag_slack`, and its wheel centre sits `ℓ` behind the handle point.
     pub clearance: f64,
     /// s, lidar period.
     pub scan_period: f64,
@@ -52,6 +53,8 @@ pub struct ExplorationConfig {
     pub explorer: ExplorerConfig,
     pub power: UnicyclePower,
     pub drive: HandleMap,
+    /// What the energy row is fed as the current power `P`.
+    pub power_feed: PowerFeed,
     /// The filter's settings; station, energy, speeds and robot model are overwritten from
     /// the fields above.
     pub homing: HomingParams,
@@ -70,12 +73,13 @@ impl Default for ExplorationConfig {
             station_radius: 1.0,
             tracking: 0.5,
             replan_period: 2.0,
-            clearance: 0.5,
+            clearance: 0.6,
             scan_period: 0.2,
             lidar: Lidar::default(),
             explorer: ExplorerConfig::default(),
             power: UnicyclePower::default(),
             drive: HandleMap::default(),
+            power_feed: PowerFeed::Measured,
             homing: HomingParams::default(),
         }
     }
@@ -103,6 +107,18 @@ impl ExplorationConfig {
             ..self.homing
         }
     }
+}
+
+/// The power the energy row (6.57) sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PowerFeed {
+    /// The plant's true power `P_u(v, ω)`, as a power sensor would report it.
+    Measured,
+    /// (6.73)'s `P(u) + Δ_ω`: the straight-line model at the last command plus the modelled
+    /// turning power at `s`. Turning spikes then reach the barrier through the measured `E`
+    /// (at rate `γ_e`) instead of speeding up the reference at once.
+    Model,
 }
 
 /// The method under test.
@@ -206,7 +222,7 @@ pub fn run(
     let mut knowledge = Knowledge::new(&maze.grid);
     knowledge.mark_free_disc(maze.start, 1.5);
     knowledge.mark_free_disc(maze.station, 1.5);
-    let mut explorer = FrontierExplorer::new(config.explorer.clone(), seed);
+    let mut explorer = FrontierExplorer::new(config.explorer, seed);
     let planner = HomingPlanner {
         clearance: config.clearance,
     };
@@ -269,8 +285,14 @@ pub fn run(
         let (v, w) = config
             .drive
             .inputs(pose.heading, Vec2::new(step.u[0], step.u[1]));
-        power = config.power.power(v, w);
-        energy += power * dt;
+        let true_power = config.power.power(v, w);
+        energy += true_power * dt;
+        power = match config.power_feed {
+            PowerFeed::Measured => true_power,
+            PowerFeed::Model => {
+                config.power.linear().power(step.u[0].hypot(step.u[1])) + step.reserve
+            }
+        };
         pose.advance(v, w, dt);
         t += dt;
         out.steps += 1;
