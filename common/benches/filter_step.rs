@@ -1,5 +1,5 @@
-//! The agent's filter step against a bare Clarabel solve and the exact solver, same QPs,
-//! same run. Prints medians, p99s and ratios.
+//! The agent's filter step (FW1) and the homing step (FW2) against a bare Clarabel solve and
+//! the exact solver, same QPs, same run. Prints medians, p99s and ratios.
 //!
 //! `cargo bench -p homeward-common --bench filter_step`
 
@@ -8,6 +8,7 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT}
 use homeward_common::agent::{table_5_1_params, Agent, OwnState, PeerView, StepInput};
 use homeward_common::filter::exact::ExactQp;
 use homeward_common::filter::{Objective, Resolution, Row};
+use homeward_common::homing::{Homing, HomingInput, HomingParams, ReturnPolicy};
 use homeward_common::wire::Phase;
 use homeward_common::Vec2;
 use rand::{Rng, SeedableRng};
@@ -57,7 +58,7 @@ fn bare_clarabel(objective: &Objective, rows: &[Row]) -> f64 {
     let mut cones = vec![SupportedConeT::NonnegativeConeT(m)];
     if let Some(l) = objective.speed_limit {
         ti.extend([m + 1, m + 2]);
-        tj.extend([0, 1]);
+        tj.extend(l.axes);
         tv.extend([-1.0, -1.0]);
         b.extend([l.max, 0.0, 0.0]);
         cones.push(SupportedConeT::SecondOrderConeT(3));
@@ -196,7 +197,73 @@ fn run(label: &str, u_max: Option<f64>) {
     }
 }
 
+/// FW2: the homing step (path smoothing, reserve, rows, Clarabel with the cone, checks) at
+/// states where the energy row binds, against a bare Clarabel solve of the same QP.
+fn run_homing() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let waypoints = [
+        Vec2::new(6.0, 7.0),
+        Vec2::new(6.0, 12.0),
+        Vec2::new(14.0, 12.0),
+        Vec2::new(14.0, 3.0),
+        Vec2::new(3.0, 3.0),
+        Vec2::new(0.0, 0.0),
+    ];
+    let params = HomingParams::default();
+    let mut base = Homing::new(params, ReturnPolicy::EsCbf, waypoints[0]).expect("valid");
+    base.offer(&waypoints, waypoints[0], 0.0, 40.0);
+    let length = base.path().expect("a path").length();
+    let (mut t_step, mut t_bare) = (Vec::new(), Vec::new());
+    let mut tries = 0;
+    while t_step.len() < 3000 && tries < 200_000 {
+        tries += 1;
+        let mut homing = base.clone();
+        // Energy left close to the price of the way home: the reference has to move.
+        let price = 88.8 * length + 3000.0;
+        let energy = params.e_nom - price * rng.gen_range(0.95..1.05);
+        let angle = rng.gen_range(0.0..std::f64::consts::TAU);
+        let input = HomingInput {
+            position: waypoints[0] + 0.2 * Vec2::new(angle.cos(), angle.sin()),
+            energy,
+            power: rng.gen_range(30.0..120.0),
+            nominal: 0.5 * Vec2::new(angle.sin(), -angle.cos()),
+        };
+        let start = Instant::now();
+        let step = black_box(homing.step(black_box(&input), 0.1));
+        let elapsed = start.elapsed().as_secs_f64();
+        if step.resolution != Resolution::Modified {
+            continue;
+        }
+        t_step.push(elapsed);
+        let (objective, rows) = homing.last_problem().expect("a QP");
+        t_bare.push(bare_clarabel(&objective, rows));
+    }
+    let us = 1e6;
+    let (s50, s99) = (percentile(&mut t_step, 0.5), percentile(&mut t_step, 0.99));
+    let (b50, b99) = (percentile(&mut t_bare, 0.5), percentile(&mut t_bare, 0.99));
+    println!(
+        "FW2 homing step (unicycle model, 6-waypoint path, cone): {} active QPs",
+        t_step.len()
+    );
+    println!(
+        "  homing step (path + rows + Clarabel):  median {:8.1} µs  p99 {:8.1} µs",
+        s50 * us,
+        s99 * us
+    );
+    println!(
+        "  bare Clarabel solve, same QP:          median {:8.1} µs  p99 {:8.1} µs",
+        b50 * us,
+        b99 * us
+    );
+    println!(
+        "  ratio step / bare Clarabel:            median {:8.2}     p99 {:8.2}",
+        s50 / b50,
+        s99 / b99
+    );
+}
+
 fn main() {
     run("polyhedral QP (no speed limit)", None);
     run("with the speed limit as a second-order cone", Some(0.3));
+    run_homing();
 }

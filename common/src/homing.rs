@@ -359,6 +359,7 @@ pub struct Homing {
     baseline_eta: Option<f64>,
     counters: HomingCounters,
     rows: Vec<Row>,
+    objective: Option<Objective>,
 }
 
 /// The active path: raw waypoints (the first one tracks the robot) and their smoothing.
@@ -423,6 +424,7 @@ impl Homing {
             baseline_eta: None,
             counters: HomingCounters::default(),
             rows: Vec::with_capacity(4),
+            objective: None,
         };
         homing.straight_path(position);
         Ok(homing)
@@ -443,6 +445,11 @@ impl Homing {
 
     pub fn counters(&self) -> HomingCounters {
         self.counters
+    }
+
+    /// The QP of the last step (objective and rows), for diagnostics and benchmarks.
+    pub fn last_problem(&self) -> Option<(Objective, &[Row])> {
+        self.objective.map(|o| (o, self.rows.as_slice()))
     }
 
     /// The path parameter `s`.
@@ -664,6 +671,7 @@ impl Homing {
         } else {
             follow
         };
+        self.objective = Some(objective);
         let fallback = [fallback_eta, chase.x, chase.y];
         let mut out: FilterOutcome = self.filter.filter(&objective, &self.rows, stages, fallback);
         if let Resolution::Fallback { .. } = out.resolution {

@@ -16,8 +16,8 @@
 //! * [`maze_campaign`]: ES-CBF against the threshold baseline over mazes × seeds (§6.7).
 
 pub mod campaign;
-pub mod explore;
 pub mod exploration;
+pub mod explore;
 pub mod fleet;
 pub mod gossip;
 pub mod maze;
