@@ -110,6 +110,14 @@ fn panel(
     Ok(())
 }
 
+/// A category axis label without the quotes of `Debug`.
+fn segment_label(v: &SegmentValue<&String>) -> String {
+    match v {
+        SegmentValue::Exact(l) | SegmentValue::CenterOf(l) => (*l).clone(),
+        SegmentValue::Last => String::new(),
+    }
+}
+
 fn lines(v: &[Vec<f64>]) -> Vec<&[f64]> {
     v.iter().map(Vec::as_slice).collect()
 }
@@ -202,6 +210,7 @@ pub fn separation_boxplot(summaries: &[ScenarioSummary], path: &Path) -> Result<
     chart
         .configure_mesh()
         .y_desc("error (s)")
+        .x_label_formatter(&segment_label)
         .light_line_style(WHITE)
         .draw()
         .map_err(draw_err(path))?;
@@ -255,7 +264,8 @@ pub fn area_boxplot(summary: &MazeCampaignSummary, path: &Path) -> Result<(), Pl
         .map(|g| format!("{} v_r={}", g.method, g.v_r))
         .collect();
     let (lo, hi) = range(groups.iter().flat_map(|g| g.area.iter().copied())).unwrap_or((0.0, 1.0));
-    let root = SVGBackend::new(path, (200 + 170 * labels.len() as u32, 650)).into_drawing_area();
+    let root = SVGBackend::new(path, ((200 + 170 * labels.len() as u32).max(900), 650))
+        .into_drawing_area();
     root.fill(&WHITE).map_err(draw_err(path))?;
     let mut chart = ChartBuilder::on(&root)
         .caption(
@@ -270,6 +280,7 @@ pub fn area_boxplot(summary: &MazeCampaignSummary, path: &Path) -> Result<(), Pl
     chart
         .configure_mesh()
         .y_desc("area covered (m²)")
+        .x_label_formatter(&segment_label)
         .light_line_style(WHITE)
         .draw()
         .map_err(draw_err(path))?;
