@@ -8,7 +8,9 @@ use std::collections::BTreeSet;
 use homeward_common::agent::{AgentParams, Gains};
 use homeward_common::battery::ExponentialBattery;
 use homeward_common::cbf::ChargingStation;
-use homeward_common::homing::{HomingError, HomingGains, HomingParams, ReturnPolicy, RobotModel};
+use homeward_common::homing::{
+    HomingError, HomingGains, HomingParams, ReturnNominal, ReturnPolicy, RobotModel,
+};
 use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::path::{PathError, Smoothing};
 use homeward_common::peers::PeerTableConfig;
@@ -130,6 +132,9 @@ pub struct PathSettings {
     pub robot: RobotModel,
     /// `{ type = "es_cbf" }` (default) or `{ type = "threshold", tau = 0.3 }` (baseline 6.76).
     pub policy: ReturnPolicy,
+    /// The nominal once the path is frozen: `"reference"` (default, follow the reference) or
+    /// `"mission"` (keep `u_nom`, as (6.41) is written).
+    pub return_nominal: ReturnNominal,
 }
 
 impl Default for PathSettings {
@@ -150,6 +155,7 @@ impl Default for PathSettings {
             smoothing: h.smoothing,
             robot: h.robot,
             policy: ReturnPolicy::EsCbf,
+            return_nominal: h.return_nominal,
         }
     }
 }
@@ -493,6 +499,7 @@ impl AgentConfig {
             energy_margin: p.energy_margin,
             smoothing: p.smoothing,
             robot: p.robot,
+            return_nominal: p.return_nominal,
         };
         let stability = h
             .validate()

@@ -125,7 +125,7 @@ pub enum ReturnPolicy {
 
 /// Everything FW2 needs to know, validated by [`HomingParams::validate`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct HomingParams {
     /// J, the energy budget `E_nom`.
     pub e_nom: f64,
@@ -156,6 +156,20 @@ pub struct HomingParams {
     pub energy_margin: f64,
     pub smoothing: Smoothing,
     pub robot: RobotModel,
+    /// The nominal command once the path is frozen (the robot is on its way home).
+    pub return_nominal: ReturnNominal,
+}
+
+/// What the QP stays close to once the robot is on its way home.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReturnNominal {
+    /// Follow the reference `d` behind it: `∂x_r/∂s η + ∂x_r/∂t − γ_d (x − x_r + d t̂)`,
+    /// with `t̂` the path's direction, at most `u_max`.
+    #[default]
+    Reference,
+    /// Keep the mission's `u_nom` (the thesis's QP (6.41) as written).
+    Mission,
 }
 
 impl Default for HomingParams {
@@ -178,6 +192,7 @@ impl Default for HomingParams {
             energy_margin: 10.0,
             smoothing: Smoothing::default(),
             robot: RobotModel::default(),
+            return_nominal: ReturnNominal::default(),
         }
     }
 }
@@ -357,6 +372,8 @@ pub struct Homing {
     s: f64,
     /// Baseline: `η = v_r / L` once returning.
     baseline_eta: Option<f64>,
+    /// `η` of the last step.
+    last_eta: f64,
     counters: HomingCounters,
     rows: Vec<Row>,
     objective: Option<Objective>,
@@ -422,6 +439,7 @@ impl Homing {
             scratch: None,
             s: 0.0,
             baseline_eta: None,
+            last_eta: 0.0,
             counters: HomingCounters::default(),
             rows: Vec::with_capacity(4),
             objective: None,
@@ -481,6 +499,7 @@ impl Homing {
     /// After a charge: the reference starts over at the robot, on the straight line home.
     pub fn reset(&mut self, position: Vec2) {
         self.s = 0.0;
+        self.last_eta = 0.0;
         self.baseline_eta = None;
         self.straight_path(position);
     }
@@ -655,9 +674,31 @@ impl Homing {
                 (eta, 1, eta)
             }
         };
+        // On the way home the mission's pull no longer matters, and its sideways part costs a
+        // unicycle turning power the return is not priced for: follow the reference instead.
+        let nominal_u = match (p.return_nominal, frozen) {
+            (ReturnNominal::Reference, true) => {
+                // Trail the reference by `d` along the path, the regime Proposition 2 prices
+                // (`δ_m = δ − d`): closing the gap instead would arrive early and waste
+                // `(P(v_r)/v_r)·d` joules per return.
+                let along = if tangent.norm() > 0.0 {
+                    tangent.normalize()
+                } else {
+                    Vec2::zeros()
+                };
+                let trail = x_r - p.tracking * along;
+                let follow = tangent * self.last_eta + dxr_dt - p.gains.gamma_d * (x - trail);
+                if follow.norm() > p.u_max {
+                    follow * (p.u_max / follow.norm())
+                } else {
+                    follow
+                }
+            }
+            _ => input.nominal,
+        };
         let objective = Objective {
             weights: [1.0, 1.0, 1.0],
-            nominal: [nominal_eta, input.nominal.x, input.nominal.y],
+            nominal: [nominal_eta, nominal_u.x, nominal_u.y],
             speed_limit: Some(SpeedLimit {
                 max: p.u_max,
                 axes: [1, 2],
@@ -710,6 +751,7 @@ impl Homing {
         }
         let eta = out.z[0];
         let u = Vec2::new(out.z[1], out.z[2]);
+        self.last_eta = eta;
 
         // Advance s (6.14) and the first waypoint (6.37), integrated exactly for this step.
         self.s = (s + eta * dt).clamp(0.0, 1.0);

@@ -281,3 +281,57 @@ proptest! {
         prop_assert!(eoa >= 0.0, "{} J over budget", -eoa);
     }
 }
+
+#[test]
+fn on_the_way_home_the_robot_follows_the_reference_not_the_mission() {
+    use homeward_common::homing::ReturnNominal;
+    let start = Vec2::new(8.0, 0.0);
+    let mut runs = Vec::new();
+    for return_nominal in [ReturnNominal::Reference, ReturnNominal::Mission] {
+        let p = HomingParams {
+            return_nominal,
+            ..params(single_integrator(), 1500.0, 0.5)
+        };
+        let mut homing = Homing::new(p, ReturnPolicy::EsCbf, start).expect("valid");
+        let (mut x, mut energy, mut sideways) = (start, 0.0, 0.0f64);
+        let power = p.robot.linear();
+        for _ in 0..2000 {
+            // The mission pulls sideways, across the straight path home.
+            let step = homing.step(
+                &HomingInput {
+                    position: x,
+                    energy,
+                    power: power.power(0.5),
+                    nominal: Vec2::new(0.0, 0.5),
+                },
+                DT,
+            );
+            let u = Vec2::new(step.u[0], step.u[1]);
+            if step.frozen && x.norm() > p.station.radius {
+                // Across the straight line home (the station is at the origin).
+                let home = -x / x.norm();
+                sideways = sideways.max((u.x * home.y - u.y * home.x).abs());
+            }
+            energy += power.power(u.norm()) * DT;
+            x += u * DT;
+            if homing.arrived(x) && step.frozen {
+                break;
+            }
+        }
+        assert!(homing.arrived(x), "{return_nominal:?}: came home");
+        runs.push((sideways, p.e_nom - energy));
+    }
+    let ((ref_side, ref_eoa), (mission_side, mission_eoa)) = (runs[0], runs[1]);
+    assert!(
+        ref_side < 0.1,
+        "following the reference: {ref_side} m/s sideways"
+    );
+    assert!(
+        mission_side > 0.2,
+        "keeping u_nom: {mission_side} m/s sideways"
+    );
+    assert!(
+        ref_eoa >= 0.0 && mission_eoa >= 0.0,
+        "{ref_eoa} {mission_eoa}"
+    );
+}
