@@ -124,21 +124,12 @@ impl SimRobot {
 
     /// The mission's nominal velocity at fleet time `now`, m/s.
     pub fn nominal(&mut self, now: f64, dt: f64) -> Result<Vec2, MissionError> {
-        let positions = [self.body.position];
-        let headings = [match self.body.kinematics {
+        let heading = match self.body.kinematics {
             Kinematics::SingleIntegrator => None,
             Kinematics::Unicycle { .. } => Some(self.body.heading),
-        }];
-        let charging = [self.inside()];
-        let world = WorldView {
-            time: now,
-            dt,
-            positions: &positions,
-            headings: &headings,
-            charging: &charging,
-            obstacles: &[],
         };
-        self.mission.nominal(0, &world)
+        let (position, inside) = (self.body.position, self.inside());
+        solo_nominal(&mut self.mission, now, dt, position, heading, inside)
     }
 }
 
@@ -260,17 +251,27 @@ impl PathSim {
 
     /// The mission's nominal velocity at fleet time `now`, m/s.
     pub fn nominal(&mut self, now: f64, dt: f64) -> Result<Vec2, MissionError> {
-        let positions = [self.position()];
-        let headings = [self.heading()];
-        let charging = [self.inside()];
-        let world = WorldView {
-            time: now,
-            dt,
-            positions: &positions,
-            headings: &headings,
-            charging: &charging,
-            obstacles: &[],
-        };
-        self.mission.nominal(0, &world)
+        let (position, heading, inside) = (self.position(), self.heading(), self.inside());
+        solo_nominal(&mut self.mission, now, dt, position, heading, inside)
     }
+}
+
+/// The nominal of a one-robot mission (the embedded robot is alone in its world).
+fn solo_nominal(
+    mission: &mut Mission,
+    now: f64,
+    dt: f64,
+    position: Vec2,
+    heading: Option<f64>,
+    charging: bool,
+) -> Result<Vec2, MissionError> {
+    let world = WorldView {
+        time: now,
+        dt,
+        positions: &[position],
+        headings: &[heading],
+        charging: &[charging],
+        obstacles: &[],
+    };
+    mission.nominal(0, &world)
 }

@@ -158,26 +158,14 @@ fn run(label: &str, u_max: Option<f64>) {
         }
     }
     let us = 1e6;
-    let (s50, s99) = (percentile(&mut t_step, 0.5), percentile(&mut t_step, 0.99));
-    let (b50, b99) = (percentile(&mut t_bare, 0.5), percentile(&mut t_bare, 0.99));
     println!(
         "{label}: {} active QPs (the filter modified the nominal command)",
         cases.len()
     );
-    println!(
-        "  agent step (rows + Clarabel + checks): median {:8.1} µs  p99 {:8.1} µs",
-        s50 * us,
-        s99 * us
-    );
-    println!(
-        "  bare Clarabel solve, same QP:          median {:8.1} µs  p99 {:8.1} µs",
-        b50 * us,
-        b99 * us
-    );
-    println!(
-        "  ratio step / bare Clarabel:            median {:8.2}     p99 {:8.2}",
-        s50 / b50,
-        s99 / b99
+    let (s50, s99) = report(
+        "agent step (rows + Clarabel + checks):",
+        &mut t_step,
+        &mut t_bare,
     );
     if !t_exact.is_empty() {
         let (e50, e99) = (
@@ -195,6 +183,31 @@ fn run(label: &str, u_max: Option<f64>) {
             s99 / e99
         );
     }
+}
+
+/// Print a step's median and p99 against the bare Clarabel solves; returns the step's.
+fn report(what: &str, t_step: &mut [f64], t_bare: &mut [f64]) -> (f64, f64) {
+    let us = 1e6;
+    let (s50, s99) = (percentile(t_step, 0.5), percentile(t_step, 0.99));
+    let (b50, b99) = (percentile(t_bare, 0.5), percentile(t_bare, 0.99));
+    println!(
+        "  {what:<38} median {:8.1} µs  p99 {:8.1} µs",
+        s50 * us,
+        s99 * us
+    );
+    println!(
+        "  {:<38} median {:8.1} µs  p99 {:8.1} µs",
+        "bare Clarabel solve, same QP:",
+        b50 * us,
+        b99 * us
+    );
+    println!(
+        "  {:<38} median {:8.2}     p99 {:8.2}",
+        "ratio step / bare Clarabel:",
+        s50 / b50,
+        s99 / b99
+    );
+    (s50, s99)
 }
 
 /// FW2: the homing step (path smoothing, reserve, rows, Clarabel with the cone, checks) at
@@ -238,27 +251,14 @@ fn run_homing() {
         let (objective, rows) = homing.last_problem().expect("a QP");
         t_bare.push(bare_clarabel(&objective, rows));
     }
-    let us = 1e6;
-    let (s50, s99) = (percentile(&mut t_step, 0.5), percentile(&mut t_step, 0.99));
-    let (b50, b99) = (percentile(&mut t_bare, 0.5), percentile(&mut t_bare, 0.99));
     println!(
         "FW2 homing step (unicycle model, 6-waypoint path, cone): {} active QPs",
         t_step.len()
     );
-    println!(
-        "  homing step (path + rows + Clarabel):  median {:8.1} µs  p99 {:8.1} µs",
-        s50 * us,
-        s99 * us
-    );
-    println!(
-        "  bare Clarabel solve, same QP:          median {:8.1} µs  p99 {:8.1} µs",
-        b50 * us,
-        b99 * us
-    );
-    println!(
-        "  ratio step / bare Clarabel:            median {:8.2}     p99 {:8.2}",
-        s50 / b50,
-        s99 / b99
+    report(
+        "homing step (path + rows + Clarabel):",
+        &mut t_step,
+        &mut t_bare,
     );
 }
 

@@ -198,34 +198,28 @@ impl SmoothPath {
             .min(self.units.len() - 1)
     }
 
+    /// The segments whose weight `σ_i(s)` is not negligible, with that weight.
+    fn weighted_segments(&self, s: f64) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let reach = CUTOFF / self.beta;
+        (self.first_segment(s)..self.units.len())
+            .take_while(move |i| self.knots[*i] <= s + reach + self.eps)
+            .filter_map(move |i| self.weight(i, s).map(|w| (i, w)))
+    }
+
     /// `p(s)` (6.6), with exact endpoints.
     pub fn point(&self, s: f64) -> Vec2 {
-        let mut p = Vec2::zeros();
-        let reach = CUTOFF / self.beta;
-        for i in self.first_segment(s)..self.units.len() {
-            if self.knots[i] > s + reach + self.eps {
-                break;
-            }
-            if let Some(w) = self.weight(i, s) {
-                p += w * self.interpolate(i, s);
-            }
-        }
+        let p = self
+            .weighted_segments(s)
+            .fold(Vec2::zeros(), |p, (i, w)| p + w * self.interpolate(i, s));
         p + (1.0 - s) * self.fix[0] + s * self.fix[1]
     }
 
     /// `∂p/∂s ≈ L Σ σ_i(s) ê_i` (6.23): the tangent the controller uses (Lemma 11 drops the
     /// sigmoid-derivative terms of (6.10) for large `β`). Its norm is at most `L`.
     pub fn tangent(&self, s: f64) -> Vec2 {
-        let mut t = Vec2::zeros();
-        let reach = CUTOFF / self.beta;
-        for i in self.first_segment(s)..self.units.len() {
-            if self.knots[i] > s + reach + self.eps {
-                break;
-            }
-            if let Some(w) = self.weight(i, s) {
-                t += w * self.units[i];
-            }
-        }
+        let t = self
+            .weighted_segments(s)
+            .fold(Vec2::zeros(), |t, (i, w)| t + w * self.units[i]);
         self.length * t + (self.fix[1] - self.fix[0])
     }
 
