@@ -8,6 +8,8 @@ use std::path::Path;
 use homeward_common::sim::campaign::ScenarioSummary;
 use homeward_common::sim::fleet::Series;
 use homeward_common::sim::maze_campaign::{MazeCampaignSummary, MethodSummary};
+use plotters::coord::ranged1d::SegmentedCoord;
+use plotters::coord::types::{RangedCoordf32, RangedSlice};
 use plotters::prelude::*;
 
 /// Why a plot could not be drawn.
@@ -110,6 +112,39 @@ fn panel(
     Ok(())
 }
 
+/// A chart with categories on x and an `f32` range on y.
+type CategoryChart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<SegmentedCoord<RangedSlice<'a, String>>, RangedCoordf32>,
+>;
+
+/// A chart with one category per label on x and `lo..hi` on y, its mesh drawn.
+fn category_chart<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    path: &Path,
+    caption: &str,
+    labels: &'a [String],
+    (lo, hi): (f64, f64),
+    y_desc: &str,
+) -> Result<CategoryChart<'a, 'b>, PlotError> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(labels.into_segmented(), lo as f32..hi as f32)
+        .map_err(draw_err(path))?;
+    chart
+        .configure_mesh()
+        .y_desc(y_desc)
+        .x_label_formatter(&segment_label)
+        .light_line_style(WHITE)
+        .draw()
+        .map_err(draw_err(path))?;
+    Ok(chart)
+}
+
 /// A category axis label without the quotes of `Debug`.
 fn segment_label(v: &SegmentValue<&String>) -> String {
     match v {
@@ -195,25 +230,17 @@ pub fn separation_boxplot(summaries: &[ScenarioSummary], path: &Path) -> Result<
             .chain([0.0]),
     )
     .unwrap_or((-1.0, 1.0));
-    let root = SVGBackend::new(path, (300 + 250 * labels.len() as u32, 700)).into_drawing_area();
+    let root = SVGBackend::new(path, ((300 + 250 * labels.len() as u32).max(900), 700))
+        .into_drawing_area();
     root.fill(&WHITE).map_err(draw_err(path))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Consecutive-arrival error ΔT − δ_t after the first cycle (o: beyond 1.5 IQR; red dot: −1 % δ_t)",
-            ("sans-serif", 18),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(labels[..].into_segmented(), lo as f32..hi as f32)
-        .map_err(draw_err(path))?;
-    chart
-        .configure_mesh()
-        .y_desc("error (s)")
-        .x_label_formatter(&segment_label)
-        .light_line_style(WHITE)
-        .draw()
-        .map_err(draw_err(path))?;
+    let mut chart = category_chart(
+        &root,
+        path,
+        "Consecutive-arrival error ΔT − δ_t after the first cycle (o: beyond 1.5 IQR; red dot: −1 % δ_t)",
+        &labels,
+        (lo, hi),
+        "error (s)",
+    )?;
     chart
         .draw_series(
             labels
@@ -267,23 +294,14 @@ pub fn area_boxplot(summary: &MazeCampaignSummary, path: &Path) -> Result<(), Pl
     let root = SVGBackend::new(path, ((200 + 170 * labels.len() as u32).max(900), 650))
         .into_drawing_area();
     root.fill(&WHITE).map_err(draw_err(path))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Area covered per run (red: energy budget broken at some return; green: kept)",
-            ("sans-serif", 18),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(labels[..].into_segmented(), lo as f32..hi as f32)
-        .map_err(draw_err(path))?;
-    chart
-        .configure_mesh()
-        .y_desc("area covered (m²)")
-        .x_label_formatter(&segment_label)
-        .light_line_style(WHITE)
-        .draw()
-        .map_err(draw_err(path))?;
+    let mut chart = category_chart(
+        &root,
+        path,
+        "Area covered per run (red: energy budget broken at some return; green: kept)",
+        &labels,
+        (lo, hi),
+        "area covered (m²)",
+    )?;
     chart
         .draw_series(labels.iter().zip(&groups).map(|(l, g)| {
             Boxplot::new_vertical(SegmentValue::CenterOf(l), &Quartiles::new(&g.area)).width(50)
