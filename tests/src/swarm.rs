@@ -50,6 +50,20 @@ pub struct SwarmSpec {
 pub const V_LB: f64 = 7.2;
 
 impl SwarmSpec {
+    /// The fleet of the 3-robot swarm tests: Table 5.2's battery (`k_e` 0.00195), `δ_t` 200 s
+    /// (`δ_t,cr` ≈ 248 s), `T_ch` 25 s, clock ×40, control 100 Hz, gossip 20 Hz: a cycle
+    /// (≈ 745 s) takes ≈ 19 s of wall time and `tol = 4.8 s`.
+    pub const THREE_ROBOTS_X40: SwarmSpec = SwarmSpec {
+        robots: 3,
+        speedup: 40.0,
+        control_rate_hz: 100.0,
+        gossip_rate_hz: 20.0,
+        delta_t: 200.0,
+        t_ch: 25.0,
+        k_e: 0.00195,
+        radius: 0.3,
+    };
+
     /// s (fleet), time between two estimates of a robot: `T_g = speedup / gossip_rate`.
     pub fn gossip_period(&self) -> f64 {
         self.speedup / self.gossip_rate_hz

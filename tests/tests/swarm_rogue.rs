@@ -17,16 +17,7 @@ use zenoh::handlers::RingChannel;
 
 /// As swarm test 1: Table 5.2's battery, 3 robots, `δ_t` 200 s (`δ_t,cr` ≈ 248 s), clock ×40.
 /// `tol = 2 (T_g + T_c)`, `T_g = 40 / 20 Hz = 2 s`, `T_c = 40 / 100 Hz = 0.4 s`: `tol = 4.8 s`.
-const SPEC: SwarmSpec = SwarmSpec {
-    robots: 3,
-    speedup: 40.0,
-    control_rate_hz: 100.0,
-    gossip_rate_hz: 20.0,
-    delta_t: 200.0,
-    t_ch: 25.0,
-    k_e: 0.00195,
-    radius: 0.3,
-};
+const SPEC: SwarmSpec = SwarmSpec::THREE_ROBOTS_X40;
 
 /// The incarnation of the rogue's forgeries (the recorder ignores it).
 const ROGUE_INCARNATION: u64 = 0xBAD;

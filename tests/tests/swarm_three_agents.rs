@@ -10,16 +10,7 @@ use homeward_tests::swarm::{Recorder, Swarm, SwarmSpec};
 /// Clock ×40: a cycle (≈ 745 s) takes ≈ 19 s of wall time.
 /// `tol = 2 (T_g + T_c)` with `T_g = 40 / 20 Hz = 2 s` and `T_c = 40 / 100 Hz = 0.4 s` on the
 /// fleet clock: `tol = 4.8 s` (derivation in `SwarmSpec::tolerance`).
-const SPEC: SwarmSpec = SwarmSpec {
-    robots: 3,
-    speedup: 40.0,
-    control_rate_hz: 100.0,
-    gossip_rate_hz: 20.0,
-    delta_t: 200.0,
-    t_ch: 25.0,
-    k_e: 0.00195,
-    radius: 0.3,
-};
+const SPEC: SwarmSpec = SwarmSpec::THREE_ROBOTS_X40;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn three_agents_and_a_station_keep_the_guarantees_for_three_cycles() {
