@@ -1,13 +1,13 @@
 //! The agent's configuration: one strict `serde` tree, merged by
 //! [`homeward_transport::config::Loader`] from defaults → TOML file (`--config`) → environment
 //! (`HOMEWARD_<SECTION>__<FIELD>`) → flags. Every field documents its unit and default; the
-//! defaults run (`homeward-agent --sim` alone works).
+//! defaults run (`homeward-agent` alone starts and waits for its robot's telemetry).
 
 use std::collections::BTreeSet;
 
 use homeward_common::agent::{AgentParams, Gains};
+pub use homeward_common::battery::BatterySettings;
 use homeward_common::battery::ExponentialBattery;
-use homeward_common::cbf::ChargingStation;
 use homeward_common::homing::{
     HomingError, HomingGains, HomingParams, ReturnNominal, ReturnPolicy, RobotModel,
 };
@@ -15,11 +15,10 @@ use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::path::{PathError, Smoothing};
 use homeward_common::peers::PeerTableConfig;
 use homeward_common::power::{PowerError, ReturnStability};
-use homeward_common::sim::mission::{Arena, MissionConfig, MissionKind};
-use homeward_common::sim::plant::Kinematics;
-use homeward_common::Vec2;
+use homeward_common::site::StationSite;
 use homeward_transport::clock::ClockSettings;
 use homeward_transport::config::{ConfigError, Validate};
+use homeward_transport::flags::DaemonConfig;
 use homeward_transport::logging::LogSettings;
 use homeward_transport::session::ZenohSettings;
 use serde::{Deserialize, Serialize};
@@ -56,8 +55,6 @@ pub struct AgentConfig {
     pub station: StationSettings,
     /// FW2 (`mode = "path"`).
     pub path: PathSettings,
-    /// The embedded simulated robot (`--sim`).
-    pub sim: SimSettings,
     /// Zenoh.
     pub zenoh: ZenohSettings,
     /// Logging.
@@ -78,7 +75,6 @@ impl Default for AgentConfig {
             model: ModelSettings::default(),
             station: StationSettings::default(),
             path: PathSettings::default(),
-            sim: SimSettings::default(),
             zenoh: ZenohSettings::default(),
             log: LogSettings::default(),
         }
@@ -201,20 +197,38 @@ pub enum TelemetryLossPolicy {
     StraightReturn,
 }
 
-/// `[control]`.
+/// `[control]`: the control loop and the robot I/O rules. Wall-clock durations are converted
+/// to the fleet clock with `clock.speedup` (the stamps of telemetry, nominal and commands are
+/// fleet time).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControlSettings {
-    /// Hz (wall clock), rate of the control loop (one QP per tick); the step's `dt` is the
-    /// fleet time elapsed between ticks. Default 10.
+    /// Hz (wall clock), rate of the watchdog: the step runs on each accepted telemetry sample;
+    /// at this rate the agent checks that its input is still fresh and otherwise applies
+    /// `on_telemetry_loss`. Default 10.
     pub rate_hz: f64,
-    /// s (wall clock), telemetry older than this is lost: `on_telemetry_loss` applies.
-    /// Default 1.
+    /// s (wall clock), telemetry whose stamp is older than this is stale: it is refused on
+    /// arrival (`too_old`), and once the latest sample is this old `on_telemetry_loss`
+    /// applies. Default 1.
     pub telemetry_timeout_s: f64,
     /// `"stop"` or `"straight_return"`. Default `"stop"`.
     pub on_telemetry_loss: TelemetryLossPolicy,
-    /// s (wall clock), a nominal command older than this is replaced by zero. Default 1.
+    /// s (wall clock), a nominal command whose stamp is older than this is replaced by zero.
+    /// Default 1.
     pub nominal_timeout_s: f64,
+    /// s (wall clock), telemetry and nominals stamped further ahead of the fleet clock are
+    /// refused (`from_future`). Default 0.25.
+    pub max_input_future_s: f64,
+    /// s (wall clock), telemetry repeating the same position and voltage (bit for bit) while
+    /// the robot is told to move is a frozen pipeline after this long (`frozen`). Default 1.
+    pub frozen_after_s: f64,
+    /// V, the highest plausible voltage reading; readings at or below `V0 − k_b` (the model's
+    /// asymptote) or above this are refused (`implausible_voltage`). Unset (default):
+    /// `V0 + 0.5`.
+    pub voltage_max: Option<f64>,
+    /// s (wall clock), each command's `valid_until` is its stamp plus this: the robot stack
+    /// must stop when it passes without a newer command. Default 0.5.
+    pub command_ttl_s: f64,
 }
 
 impl Default for ControlSettings {
@@ -224,6 +238,10 @@ impl Default for ControlSettings {
             telemetry_timeout_s: 1.0,
             on_telemetry_loss: TelemetryLossPolicy::Stop,
             nominal_timeout_s: 1.0,
+            max_input_future_s: 0.25,
+            frozen_after_s: 1.0,
+            voltage_max: None,
+            command_ttl_s: 0.5,
         }
     }
 }
@@ -242,7 +260,7 @@ impl Default for GossipSettings {
     }
 }
 
-/// `[peers]`.
+/// `[peers]`: what peers may say (see `homeward_common::peers`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PeerSettings {
@@ -257,6 +275,21 @@ pub struct PeerSettings {
     /// The fleet's robots; estimates of others are refused (`unknown_robot`). Empty
     /// (default): any robot.
     pub members: Vec<RobotId>,
+    /// s (fleet clock), how far a peer's `t_a` may be from the arrival time (5.20) of its own
+    /// voltage, `V_m` and model. Default 0.5.
+    pub t_a_tolerance_s: f64,
+    /// s (fleet clock), the window over which a peer's voltage must run down. Default 60.
+    pub check_window_s: f64,
+    /// The least share of a window its voltage drop must be worth in model time. Default 0.25.
+    pub min_discharge_ratio: f64,
+    /// s (fleet clock), how much longer than its `T_a,full` a peer may stay returning.
+    /// Default 60.
+    pub overdue_slack_s: f64,
+    /// s (fleet clock), the first quarantine of an implausible peer (doubling per offence, up
+    /// to 16×). Default 60.
+    pub quarantine_s: f64,
+    /// Estimates a peer's `seq` may jump at once beyond what the gossip rate allows. Default 64.
+    pub seq_slack: u64,
 }
 
 impl Default for PeerSettings {
@@ -266,6 +299,12 @@ impl Default for PeerSettings {
             max_future_s: None,
             require_liveliness: true,
             members: Vec::new(),
+            t_a_tolerance_s: 0.5,
+            check_window_s: 60.0,
+            min_discharge_ratio: 0.25,
+            overdue_slack_s: 60.0,
+            quarantine_s: 60.0,
+            seq_slack: 64,
         }
     }
 }
@@ -281,28 +320,6 @@ pub struct StatusSettings {
 impl Default for StatusSettings {
     fn default() -> Self {
         Self { rate_hz: 1.0 }
-    }
-}
-
-/// The exponential discharge model `V(t) = V0 + k_b (e^{−k_e t} − 1)` (SPEC §1.1).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BatterySettings {
-    /// V, full voltage `V0`. Default 8.1 (Table 5.1).
-    pub v0: f64,
-    /// V, amplitude `k_b`. Default 1.1911.
-    pub k_b: f64,
-    /// 1/s, rate `k_e`. Default 0.0012.
-    pub k_e: f64,
-}
-
-impl Default for BatterySettings {
-    fn default() -> Self {
-        Self {
-            v0: 8.1,
-            k_b: 1.1911,
-            k_e: 0.0012,
-        }
     }
 }
 
@@ -361,60 +378,10 @@ impl Default for ModelSettings {
     }
 }
 
-/// `[station]`: the charging station — the simulator's station table, so that a scenario's
-/// station and an agent's are one type: `center` (m, default `[0, 0]`), `radius` (m, charging
+/// `[station]`: the charging station: `center` (m, default `[0, 0]`), `radius` (m, charging
 /// radius `δ`, > 0, default 0.3), `t_ch` (s fleet, charging time `T_ch`, > 0, default 25; it
-/// schedules the initial `V_m` and, with `--sim`, how long the dock holds the robot).
-pub type StationSettings = homeward_common::sim::scenario::StationConfig;
-
-/// `[sim]`: the embedded simulated robot.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SimSettings {
-    /// Run the embedded plant and mission instead of robot I/O. Default false. Flag `--sim`.
-    pub enabled: bool,
-    /// Seed of the start position, mission and noise. Unset (default): a hash of the robot id.
-    pub seed: Option<u64>,
-    /// m, start position `[x, y]`. Unset (default): random in the arena, clear of the station.
-    pub start: Option<[f64; 2]>,
-    /// V, start voltage. Unset (default): the true `V0` (full).
-    pub initial_voltage: Option<f64>,
-    /// The true battery. Unset (default): the model's.
-    pub truth: Option<BatterySettings>,
-    /// V, standard deviation of the voltage measurement noise. Default 0.
-    pub noise_std: f64,
-    /// Kinematics: `{ type = "single_integrator" }` (default) or
-    /// `{ type = "unicycle", handle = 0.05 }`.
-    pub kinematics: Kinematics,
-    /// The arena (`min`, `max` corners, m). Default −3..3 × −3..3.
-    pub arena: Arena,
-    /// The built-in mission (`homeward_common::sim::mission`). Default: waypoint navigation
-    /// through random waypoints (`kind = { type = "waypoint" }`).
-    pub mission: MissionConfig,
-}
-
-impl Default for SimSettings {
-    fn default() -> Self {
-        Self {
-            enabled: false,
-            seed: None,
-            start: None,
-            initial_voltage: None,
-            truth: None,
-            noise_std: 0.0,
-            kinematics: Kinematics::SingleIntegrator,
-            arena: Arena::default(),
-            mission: MissionConfig {
-                kind: MissionKind::Waypoint {
-                    gain: 0.5,
-                    tolerance: 0.1,
-                    waypoints: Vec::new(),
-                },
-                ..MissionConfig::default()
-            },
-        }
-    }
-}
+/// schedules the initial `V_m` and the capacity limit `δ_t,cr` of the robots in view).
+pub type StationSettings = StationSite;
 
 fn rate(field: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 && v <= 1000.0 {
@@ -438,10 +405,19 @@ fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
     }
 }
 
-impl BatterySettings {
-    fn build(&self, field: &str) -> Result<ExponentialBattery, ConfigError> {
-        ExponentialBattery::new(self.v0, self.k_b, self.k_e)
-            .map_err(|e| ConfigError::invalid(field, e.to_string()))
+fn battery(b: &BatterySettings, field: &str) -> Result<ExponentialBattery, ConfigError> {
+    b.build()
+        .map_err(|e| ConfigError::invalid(field, e.to_string()))
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            field,
+            format!("must be finite and >= 0, got {v}"),
+        ))
     }
 }
 
@@ -450,15 +426,12 @@ impl AgentConfig {
     pub fn agent_params(&self) -> Result<AgentParams, ConfigError> {
         let m = &self.model;
         let p = AgentParams {
-            battery: m.battery.build("model.battery")?,
+            battery: battery(&m.battery, "model.battery")?,
             v_lb: m.v_lb,
             v_lb_margin: m.v_lb_margin,
             v_m_max: m.v_m_max,
             delta_t: m.delta_t,
-            station: ChargingStation {
-                center: Vec2::new(self.station.center[0], self.station.center[1]),
-                radius: self.station.radius,
-            },
+            station: self.station.charging_station(),
             v_r: m.v_r,
             u_max: m.u_max,
             gains: m.gains,
@@ -485,10 +458,7 @@ impl AgentConfig {
             e_nom: p.e_nom,
             v_r: p.v_r,
             u_max,
-            station: ChargingStation {
-                center: Vec2::new(self.station.center[0], self.station.center[1]),
-                radius: self.station.radius,
-            },
+            station: self.station.charging_station(),
             tracking: p.tracking,
             delta_m: p.delta_m,
             lag_slack: p.lag_slack,
@@ -510,21 +480,47 @@ impl AgentConfig {
         Ok((h, stability))
     }
 
-    /// s (fleet clock), the effective staleness age.
+    /// s (fleet clock), the effective staleness age of estimates.
     pub fn max_age(&self) -> f64 {
         self.peers
             .max_age_s
             .unwrap_or(5.0 * self.clock.speedup / self.gossip.rate_hz)
     }
 
+    /// s (fleet clock), how far ahead an estimate may be stamped.
+    pub fn max_future(&self) -> f64 {
+        self.peers.max_future_s.unwrap_or(self.clock.speedup)
+    }
+
+    /// Fleet seconds per wall second `s`.
+    pub fn fleet_s(&self, wall_s: f64) -> f64 {
+        wall_s * self.clock.speedup
+    }
+
+    /// V, the highest plausible voltage reading.
+    pub fn voltage_max(&self) -> f64 {
+        self.control
+            .voltage_max
+            .unwrap_or(self.model.battery.v0 + 0.5)
+    }
+
     /// The peer table's settings.
     pub fn peer_table(&self) -> PeerTableConfig {
+        let p = &self.peers;
         PeerTableConfig {
             max_age: self.max_age(),
-            max_future: self.peers.max_future_s.unwrap_or(self.clock.speedup),
-            require_liveliness: self.peers.require_liveliness,
-            members: (!self.peers.members.is_empty())
-                .then(|| self.peers.members.iter().cloned().collect::<BTreeSet<_>>()),
+            max_future: self.max_future(),
+            require_liveliness: p.require_liveliness,
+            members: (!p.members.is_empty())
+                .then(|| p.members.iter().cloned().collect::<BTreeSet<_>>()),
+            seq_slack: p.seq_slack,
+            // A peer on the same settings sends gossip.rate_hz per wall second; allow four times.
+            max_seq_rate: 4.0 * self.gossip.rate_hz / self.clock.speedup,
+            t_a_tolerance: p.t_a_tolerance_s,
+            check_window: p.check_window_s,
+            min_discharge_ratio: p.min_discharge_ratio,
+            overdue_slack: p.overdue_slack_s,
+            quarantine: p.quarantine_s,
         }
     }
 
@@ -539,52 +535,49 @@ impl AgentConfig {
         })
     }
 
-    /// The simulation seed.
-    pub fn sim_seed(&self) -> u64 {
-        self.sim.seed.unwrap_or_else(|| {
-            // FNV-1a of the robot id: stable across runs and platforms.
-            self.robot
-                .as_str()
-                .bytes()
-                .fold(0xcbf2_9ce4_8422_2325, |h, b| {
-                    (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-                })
-        })
+    /// The configuration with every computed default filled in (what `--print-config` shows
+    /// and what the agent runs with).
+    pub fn resolved(&self) -> Result<AgentConfig, ConfigError> {
+        let mut c = self.clone();
+        let params = self.agent_params()?;
+        c.model.initial_v_m = Some(self.initial_v_m(&params));
+        c.peers.max_age_s = Some(self.max_age());
+        c.peers.max_future_s = Some(self.max_future());
+        c.control.voltage_max = Some(self.voltage_max());
+        if self.mode == Mode::Path {
+            let (h, _) = self.homing_params()?;
+            c.path.delta_m = Some(h.delta_m());
+        }
+        Ok(c)
+    }
+}
+
+impl DaemonConfig for AgentConfig {
+    fn zenoh(&self) -> &ZenohSettings {
+        &self.zenoh
+    }
+    fn log(&self) -> &LogSettings {
+        &self.log
+    }
+    fn resolved(&self) -> Result<toml::Value, ConfigError> {
+        let c = AgentConfig::resolved(self)?;
+        toml::Value::try_from(c).map_err(|e| ConfigError::Merged(e.to_string()))
     }
 }
 
 impl Validate for AgentConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         self.clock.validate("clock")?;
-        rate("control.rate_hz", self.control.rate_hz)?;
-        positive(
-            "control.telemetry_timeout_s",
-            self.control.telemetry_timeout_s,
-        )?;
-        positive("control.nominal_timeout_s", self.control.nominal_timeout_s)?;
+        let c = &self.control;
+        rate("control.rate_hz", c.rate_hz)?;
+        positive("control.telemetry_timeout_s", c.telemetry_timeout_s)?;
+        positive("control.nominal_timeout_s", c.nominal_timeout_s)?;
+        non_negative("control.max_input_future_s", c.max_input_future_s)?;
+        positive("control.frozen_after_s", c.frozen_after_s)?;
+        positive("control.command_ttl_s", c.command_ttl_s)?;
         rate("gossip.rate_hz", self.gossip.rate_hz)?;
         rate("status.rate_hz", self.status.rate_hz)?;
-        if let Some(a) = self.peers.max_age_s {
-            positive("peers.max_age_s", a)?;
-            let period = self.clock.speedup / self.gossip.rate_hz;
-            if a < 2.0 * period {
-                return Err(ConfigError::invalid(
-                    "peers.max_age_s",
-                    format!(
-                        "{a} s is less than two gossip periods on the fleet clock ({:.3} s = 2 × clock.speedup / gossip.rate_hz): every peer would flicker out of N'",
-                        2.0 * period
-                    ),
-                ));
-            }
-        }
-        if let Some(f) = self.peers.max_future_s {
-            if !(f.is_finite() && f >= 0.0) {
-                return Err(ConfigError::invalid(
-                    "peers.max_future_s",
-                    format!("must be finite and >= 0, got {f}"),
-                ));
-            }
-        }
+        self.validate_peers()?;
         positive("station.t_ch", self.station.t_ch)?;
         if self.model.fleet_size == 0 {
             return Err(ConfigError::invalid("model.fleet_size", "must be >= 1"));
@@ -614,41 +607,50 @@ impl Validate for AgentConfig {
                 ));
             }
         }
-        let s = &self.sim;
-        if let Some(t) = &s.truth {
-            t.build("sim.truth")?;
-        }
-        if !(s.noise_std.is_finite() && s.noise_std >= 0.0) {
+        let v_max = self.voltage_max();
+        if !(v_max.is_finite() && v_max >= params.battery.v0()) {
             return Err(ConfigError::invalid(
-                "sim.noise_std",
-                format!("must be finite and >= 0, got {}", s.noise_std),
+                "control.voltage_max",
+                format!(
+                    "{v_max} V must be at least the full voltage v0 = {} V (a full battery must read as plausible)",
+                    params.battery.v0()
+                ),
             ));
         }
-        if let Kinematics::Unicycle { handle } = s.kinematics {
-            positive("sim.kinematics.handle", handle)?;
-        }
-        if let Some(v) = s.initial_voltage {
-            positive("sim.initial_voltage", v)?;
-        }
-        let arena = &s.arena;
-        if !(arena.min[0] < arena.max[0] && arena.min[1] < arena.max[1]) {
-            return Err(ConfigError::invalid(
-                "sim.arena",
-                "`min` must be below `max` on both axes",
-            ));
-        }
-        if let Some(p) = s.start {
-            if !arena.contains(Vec2::new(p[0], p[1]), 0.0) {
+        self.zenoh.validate("zenoh")?;
+        Ok(())
+    }
+}
+
+impl AgentConfig {
+    fn validate_peers(&self) -> Result<(), ConfigError> {
+        let p = &self.peers;
+        if let Some(a) = p.max_age_s {
+            positive("peers.max_age_s", a)?;
+            let period = self.clock.speedup / self.gossip.rate_hz;
+            if a < 2.0 * period {
                 return Err(ConfigError::invalid(
-                    "sim.start",
-                    format!("({}, {}) lies outside the arena", p[0], p[1]),
+                    "peers.max_age_s",
+                    format!(
+                        "{a} s is less than two gossip periods on the fleet clock ({:.3} s = 2 × clock.speedup / gossip.rate_hz): every peer would flicker out of N'",
+                        2.0 * period
+                    ),
                 ));
             }
         }
-        s.mission
-            .validate(self.station.radius)
-            .map_err(|e| ConfigError::invalid("sim.mission", e.to_string()))?;
-        self.zenoh.validate("zenoh")?;
+        if let Some(f) = p.max_future_s {
+            non_negative("peers.max_future_s", f)?;
+        }
+        positive("peers.t_a_tolerance_s", p.t_a_tolerance_s)?;
+        positive("peers.check_window_s", p.check_window_s)?;
+        if !(p.min_discharge_ratio > 0.0 && p.min_discharge_ratio <= 1.0) {
+            return Err(ConfigError::invalid(
+                "peers.min_discharge_ratio",
+                format!("must lie in (0, 1], got {}", p.min_discharge_ratio),
+            ));
+        }
+        non_negative("peers.overdue_slack_s", p.overdue_slack_s)?;
+        positive("peers.quarantine_s", p.quarantine_s)?;
         Ok(())
     }
 }

@@ -1,5 +1,6 @@
-//! The JSON status published on `agent/<robot>/status` at `status.rate_hz` (SPEC §5.2).
-//! Readable by any Zenoh client; every field is documented in the README's key reference.
+//! The JSON status published on `agent/<robot>/status` at `status.rate_hz`: everything a
+//! dashboard shows. Readable by any Zenoh client (docs/reference.md lists every field); the
+//! types also deserialise, so Rust consumers need no string indexing.
 
 use std::collections::BTreeMap;
 
@@ -7,12 +8,15 @@ use homeward_common::agent::Diagnostics;
 use homeward_common::homing::{Admission, HomingCounters, HomingStep, ReturnPolicy};
 use homeward_common::power::ReturnStability;
 use homeward_common::wire::{CommandMode, Phase};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+
+/// The status schema version.
+pub const STATUS_SCHEMA: u16 = 2;
 
 /// The whole status message.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Status {
-    /// Status schema version (1).
+    /// Status schema version ([`STATUS_SCHEMA`]).
     pub schema: u16,
     /// The robot.
     pub robot: String,
@@ -24,29 +28,78 @@ pub struct Status {
     pub now: f64,
     /// s, wall time since the process started.
     pub uptime_s: f64,
-    /// Whether the embedded simulator drives the robot.
-    pub sim: bool,
+    /// What needs an operator's attention now (empty when all is well).
+    pub alarms: Vec<Alarm>,
     /// The robot's state after the last step.
     pub state: Option<StateView>,
     /// The last step's diagnostics (every `h`, active rows, resolution, relaxation, solver).
     pub diagnostics: Option<Diagnostics>,
+    /// FW1: the capacity limit of the robots in view and the separation kept.
+    pub capacity: Option<CapacityView>,
     /// Control-loop counters.
     pub control: ControlCounters,
     /// Gossip counters.
     pub gossip: GossipCounters,
     /// The peer table.
     pub peers: PeersView,
-    /// Refused messages by input and reason.
-    pub rejected: BTreeMap<&'static str, BTreeMap<&'static str, u64>>,
+    /// Refused messages by input (`estimate`, `telemetry`, `nominal`, `path`, `liveliness`) and
+    /// reason.
+    pub rejected: BTreeMap<String, BTreeMap<String, u64>>,
+    /// Plausibility verdicts on peers, by reason (`inconsistent_arrival`, `vm_below_floor`,
+    /// `not_discharging`, `overdue`, `contested`).
+    pub suspicions: BTreeMap<String, u64>,
     /// Robot ids claimed by two processes (including ours).
     pub duplicates: Vec<DuplicateView>,
     /// FW2 (`mode = "path"` only; absent in voltage mode).
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<PathView>,
 }
 
+/// What an alarm is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AlarmKind {
+    /// The configured `δ_t` is above `δ_t,cr` of the robots in view: spacing is best effort.
+    OverCapacity,
+    /// The commands are the straight-return fallback (short of energy, or the QP failed).
+    Fallback,
+    /// The robot's telemetry is missing, stale or implausible: `on_telemetry_loss` applies.
+    InputLost,
+    /// Another process claims this robot's id.
+    DuplicateId,
+    /// A peer is quarantined as implausible.
+    PeerQuarantined,
+}
+
+/// One alarm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Alarm {
+    pub kind: AlarmKind,
+    /// s (fleet), since when (the first time it was seen, for duplicates).
+    pub since: f64,
+    /// What it is, with the numbers.
+    pub message: String,
+}
+
+/// FW1's capacity figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CapacityView {
+    /// Robots counted: this one and the peers in view.
+    pub robots: usize,
+    /// s, the configured `δ_t`.
+    pub delta_t: f64,
+    /// s, `δ_t,cr` (5.38)/(5.41) of those robots.
+    pub delta_t_cr: f64,
+    /// s, the separation kept (`δ_t`, or a share of `δ_t,cr` when over capacity).
+    pub delta_t_kept: f64,
+    /// Whether `δ_t > δ_t,cr`.
+    pub over_capacity: bool,
+    /// The robot with the shortest `T_a,full` (`null`: this one).
+    pub neediest: Option<String>,
+}
+
 /// FW2's state: the last step of the homing filter and the planner's admissions.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PathView {
     /// s (fleet), stamp of the state the last step used.
     pub stamp: Option<f64>,
@@ -95,7 +148,7 @@ pub struct PathView {
 }
 
 /// Planner paths by Algorithm 2's answer.
-#[derive(Debug, Clone, Copy, Default, Serialize)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct AdmissionCounters {
     /// Replaced the path.
     pub admitted: u64,
@@ -108,7 +161,7 @@ pub struct AdmissionCounters {
 }
 
 /// The last path offered.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct AdmissionView {
     /// s (fleet), when it was offered.
     pub stamp: f64,
@@ -121,9 +174,9 @@ pub struct AdmissionView {
 }
 
 /// The robot's own state.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StateView {
-    /// s, fleet time of the last step.
+    /// s, fleet: the stamp of the telemetry the last step answered.
     pub stamp: f64,
     /// m.
     pub position: [f64; 2],
@@ -141,41 +194,53 @@ pub struct StateView {
     pub command: [f64; 2],
     /// How the last command was produced.
     pub mode: CommandMode,
-    /// Battery swaps (sim only).
-    pub charges: Option<u64>,
+    /// s (fleet), when the last command expires.
+    pub valid_until: Option<f64>,
+    /// Charges completed (the robot left the station charged).
+    pub charges: u64,
+    /// Entries into the charging region.
+    pub arrivals: u64,
 }
 
 /// Control-loop counters.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct ControlCounters {
-    /// Ticks run.
+    /// Watchdog ticks run.
     pub ticks: u64,
-    /// Steps computed.
+    /// Steps computed (one per accepted telemetry sample).
     pub steps: u64,
-    /// Ticks missed or late by more than one period.
+    /// Commands published (steps and loss commands).
+    pub commands: u64,
+    /// Watchdog ticks late by more than one period.
     pub missed_deadlines: u64,
-    /// ms, worst lateness of a tick.
+    /// ms, worst lateness of a watchdog tick.
     pub max_lateness_ms: f64,
     /// Steps the core refused (invalid input).
     pub step_errors: u64,
-    /// Steps that ended in the fallback (straight return).
+    /// Steps that ended in the straight-return fallback.
     pub fallbacks: u64,
-    /// Steps by relaxation: none / coordination / upper_guard / vm_bounds.
-    pub relaxations: BTreeMap<&'static str, u64>,
-    /// µs, QP step time of the last step.
+    /// Of those, steps short of energy (`V − Γ(D) < V_lb`).
+    pub short_of_energy: u64,
+    /// Steps by relaxation: `none`, `coordination`, `upper_guard`.
+    pub relaxations: BTreeMap<String, u64>,
+    /// µs, the core's step time: last, worst, mean.
     pub qp_us_last: f64,
-    /// µs, worst QP step time.
     pub qp_us_max: f64,
-    /// µs, mean QP step time.
     pub qp_us_mean: f64,
-    /// Ticks with lost telemetry (robot I/O mode).
+    /// µs, telemetry received → command published, median and 99th percentile over the
+    /// last window.
+    pub latency_us_p50: Option<f64>,
+    pub latency_us_p99: Option<f64>,
+    /// Watchdog ticks with the input lost.
     pub telemetry_lost_ticks: u64,
-    /// Whether telemetry is lost now.
+    /// Whether the input is lost now.
     pub telemetry_lost: bool,
+    /// Steps run with a stale or missing nominal (zero used instead).
+    pub nominal_stale_steps: u64,
 }
 
 /// Gossip counters.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct GossipCounters {
     /// Estimates published.
     pub sent: u64,
@@ -192,7 +257,7 @@ pub struct GossipCounters {
 }
 
 /// The peer table summary.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct PeersView {
     /// Peers in the step's view now (`N'` candidates).
     pub in_view: usize,
@@ -201,7 +266,7 @@ pub struct PeersView {
 }
 
 /// One peer.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PeerLine {
     /// The robot.
     pub robot: String,
@@ -227,10 +292,24 @@ pub struct PeerLine {
     pub accepted: u64,
     /// Restarts seen.
     pub restarts: u64,
+    /// The quarantine in force (an implausible peer), if any.
+    pub quarantine: Option<QuarantineView>,
+    /// Verdicts against this robot so far.
+    pub offences: u32,
+}
+
+/// A quarantine in force.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QuarantineView {
+    /// The verdict's counter name (`inconsistent_arrival`, `vm_below_floor`, …).
+    pub reason: String,
+    /// s (fleet), since and until.
+    pub since: f64,
+    pub until: f64,
 }
 
 /// A duplicate robot id.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DuplicateView {
     /// The robot id.
     pub robot: String,

@@ -121,6 +121,7 @@ fn run(label: &str, u_max: Option<f64>) {
                 peers: &views,
                 u_nom: case.u_nom,
                 dt: 0.1,
+                delta_t: None,
             })
             .expect("valid");
         if matches!(out.diagnostics.resolution, Some(Resolution::Modified)) {
@@ -144,6 +145,7 @@ fn run(label: &str, u_max: Option<f64>) {
             peers: &views,
             u_nom: case.u_nom,
             dt: 0.1,
+            delta_t: None,
         };
         let start = Instant::now();
         black_box(agent.step(black_box(&input)).expect("valid"));

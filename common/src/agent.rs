@@ -2,22 +2,22 @@
 //! estimates and the mission's nominal velocity to the safe command and the new `V_m`.
 //!
 //! The simulator, the daemon and the tests all run this exact code. It never reads a clock:
-//! peers' `T_a` are aged to "now" by the caller (SPEC §5.3) and `dt` is passed in.
+//! peers' `T_a` are aged to "now" by the caller (`T_a(now) = t_a − (now − stamp)`) and `dt` is passed in.
 
 use crate::battery::{BatteryError, ExponentialBattery};
 use crate::cbf::{
     compose, energy_barrier, lower_bound_barrier, pair_barrier, upper_bound_barrier, Barrier,
-    CbfError, ChargingStation, TieBreak,
+    CbfError, ChargingStation, Composition, TieBreak,
 };
 use crate::filter::{
-    FilterOutcome, FilterSettings, Objective, Resolution, Row, RowClass, SafetyFilter, SolveReport,
-    SpeedLimit,
+    FallbackReason, FilterOutcome, FilterSettings, Objective, Resolution, Row, RowClass,
+    SafetyFilter, SolveReport, SpeedLimit,
 };
 use crate::wire::Phase;
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
-/// Gains of the barrier conditions and the QP (SPEC §1.2–§1.5).
+/// Gains of the barrier conditions and the QP ((5.15), (5.27), (5.30), (5.33)).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Gains {
@@ -34,7 +34,7 @@ pub struct Gains {
     pub k_p: f64,
     /// Width of the almost-active set `I_ε` (5.33), in units of `h`. Default 0.05.
     pub epsilon: f64,
-    /// Weight `w_η` of `η²` in the objective (SPEC §1.5). Default 1.
+    /// Weight `w_η` of `η²` in the objective (5.33). Default 1.
     pub w_eta: f64,
 }
 
@@ -162,6 +162,18 @@ impl AgentParams {
         self.v_lb + self.v_lb_margin
     }
 
+    /// m/s, the speed of the straight-return fallback: the speed limit, or `v_r` without one.
+    pub fn fallback_speed(&self) -> f64 {
+        self.u_max.unwrap_or(self.v_r)
+    }
+
+    /// V, the model's voltage on reaching the region's edge from distance `d` on the straight
+    /// return at [`Self::fallback_speed`]: (5.6) over `(D − δ)/speed`.
+    pub fn straight_arrival_voltage(&self, voltage: f64, d: f64) -> f64 {
+        let t = (d - self.station.radius).max(0.0) / self.fallback_speed();
+        self.battery.discharge(voltage, t)
+    }
+
     /// Initial `V_m` for robot `k` of `n` (Remark 4: distinct per robot), scheduled so that
     /// robots starting with a full battery first arrive `(T(V0, V_lb) + T_ch)/n` apart — the
     /// spacing `δ_t,cr` of Proposition 1 (5.38), which also leaves `δ_t,cr` between the last
@@ -227,6 +239,9 @@ pub struct StepInput<'a> {
     pub u_nom: Vec2,
     /// s, time until the next step (integrates `V̇_m = η`).
     pub dt: f64,
+    /// s, the separation `δ_t` to keep this step; `None` keeps [`AgentParams::delta_t`]. The
+    /// daemon lowers it to what the robots in view can keep when the station is over capacity.
+    pub delta_t: Option<f64>,
 }
 
 /// What the step decided and why.
@@ -252,10 +267,9 @@ pub enum Relaxation {
     None,
     /// The pairwise coordination rows were dropped (the `V_m` bounds kept).
     Coordination,
-    /// Coordination and the `V_m` upper guard were dropped.
+    /// Coordination and the `V_m` upper guard were dropped (the energy row and the floor
+    /// `h_L` remained: they are never dropped).
     UpperGuard,
-    /// Coordination and both `V_m` bounds were dropped: only the energy row remained.
-    VmBounds,
 }
 
 /// How the command was produced.
@@ -300,6 +314,21 @@ pub struct Diagnostics {
     pub last_solve: Option<SolveReport>,
     pub solves: u8,
     pub iterations: u32,
+    /// s, the separation kept this step (the configured `δ_t`, or less when over capacity).
+    pub delta_t: f64,
+    /// V, with a fallback: the model's voltage on arrival by the straight return it commands.
+    pub arrival_voltage: Option<f64>,
+}
+
+/// What [`Agent::assemble`] found out about the composition, for the diagnostics.
+#[derive(Debug, Clone)]
+struct Assembly {
+    comp: Composition,
+    nearest: Option<(f64, String)>,
+    considered: usize,
+    active_pairs: usize,
+    active_lower: bool,
+    active_upper: bool,
 }
 
 /// The FW1 safety layer of one robot, with reusable scratch space.
@@ -313,9 +342,12 @@ pub struct Agent {
     objective: Option<Objective>,
 }
 
-/// Stage masks: stage 0 full; 1 without coordination; 2 also without `h_U`; 3 energy only.
-const ALL_STAGES: u8 = 0b1111;
-const STAGES: u8 = 4;
+/// Relaxation stages (bit `s` of a row's mask: the row is in stage `s`). Stage 0 is the full
+/// problem; stage 1 drops the pairwise rows; stage 2 also drops the upper guard `h_U`. The
+/// energy row (5.31) and the floor `h_L` (5.28)–(5.29) are in every stage: coordination is the
+/// only thing ever given up (docs/energy-guarantee.md).
+const EVERY_STAGE: u8 = 0b111;
+const STAGES: u8 = 3;
 
 impl Agent {
     /// A validated agent for robot `id`.
@@ -384,99 +416,161 @@ impl Agent {
         let p = &self.params;
         let s = input.state;
         let distance = p.station.distance(s.position);
-
         if distance <= p.station.radius {
             return Ok(self.inside_station(input, distance));
         }
-        // Leaving the region ends the charging phase.
-        let was_returning = s.phase == Phase::Returning;
-        let v_m = s.v_m;
         let battery = p.battery;
-        let own_t_a = battery.arrival_time(s.voltage, v_m);
+        let own_t_a = battery.arrival_time(s.voltage, s.v_m);
+        let energy = energy_barrier(&battery, &p.station, p.v_r, s.position, s.voltage, s.v_m)?;
+        let lower = lower_bound_barrier(s.v_m, p.v_m_floor(), p.gains.k_p);
+        let upper = upper_bound_barrier(s.v_m, p.v_m_max, p.gains.k_p);
+        // V − Γ(D) is what the robot would arrive with on the straight return at v_r. Below
+        // V_lb no V_m ≥ V_lb can hold h_s ≥ 0: the robot is short of energy, and the fastest
+        // straight return is what brings it home with the most charge left.
+        let shortfall = p.v_lb - (energy.h + s.v_m);
+        let delta_t = input.delta_t.unwrap_or(p.delta_t);
+        let assembly = self.assemble(input, own_t_a, delta_t, &energy, &lower, &upper);
+        let ret = self.fallback_point(s.position, &lower);
+        let out = if shortfall > 0.0 {
+            FilterOutcome {
+                z: ret,
+                resolution: Resolution::Fallback {
+                    reason: FallbackReason::ShortOfEnergy,
+                },
+                last_solve: None,
+                solves: 0,
+                iterations: 0,
+            }
+        } else {
+            let objective = self.objective.expect("assemble sets the objective");
+            self.filter.filter(&objective, &self.rows, STAGES, ret)
+        };
+        Ok(self.finish(
+            input, out, own_t_a, distance, &energy, &lower, &upper, assembly,
+        ))
+    }
+
+    /// The straight return at the fastest admissible speed (Theorem 4 holds at any speed
+    /// `≥ v_r`; under (5.6) the discharge depends on time only, so faster keeps more charge),
+    /// with `V_m` lowered as fast as its floor row allows.
+    fn fallback_point(&self, x: Vec2, lower: &Barrier) -> [f64; 3] {
+        let p = &self.params;
+        let ret = p.station.straight_return(x, p.fallback_speed());
+        // The floor row at equality: k_p η / V_m = −β_L h_L.
+        let eta_floor = lower.rhs(p.gains.beta_l) / lower.gain[2];
+        [ret.x, ret.y, eta_floor.min(0.0)]
+    }
+
+    /// Builds the objective and the rows of the QP (5.33) in `self.rows`.
+    fn assemble(
+        &mut self,
+        input: &StepInput<'_>,
+        own_t_a: f64,
+        delta_t: f64,
+        energy: &Barrier,
+        lower: &Barrier,
+        upper: &Barrier,
+    ) -> Assembly {
+        let p = &self.params;
         let g = p.gains;
-
-        let energy = energy_barrier(&battery, &p.station, p.v_r, s.position, s.voltage, v_m)?;
-        let lower = lower_bound_barrier(v_m, p.v_m_floor(), g.k_p);
-        let upper = upper_bound_barrier(v_m, p.v_m_max, g.k_p);
-
+        let v_m = input.state.v_m;
         // Members of the composition (5.32): pairwise barriers with N'_i, then h_L and h_U.
         self.values.clear();
-        let mut nearest: Option<(f64, &str)> = None;
+        let mut nearest: Option<(f64, String)> = None;
         let mut considered = 0;
         for peer in input.peers.iter().filter(|q| q.phase != Phase::Charging) {
             considered += 1;
             let b = pair_barrier(
-                &battery,
+                &p.battery,
                 v_m,
                 own_t_a,
                 peer.t_a,
-                p.delta_t,
+                delta_t,
                 p.tie_floor,
                 TieBreak::from_ids(&self.id, peer.id),
             );
-            if nearest.is_none_or(|(h, _)| b.h < h) {
-                nearest = Some((b.h, peer.id));
+            if nearest.as_ref().is_none_or(|(h, _)| b.h < *h) {
+                nearest = Some((b.h, peer.id.to_owned()));
             }
             self.values.push((b, RowClass::Coordination));
         }
-        self.values.push((lower, RowClass::VmLower));
-        self.values.push((upper, RowClass::VmUpper));
+        self.values.push((*lower, RowClass::VmLower));
+        self.values.push((*upper, RowClass::VmUpper));
         let comp =
             compose(self.values.iter().map(|(b, _)| b.h)).expect("the bounds are always members");
 
-        // Rows. Energy is in every stage. The ε set uses the common rhs −β_c h_ci (5.33) in
-        // stage 0; later stages keep the bounds with their own β_L (5.29) and drop the rest.
+        // The ε set uses the common rhs −β_c h_ci (5.33) in stage 0 only.
         self.rows.clear();
         self.rows.push(Row {
             a: energy.gain,
             rhs: energy.rhs(g.beta_s),
             class: RowClass::Energy,
-            stages: ALL_STAGES,
+            stages: EVERY_STAGE,
         });
-        let (mut active_pairs, mut active_lower, mut active_upper) = (0, false, false);
+        let mut a = Assembly {
+            comp,
+            nearest,
+            considered,
+            active_pairs: 0,
+            active_lower: false,
+            active_upper: false,
+        };
         for (b, class) in &self.values {
             if comp.in_active_set(b.h, g.epsilon) {
                 match class {
-                    RowClass::Coordination => active_pairs += 1,
-                    RowClass::VmLower => active_lower = true,
-                    _ => active_upper = true,
+                    RowClass::Coordination => a.active_pairs += 1,
+                    RowClass::VmLower => a.active_lower = true,
+                    _ => a.active_upper = true,
                 }
                 self.rows.push(Row {
                     a: b.gain,
                     rhs: b.rhs_with(g.beta_c, comp.h),
                     class: *class,
-                    stages: 0b0001,
+                    stages: 0b001,
                 });
             }
         }
+        // The floor with its own β_L (5.29)–(5.30), in every stage: whatever the pairwise rows
+        // ask, V_m never goes below V_lb + margin (the min-composition alone protects h_L
+        // only while h_ci ≥ 0, which a peer can break).
         self.rows.push(Row {
             a: lower.gain,
             rhs: lower.rhs(g.beta_l),
             class: RowClass::VmLower,
-            stages: 0b0110,
+            stages: EVERY_STAGE,
         });
         self.rows.push(Row {
             a: upper.gain,
             rhs: upper.rhs(g.beta_l),
             class: RowClass::VmUpper,
-            stages: 0b0010,
+            stages: 0b010,
         });
-
-        let objective = Objective {
+        self.objective = Some(Objective {
             weights: [1.0, 1.0, g.w_eta],
             nominal: [input.u_nom.x, input.u_nom.y, 0.0],
             speed_limit: p.u_max.map(|max| SpeedLimit { max, axes: [0, 1] }),
-        };
-        self.objective = Some(objective);
-        let ret = p.station.straight_return(s.position, p.v_r);
-        let out: FilterOutcome =
-            self.filter
-                .filter(&objective, &self.rows, STAGES, [ret.x, ret.y, 0.0]);
+        });
+        a
+    }
 
+    /// The step's output from the filter's outcome.
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &self,
+        input: &StepInput<'_>,
+        out: FilterOutcome,
+        own_t_a: f64,
+        distance: f64,
+        energy: &Barrier,
+        lower: &Barrier,
+        upper: &Barrier,
+        a: Assembly,
+    ) -> StepOutput {
+        let p = &self.params;
+        let s = input.state;
         let relaxation = match out.resolution {
             Resolution::Relaxed { stage: 1 } => Relaxation::Coordination,
-            Resolution::Relaxed { stage: 2 } => Relaxation::UpperGuard,
-            Resolution::Relaxed { .. } | Resolution::Fallback { .. } => Relaxation::VmBounds,
+            Resolution::Relaxed { .. } => Relaxation::UpperGuard,
             _ => Relaxation::None,
         };
         let energy_row = self.rows[0];
@@ -485,17 +579,17 @@ impl Agent {
             Resolution::Fallback { .. } => true,
             _ => energy_row.slack(&out.z) <= 1e-7 * (1.0 + energy_row.rhs.abs()),
         };
-        let phase = if was_returning || energy_binding {
+        let phase = if s.phase == Phase::Returning || energy_binding {
             Phase::Returning
         } else {
             Phase::Mission
         };
         let eta = out.z[2];
-        // V̇_m = η (5.21), kept above the model floor so that T_a stays defined.
-        let v_m_next = (v_m + eta * input.dt).max(battery.floor() + 1e-9);
-        let h_c_pair_min = nearest.map(|(h, _)| h);
-        Ok(StepOutput {
-            command: Vec2::new(out.z[0], out.z[1]),
+        // V̇_m = η (5.21); the clamp makes the floor exact in discrete time.
+        let v_m_next = (s.v_m + eta * input.dt).max(p.v_m_floor());
+        let command = Vec2::new(out.z[0], out.z[1]);
+        StepOutput {
+            command,
             v_m: v_m_next,
             eta,
             phase,
@@ -506,24 +600,27 @@ impl Agent {
                 h_s: Some(energy.h),
                 h_l: lower.h,
                 h_u: upper.h,
-                h_c: comp.h,
-                h_c_pair_min,
-                nearest_peer: nearest.map(|(_, id)| id.to_string()),
-                peers_considered: considered,
-                active_pairs,
-                active_lower,
-                active_upper,
+                h_c: a.comp.h,
+                h_c_pair_min: a.nearest.as_ref().map(|(h, _)| *h),
+                nearest_peer: a.nearest.map(|(_, id)| id),
+                peers_considered: a.considered,
+                active_pairs: a.active_pairs,
+                active_lower: a.active_lower,
+                active_upper: a.active_upper,
                 energy_binding,
                 resolution: Some(out.resolution),
                 relaxation,
                 last_solve: out.last_solve,
                 solves: out.solves,
                 iterations: out.iterations,
+                delta_t: input.delta_t.unwrap_or(p.delta_t),
+                arrival_voltage: matches!(out.resolution, Resolution::Fallback { .. })
+                    .then(|| p.straight_arrival_voltage(s.voltage, distance)),
             },
-        })
+        }
     }
 
-    /// Inside the charging region (SPEC §1.6): `V_m` jumps to `V_lb` (plus the margin) on entry (Theorem 5);
+    /// Inside the charging region: `V_m` jumps to `V_lb` (plus the margin) on entry (Theorem 5);
     /// hold until charged, then let the mission's command take the robot out.
     fn inside_station(&self, input: &StepInput<'_>, distance: f64) -> StepOutput {
         let p = &self.params;
@@ -566,6 +663,8 @@ impl Agent {
                 last_solve: None,
                 solves: 0,
                 iterations: 0,
+                delta_t: input.delta_t.unwrap_or(p.delta_t),
+                arrival_voltage: None,
             },
         }
     }

@@ -51,6 +51,46 @@ pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64, BatteryErr
     }
 }
 
+/// The exponential model's parameters as configuration: the agent's `[model.battery]` (the
+/// conservative model its filter uses) and the simulated robot's `[battery]` (its truth).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BatterySettings {
+    /// V, full voltage `V0`. Default 8.1 (Table 5.1).
+    pub v0: f64,
+    /// V, amplitude `k_b`. Default 1.1911 (Table 5.1).
+    pub k_b: f64,
+    /// 1/s, rate `k_e`. Default 0.0012 (Table 5.1).
+    pub k_e: f64,
+}
+
+impl Default for BatterySettings {
+    fn default() -> Self {
+        Self {
+            v0: 8.1,
+            k_b: 1.1911,
+            k_e: 0.0012,
+        }
+    }
+}
+
+impl BatterySettings {
+    /// The validated model.
+    pub fn build(&self) -> Result<ExponentialBattery, BatteryError> {
+        ExponentialBattery::new(self.v0, self.k_b, self.k_e)
+    }
+}
+
+impl From<ExponentialBattery> for BatterySettings {
+    fn from(b: ExponentialBattery) -> Self {
+        Self {
+            v0: b.v0(),
+            k_b: b.k_b(),
+            k_e: b.k_e(),
+        }
+    }
+}
+
 /// Exponential discharge model (5.6): `V(t) = V0 + k_b (e^{-k_e (t - t0)} - 1)`,
 /// so `V̇ = k_e (V0 - V - k_b)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

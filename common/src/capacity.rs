@@ -1,12 +1,12 @@
 //! Station capacity: how far apart arrivals can be, how long charging may take, and how many
 //! robots one charging station can serve (thesis section 5.6 for the exponential model,
-//! section 4.4.1 for the linear model; SPEC §1.7 and §2).
+//! section 4.4.1 for the linear model).
 //!
 //! Everything here is a pure function of validated inputs:
 //!
 //! * [`ExponentialCapacity`]: `N` identical robots with the exponential battery (5.6).
 //! * [`HeterogeneousCapacity`]: robots with their own `(k_e, k_b)`, a common `V0` and `V_lb`
-//!   (Remark 9, with the SPEC's errata: the fastest discharger sets the limit).
+//!   (Remark 9; (5.41) simplifies to: the fastest discharger sets the limit).
 //! * [`LinearCapacity`]: `n` identical robots with the linear battery (4.6).
 //!
 //! Each answers the limits of its model and [checks](ExponentialCapacity::check) a requested
@@ -675,7 +675,7 @@ impl HeterogeneousCapacity {
         self.members[self.slowest].1
     }
 
-    /// `δ_t,cr = (T_a,full,A + T_ch) / N` ((5.41) simplified, SPEC errata).
+    /// `δ_t,cr = (T_a,full,A + T_ch) / N` ((5.41) simplified).
     pub fn delta_t_cr(&self) -> f64 {
         exponential_delta_t_cr(self.t_a_full(), self.t_ch, self.robots())
     }
@@ -1200,7 +1200,7 @@ mod tests {
             let spread = b.arrival_time(8.1, 7.2) - b.arrival_time(8.1, v_m_bar);
             assert!((spread - 6.0 * delta_t).abs() < 1e-6, "{spread}");
         }
-        // Formula as printed in SPEC §1.7.
+        // V̄_m from (5.37) at equality.
         let d = 165.0;
         let expected = 8.1 - 1.1911 + (6.0f64 * 0.0012 * d).exp() * (1.1911 + 7.2 - 8.1);
         assert!((c.v_m_bar(d) - expected).abs() < 1e-12);

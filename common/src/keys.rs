@@ -1,4 +1,4 @@
-//! The Zenoh key expressions of Homeward (SPEC §5.2), built from typed ids.
+//! The Zenoh key expressions of Homeward (docs/keys.md), built from typed ids.
 //!
 //! Every key lives under `homeward/@v1/<fleet>/` ([`SCHEMA_ROOT`] then the fleet id). `@v1` is a
 //! *verbatim* chunk: Zenoh's `*` and `**` never match a chunk that starts with `@`, so a
@@ -13,10 +13,11 @@
 //! |---|---|---|---|---|
 //! | `agent/<robot>/estimate` | [`estimate`] | [`estimates_all`] | agent, at the gossip rate | postcard [`Estimate`](crate::wire::Estimate), schema version first |
 //! | `agent/<robot>/status` | [`agent_status`] | [`agent_status_all`] | agent, ~1 Hz | JSON dashboard status |
-//! | `robot/<robot>/telemetry` | [`telemetry`] | – | robot stack or the embedded plant | JSON [`Telemetry`](crate::wire::Telemetry) |
+//! | `robot/<robot>/telemetry` | [`telemetry`] | [`telemetry_all`] | robot stack (or a simulated robot) | JSON [`Telemetry`](crate::wire::Telemetry) |
 //! | `robot/<robot>/nominal` | [`nominal`] | – | mission controller | JSON [`Nominal`](crate::wire::Nominal) |
 //! | `robot/<robot>/command` | [`command`] | – | agent | JSON [`Command`](crate::wire::Command) |
 //! | `robot/<robot>/path` | [`path`] | – | path planner (FW2) | JSON [`PathMsg`](crate::wire::PathMsg) |
+//! | `sim/<robot>/status` | [`sim_status`] | [`sim_status_all`] | a simulated robot, ~1 Hz | JSON ground truth of the simulation (true voltage, charges, command expiry) |
 //! | `station/<station>/status` | [`station_status`] | [`station_status_all`] | station, ~1 Hz | JSON occupancy, arrival log, separation errors, capacity |
 //! | `station/<station>/events` | [`station_events`] | [`station_events_all`] | station, on each event | JSON station event (arrival, departure, conflict) |
 //! | `station/<station>/capacity` | [`station_capacity`] | [`station_capacity_all`] | station (queryable) | JSON capacity report |
@@ -72,9 +73,22 @@ pub fn agent_status_all(fleet: &FleetId) -> String {
 }
 
 /// `homeward/@v1/<fleet>/robot/<robot>/telemetry`: JSON [`Telemetry`](crate::wire::Telemetry)
-/// from the robot stack (or the embedded plant).
+/// from the robot stack (or a simulated robot).
 pub fn telemetry(fleet: &FleetId, robot: &RobotId) -> String {
     key(fleet, &["robot", robot.as_str(), "telemetry"])
+}
+
+/// `homeward/@v1/<fleet>/robot/*/telemetry`: every robot's telemetry (recorders, dashboards).
+pub fn telemetry_all(fleet: &FleetId) -> String {
+    key(fleet, &["robot", "*", "telemetry"])
+}
+
+/// The robot of a telemetry key `homeward/@v1/<fleet>/robot/<robot>/telemetry`.
+pub fn parse_robot_from_telemetry_key(fleet: &FleetId, key: &str) -> Option<RobotId> {
+    match chunks_in_fleet(fleet, key)?.as_slice() {
+        ["robot", robot, "telemetry"] => RobotId::new(*robot).ok(),
+        _ => None,
+    }
 }
 
 /// `homeward/@v1/<fleet>/robot/<robot>/nominal`: JSON [`Nominal`](crate::wire::Nominal) command
@@ -93,6 +107,24 @@ pub fn command(fleet: &FleetId, robot: &RobotId) -> String {
 /// path planner (FW2).
 pub fn path(fleet: &FleetId, robot: &RobotId) -> String {
     key(fleet, &["robot", robot.as_str(), "path"])
+}
+
+/// `homeward/@v1/<fleet>/sim/<robot>/status`: a simulated robot's JSON ground truth (~1 Hz).
+pub fn sim_status(fleet: &FleetId, robot: &RobotId) -> String {
+    key(fleet, &["sim", robot.as_str(), "status"])
+}
+
+/// `homeward/@v1/<fleet>/sim/*/status`: every simulated robot's ground truth.
+pub fn sim_status_all(fleet: &FleetId) -> String {
+    key(fleet, &["sim", "*", "status"])
+}
+
+/// The robot of a simulated robot's status key `homeward/@v1/<fleet>/sim/<robot>/status`.
+pub fn parse_robot_from_sim_status_key(fleet: &FleetId, key: &str) -> Option<RobotId> {
+    match chunks_in_fleet(fleet, key)?.as_slice() {
+        ["sim", robot, "status"] => RobotId::new(*robot).ok(),
+        _ => None,
+    }
 }
 
 /// `homeward/@v1/<fleet>/station/<station>/status`: the station's JSON status feed (~1 Hz).
@@ -232,9 +264,12 @@ mod tests {
             (agent_status(&f, &r), "homeward/@v1/lab/agent/r-1/status"),
             (agent_status_all(&f), "homeward/@v1/lab/agent/*/status"),
             (telemetry(&f, &r), "homeward/@v1/lab/robot/r-1/telemetry"),
+            (telemetry_all(&f), "homeward/@v1/lab/robot/*/telemetry"),
             (nominal(&f, &r), "homeward/@v1/lab/robot/r-1/nominal"),
             (command(&f, &r), "homeward/@v1/lab/robot/r-1/command"),
             (path(&f, &r), "homeward/@v1/lab/robot/r-1/path"),
+            (sim_status(&f, &r), "homeward/@v1/lab/sim/r-1/status"),
+            (sim_status_all(&f), "homeward/@v1/lab/sim/*/status"),
             (
                 station_status(&f, &s),
                 "homeward/@v1/lab/station/dock.A/status",
@@ -286,6 +321,14 @@ mod tests {
             );
             assert_eq!(
                 parse_robot_from_alive_key(&f, &alive_agent(&f, &r)),
+                Some(r.clone())
+            );
+            assert_eq!(
+                parse_robot_from_sim_status_key(&f, &sim_status(&f, &r)),
+                Some(r.clone())
+            );
+            assert_eq!(
+                parse_robot_from_telemetry_key(&f, &telemetry(&f, &r)),
                 Some(r.clone())
             );
             assert_eq!(

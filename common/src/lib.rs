@@ -4,7 +4,8 @@
 //! QP, coordination of arrival times, station capacity, and the wire messages. No async
 //! runtime, no sockets, no clocks: every function takes the time and state it needs.
 //!
-//! Equation numbers such as (5.31) refer to the thesis in `shared/spec/thesis.txt`.
+//! Equation numbers such as (5.31) are those of H. Fouad's thesis *Control Barrier Functions
+//! for Energy Sufficiency in Mobile Robot Systems*.
 
 pub mod agent;
 pub mod battery;
@@ -18,9 +19,9 @@ pub mod occupancy;
 pub mod path;
 pub mod peers;
 pub mod power;
+pub mod site;
 pub mod unicycle;
 pub mod wire;
 
 /// A point or vector in the plane, metres or metres per second.
 pub type Vec2 = nalgebra::Vector2<f64>;
-pub mod sim;

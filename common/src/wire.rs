@@ -195,8 +195,8 @@ pub enum Phase {
     Charging,
 }
 
-/// The exponential discharge model `V(t) = V0 + k_b (e^{−k_e (t−t0)} − 1)` (SPEC §1.1) the robot
-/// runs with, advertised so the station can compute its capacity figures (SPEC §1.7).
+/// The exponential discharge model `V(t) = V0 + k_b (e^{−k_e (t−t0)} − 1)` (5.6) the robot
+/// runs with, advertised so the station can compute its capacity figures ((5.38)–(5.41)).
 ///
 /// Valid parameters: all finite and > 0, and `v0 − k_b < v_lb < v0`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -250,7 +250,7 @@ impl Validate for Discharge {
 
 /// A robot's arrival estimate, gossiped on `agent/<robot>/estimate` at the gossip rate.
 ///
-/// Peers age `t_a` on use: `T_a(now) = t_a − (now − stamp)` ([`Estimate::t_a_at`], SPEC §5.3).
+/// Peers age `t_a` on use: `T_a(now) = t_a − (now − stamp)` ([`Estimate::t_a_at`]).
 /// `(incarnation, seq)` orders the messages of one robot: within an incarnation `seq`
 /// increases; a new incarnation means the robot's process restarted.
 #[derive(Debug, Clone, PartialEq)]
@@ -306,7 +306,7 @@ impl Estimate {
         crate::Vec2::new(self.position[0], self.position[1])
     }
 
-    /// The arrival time aged to `now` (SPEC §5.3): `t_a − (now − stamp)`, s.
+    /// The arrival time aged to `now`: `t_a − (now − stamp)`, s.
     pub fn t_a_at(&self, now: f64) -> f64 {
         self.t_a - (now - self.stamp)
     }
@@ -545,14 +545,15 @@ pub fn encode_json<T: Serialize + Validate>(msg: &T) -> Result<Vec<u8>, WireErro
     serde_json::to_vec(msg).map_err(malformed)
 }
 
-/// Key `robot/<robot>/telemetry`, written by the robot stack (or the embedded plant):
+/// Key `robot/<robot>/telemetry`, written by the robot stack (or a simulated robot):
 ///
 /// ```json
 /// {"stamp": 12.5, "position": [3.0, -4.0], "heading": 0.3, "voltage": 7.9}
 /// {"stamp": 12.5, "position": [3.0, -4.0], "heading": 0.3, "energy": 812.0, "power": 43.1}
 /// ```
 ///
-/// At least one of `voltage` (FW1) and `energy` (FW2) is required. `position` is the
+/// An FW1 agent needs `voltage`, an FW2 agent `energy` (a sample without it is refused as
+/// `missing_voltage` / `missing_energy`). `position` is the
 /// controlled point (the handle point for a unicycle). `power` is optional: without it an FW2
 /// agent prices the energy row (6.36) with its power model at the last command.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -592,12 +593,6 @@ impl Validate for Telemetry {
         if let Some(p) = self.power {
             non_negative("power", p)?;
         }
-        if self.voltage.is_none() && self.energy.is_none() {
-            return Err(invalid(
-                "voltage",
-                "at least one of `voltage` and `energy` is required".to_owned(),
-            ));
-        }
         Ok(())
     }
 }
@@ -624,7 +619,8 @@ impl Validate for Nominal {
     }
 }
 
-/// What produced a [`Command`]. JSON: `"filtered"`, `"passed"`, `"fallback_return"`, `"stop"`.
+/// What produced a [`Command`]. JSON: `"filtered"`, `"passed"`, `"fallback_return"`, `"hold"`,
+/// `"lost_stop"`, `"lost_return"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CommandMode {
@@ -632,22 +628,62 @@ pub enum CommandMode {
     Filtered,
     /// The nominal command was already safe and passes unchanged.
     Passed,
-    /// The QP failed even after relaxations: the straight return to the station.
+    /// The straight return to the station at the fastest admissible speed: the robot is short
+    /// of energy, or the QP failed even after relaxing coordination.
     FallbackReturn,
-    /// Stop (e.g. telemetry lost and the agent is configured to stop).
-    Stop,
+    /// Inside the station, charging: hold still.
+    Hold,
+    /// The robot's input (telemetry) is missing, stale or implausible: stop.
+    LostStop,
+    /// The robot's input is missing, stale or implausible: straight return from the last
+    /// known position (`control.on_telemetry_loss = "straight_return"`).
+    LostReturn,
+}
+
+impl CommandMode {
+    /// Every mode.
+    pub const ALL: [CommandMode; 6] = [
+        CommandMode::Filtered,
+        CommandMode::Passed,
+        CommandMode::FallbackReturn,
+        CommandMode::Hold,
+        CommandMode::LostStop,
+        CommandMode::LostReturn,
+    ];
+
+    /// The snake_case name, as in JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CommandMode::Filtered => "filtered",
+            CommandMode::Passed => "passed",
+            CommandMode::FallbackReturn => "fallback_return",
+            CommandMode::Hold => "hold",
+            CommandMode::LostStop => "lost_stop",
+            CommandMode::LostReturn => "lost_return",
+        }
+    }
 }
 
 /// Key `robot/<robot>/command`, written by the agent: the safe command.
 ///
 /// ```json
-/// {"stamp": 12.5, "u": [0.4, 0.1], "v": 0.41, "omega": 0.2, "mode": "filtered"}
+/// {"stamp": 12.5, "telemetry_stamp": 12.48, "valid_until": 13.0, "u": [0.4, 0.1],
+///  "v": 0.41, "omega": 0.2, "mode": "filtered"}
 /// ```
+///
+/// The robot stack must stop once its fleet clock passes `valid_until` without a newer
+/// command: a frozen or crashed agent then leaves a stopped robot, not one driving on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Command {
     /// s, fleet clock, when the command was computed; ≥ 0.
     pub stamp: f64,
+    /// s, fleet clock, the `stamp` of the telemetry this command answers; absent when it
+    /// answers none (no telemetry, or the last one is stale).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub telemetry_stamp: Option<f64>,
+    /// s, fleet clock, after which the command is void and the robot must stop; ≥ `stamp`.
+    pub valid_until: f64,
     /// m/s, safe velocity `[u_x, u_y]`; each within ±[`MAX_ABS_SPEED`].
     pub u: [f64; 2],
     /// m/s, forward speed for unicycle robots; within ±[`MAX_ABS_SPEED`].
@@ -660,9 +696,29 @@ pub struct Command {
     pub mode: CommandMode,
 }
 
+impl Command {
+    /// Whether the command still holds at fleet time `now`.
+    pub fn is_valid_at(&self, now: f64) -> bool {
+        now <= self.valid_until
+    }
+}
+
 impl Validate for Command {
     fn validate(&self) -> Result<(), WireError> {
         stamp(self.stamp)?;
+        if let Some(t) = self.telemetry_stamp {
+            stamp(t)?;
+        }
+        finite("valid_until", self.valid_until)?;
+        if self.valid_until < self.stamp {
+            return Err(invalid(
+                "valid_until",
+                format!(
+                    "{} s is before the command's stamp {} s",
+                    self.valid_until, self.stamp
+                ),
+            ));
+        }
         velocity(["u[0]", "u[1]"], self.u)?;
         if let Some(v) = self.v {
             bounded("v", v, MAX_ABS_SPEED, "m/s")?;
@@ -1069,13 +1125,10 @@ mod tests {
         );
         assert_eq!(decode_json::<Telemetry>(&bytes).expect("valid"), t);
 
-        assert!(matches!(
-            decode_json::<Telemetry>(br#"{"stamp": 1, "position": [0, 0]}"#),
-            Err(WireError::Invalid {
-                field: "voltage",
-                ..
-            })
-        ));
+        // Which of voltage and energy is required depends on the framework: the agent decides.
+        let bare: Telemetry =
+            decode_json(br#"{"stamp": 1, "position": [0, 0]}"#).expect("well-formed");
+        assert_eq!((bare.voltage, bare.energy), (None, None));
         assert!(matches!(
             decode_json::<Telemetry>(br#"{"stamp": 1, "position": [0, 0], "voltage": 7, "x": 1}"#),
             Err(WireError::Malformed(_))
@@ -1170,17 +1223,23 @@ mod tests {
     #[test]
     fn command_examples() {
         let c: Command = decode_json(
-            br#"{"stamp": 12.5, "u": [0.4, 0.1], "v": 0.41, "omega": 0.2, "mode": "filtered"}"#,
+            br#"{"stamp": 12.5, "telemetry_stamp": 12.48, "valid_until": 13.0, "u": [0.4, 0.1], "v": 0.41, "omega": 0.2, "mode": "filtered"}"#,
         )
         .expect("valid");
         assert_eq!(c.mode, CommandMode::Filtered);
-        for (text, mode) in [
-            ("filtered", CommandMode::Filtered),
-            ("passed", CommandMode::Passed),
-            ("fallback_return", CommandMode::FallbackReturn),
-            ("stop", CommandMode::Stop),
+        assert_eq!(c.telemetry_stamp, Some(12.48));
+        assert!(c.is_valid_at(13.0) && !c.is_valid_at(13.01));
+        for mode in [
+            CommandMode::Filtered,
+            CommandMode::Passed,
+            CommandMode::FallbackReturn,
+            CommandMode::Hold,
+            CommandMode::LostStop,
+            CommandMode::LostReturn,
         ] {
-            let json = format!(r#"{{"stamp": 1, "u": [0, 0], "mode": "{text}"}}"#);
+            let text = mode.as_str();
+            let json =
+                format!(r#"{{"stamp": 1, "valid_until": 2, "u": [0, 0], "mode": "{text}"}}"#);
             let c: Command = decode_json(json.as_bytes()).expect("valid");
             assert_eq!(c.mode, mode);
             assert_eq!(
@@ -1189,15 +1248,28 @@ mod tests {
             );
         }
         assert!(matches!(
-            decode_json::<Command>(br#"{"stamp": 1, "u": [0, 0], "mode": "Stop"}"#),
+            decode_json::<Command>(
+                br#"{"stamp": 1, "valid_until": 2, "u": [0, 0], "mode": "stop"}"#
+            ),
             Err(WireError::Malformed(_))
         ));
         assert!(matches!(
-            decode_json::<Command>(br#"{"stamp": 1, "u": [0, 0]}"#),
+            decode_json::<Command>(br#"{"stamp": 1, "u": [0, 0], "mode": "hold"}"#),
             Err(WireError::Malformed(_))
+        ));
+        assert!(matches!(
+            decode_json::<Command>(
+                br#"{"stamp": 2, "valid_until": 1, "u": [0, 0], "mode": "hold"}"#
+            ),
+            Err(WireError::Invalid {
+                field: "valid_until",
+                ..
+            })
         ));
         let mut c = Command {
             stamp: 1.0,
+            telemetry_stamp: None,
+            valid_until: 1.5,
             u: [0.0, 0.0],
             v: Some(f64::NAN),
             omega: None,
@@ -1216,7 +1288,7 @@ mod tests {
         let bytes = encode_json(&c).expect("valid");
         assert_eq!(
             std::str::from_utf8(&bytes).expect("utf-8"),
-            r#"{"stamp":1.0,"u":[0.0,0.0],"mode":"passed"}"#
+            r#"{"stamp":1.0,"valid_until":1.5,"u":[0.0,0.0],"mode":"passed"}"#
         );
     }
 

@@ -35,6 +35,7 @@ impl Robot {
                 peers,
                 u_nom,
                 dt: DT,
+                delta_t: None,
             })
             .expect("valid input");
         let u_max = self.agent.params().u_max.expect("set");
@@ -219,7 +220,7 @@ mod invariants {
             let mut arrived = false;
             for _ in 0..100_000 {
                 let out = agent
-                    .step(&StepInput { state, peers: &[], u_nom: away(state.position, target), dt: DT })
+                    .step(&StepInput { state, peers: &[], u_nom: away(state.position, target), dt: DT, delta_t: None })
                     .expect("valid input");
                 prop_assert!(state.voltage >= 7.2, "V below V_lb");
                 if out.diagnostics.action != Action::Filtered {
@@ -252,6 +253,7 @@ mod invariants {
                 peers: &[],
                 u_nom: u,
                 dt: DT,
+                delta_t: None,
             })
         };
         let nan_pos = OwnState {
@@ -301,7 +303,8 @@ mod invariants {
                 state: ok,
                 peers: &peers,
                 u_nom: Vec2::zeros(),
-                dt: DT
+                dt: DT,
+                delta_t: None,
             }),
             Err(StepError::PeerNotFinite { .. })
         ));
@@ -352,7 +355,7 @@ mod invariants {
         let oa = a.step(Vec2::zeros(), &pa);
         let ob = b.step(Vec2::zeros(), &pb);
         assert!(oa.eta > 0.0, "a is treated as earlier: V_m rises");
-        assert!(ob.eta < 0.0, "b is treated as later: V_m falls");
+        assert!(ob.eta < 0.0, "b is treated as later: V_m falls {ob:?}");
         assert!(oa.diagnostics.h_c.is_finite());
     }
 }

@@ -274,6 +274,13 @@ proptest! {
         );
         let start = Vec2::new(4.0, 3.0);
         let rest = [Vec2::new(corner.0, corner.1), Vec2::zeros()];
+        // The claim is about robots that start in the safe set: a path home longer than the
+        // budget allows is refused by (6.47a), and such a case proves nothing here.
+        let mut probe = Homing::new(p, ReturnPolicy::EsCbf, start).expect("valid test input");
+        let plan = [start, rest[0], rest[1]];
+        prop_assume!(
+            probe.offer(&plan, start, 0.0, p.robot.linear().power(0.5)) == Admission::Admitted
+        );
         let away = 0.6 * Vec2::new(heading.cos(), heading.sin());
         let run = run_single_integrator(p, start, &rest, |_| away, 600.0);
         prop_assert!(run.min_h_e >= -1e-6 * p.e_nom, "h_e fell to {}", run.min_h_e);

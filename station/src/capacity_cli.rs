@@ -1,4 +1,4 @@
-//! `homeward-station capacity`: the station-capacity calculator (SPEC §1.7 and §2).
+//! `homeward-station capacity`: the station-capacity calculator (thesis §5.6, and §4.4.1 for the linear model).
 //!
 //! Prints the limits of section 5.6 (exponential model) or 4.4.1 (linear model) as an aligned
 //! table, or with `--json` the [`CapacityReport`] the station service publishes. A requested

@@ -1,29 +1,9 @@
-//! `homeward-station`: the Homeward charging-station service and operator tools.
-//!
-//! One subcommand per module; each returns the process [`ExitCode`]:
-//! 0 success, [`EXIT_FAILURE`] (1) when the command ran but its answer is "no" (for example an
-//! infeasible schedule), [`EXIT_USAGE`] (2) for invalid arguments or input files.
-//!
-//! Subcommands: `capacity` (the station-capacity calculator, SPEC §1.7).
+//! `homeward-station`: the charging-station service and operator tools (see the library docs).
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-
-mod capacity_cli;
-mod demo;
-mod eventlog;
-mod explore;
-mod log_cli;
-mod plots;
-mod run_cli;
-mod service;
-mod simulate;
-
-/// The command ran, but the answer is negative (e.g. a limit is violated) or output failed.
-pub const EXIT_FAILURE: u8 = 1;
-/// Invalid arguments, parameters or input files.
-pub const EXIT_USAGE: u8 = 2;
+use homeward_station::{capacity_cli, log_cli, run_cli, EXIT_USAGE};
 
 /// Homeward charging-station service and operator tools.
 #[derive(Debug, Parser)]
@@ -43,14 +23,6 @@ enum Command {
     Run(Box<run_cli::RunArgs>),
     /// Print or export (--csv) the station's durable event log.
     Log(log_cli::LogArgs),
-    /// Simulate FW1 fleet campaigns (scenarios x seeds): CSV/JSON per run, summary.json, SVG plots.
-    Simulate(Box<simulate::SimulateArgs>),
-    /// FW2 campaign (thesis section 6.7): ES-CBF vs the threshold baseline in generated mazes;
-    /// runs.jsonl, summary.json, area and energy-on-arrival plots.
-    Explore(Box<explore::ExploreArgs>),
-    /// Run a whole fleet on this machine: one station and N `homeward-agent --sim` over Zenoh
-    /// on 127.0.0.1, a live table, then report.json and plots (Ctrl-C stops and reports).
-    Demo(Box<demo::DemoArgs>),
 }
 
 fn init_tracing() {
@@ -81,8 +53,5 @@ fn main() -> ExitCode {
         Command::Capacity(args) => capacity_cli::run(&args),
         Command::Run(args) => run_cli::run(&args),
         Command::Log(args) => log_cli::run(&args),
-        Command::Simulate(args) => simulate::run(&args),
-        Command::Demo(args) => demo::run(&args),
-        Command::Explore(args) => explore::run(&args),
     }
 }

@@ -1,14 +1,17 @@
-//! Harness of the swarm tests: one `homeward-station run` and N `homeward-agent --sim` over
+//! Harness of the swarm tests: one `homeward-station run`, N `homeward-agent` and N simulated
+//! robots (`homeward-sim robot`, each a Zenoh client of its agent on the robot I/O keys) over
 //! real Zenoh on 127.0.0.1, on a shared scaled clock, and a [`Recorder`] in the test process
-//! that measures what the thesis guarantees from every gossiped estimate.
+//! that measures what the thesis guarantees.
 //!
-//! Topology (ZENOH-NOTES.md): every process is a peer listening on its own per-test port,
-//! multicast off, gossip scouting on, and connects to the station's port as its seed.
+//! Topology: every agent and the station are peers listening on their own per-test ports,
+//! multicast off, gossip scouting on, connected to the station's port as their seed; each
+//! simulated robot is a peer that joins through its agent's port (kept across restarts).
 //!
 //! Measurements: separations, overlaps and cycles with
 //! [`ArrivalTracker`](homeward_common::occupancy::ArrivalTracker) — the very tracker the station
 //! and the simulator use — fed with the estimates' stamps and distances, so they do not depend
-//! on the station being up; the battery margin `V − V_lb` from every estimate.
+//! on the station being up; the battery margin `V − V_lb` from every telemetry sample of every
+//! robot (the robots' own measurements, which are the truth when the noise is off).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -21,7 +24,7 @@ use homeward_common::occupancy::{ArrivalTracker, OccupancyConfig, OccupancyEvent
 use homeward_common::wire::{self, Phase};
 use zenoh::Session;
 
-use crate::{free_port, unique, within, Child, DEADLINE};
+use crate::{free_port, robot_args, sim_bin, unique, within, Child, DEADLINE};
 
 pub use crate::station_bin;
 
@@ -48,6 +51,13 @@ pub struct SwarmSpec {
 
 /// V, `V_lb` of every swarm test.
 pub const V_LB: f64 = 7.2;
+
+/// Holds the machine for one swarm at a time: the tests of one binary run on parallel threads,
+/// and several swarms on 2 cores would test the scheduler, not the fleet.
+pub async fn exclusive() -> tokio::sync::MutexGuard<'static, ()> {
+    static ONE: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+    ONE.lock().await
+}
 
 impl SwarmSpec {
     /// The fleet of the 3-robot swarm tests: Table 5.2's battery (`k_e` 0.00195), `δ_t` 200 s
@@ -98,6 +108,14 @@ pub struct Swarm {
     pub log_path: PathBuf,
     pub station: Option<Child>,
     pub agents: BTreeMap<String, Child>,
+    /// The simulated robots, by robot id.
+    pub robots: BTreeMap<String, Child>,
+    /// Each robot's agent port (kept across restarts: its robot joins through it).
+    pub agent_ports: BTreeMap<String, u16>,
+    /// Extra `--set` assignments of one agent, by robot id.
+    pub agent_extra: BTreeMap<String, Vec<String>>,
+    /// Extra `--set` assignments of one simulated robot, by robot id.
+    pub robot_extra: BTreeMap<String, Vec<String>>,
     dir: PathBuf,
 }
 
@@ -107,6 +125,9 @@ impl Swarm {
         let fleet = FleetId::new(unique("swarm")).expect("valid fleet id");
         let dir = std::env::temp_dir().join(fleet.as_str());
         std::fs::create_dir_all(&dir).expect("swarm folder");
+        let agent_ports = (1..=spec.robots)
+            .map(|k| (format!("r{k}"), free_port()))
+            .collect();
         Self {
             spec,
             log_path: dir.join("station.log"),
@@ -115,6 +136,10 @@ impl Swarm {
             station_port: free_port(),
             station: None,
             agents: BTreeMap::new(),
+            robots: BTreeMap::new(),
+            agent_ports,
+            agent_extra: BTreeMap::new(),
+            robot_extra: BTreeMap::new(),
             dir,
         }
     }
@@ -165,7 +190,7 @@ impl Swarm {
         self.station = Some(Child::spawn("station", &station_bin(), &args, &[]));
     }
 
-    /// Starts (or restarts, with a new incarnation) agent `r{k+1}` on a fresh port.
+    /// Starts (or restarts, with a new incarnation) agent `r{k+1}` on its port.
     pub fn start_agent(&mut self, k: usize) {
         let s = self.spec;
         let robot = format!("r{}", k + 1);
@@ -177,7 +202,7 @@ impl Swarm {
                 .collect::<Vec<_>>()
                 .join(",")
         );
-        let sets = [
+        let mut sets = vec![
             format!("control.rate_hz={}", s.control_rate_hz),
             format!("gossip.rate_hz={}", s.gossip_rate_hz),
             "status.rate_hz=4".to_owned(),
@@ -190,8 +215,9 @@ impl Swarm {
             format!("station.t_ch={}", s.t_ch),
             members,
         ];
+        sets.extend(self.agent_extra.get(&robot).cloned().unwrap_or_default());
+        let port = self.agent_ports[&robot];
         let mut args: Vec<String> = [
-            "--sim",
             "--fleet",
             self.fleet.as_str(),
             "--robot",
@@ -201,7 +227,7 @@ impl Swarm {
             "--epoch",
             &self.epoch.to_string(),
             "--listen",
-            &format!("tcp/127.0.0.1:{}", free_port()),
+            &format!("tcp/127.0.0.1:{port}"),
             "--connect",
             &self.seed(),
             "--zenoh-cfg",
@@ -217,11 +243,36 @@ impl Swarm {
         self.agents.insert(robot, child);
     }
 
-    /// Starts the station and every agent.
+    /// Starts the simulated robot of `r{k+1}`: the swarm's battery, station and rate.
+    pub fn start_robot(&mut self, k: usize) {
+        let s = self.spec;
+        let robot = format!("r{}", k + 1);
+        let mut sets = vec![
+            format!("battery.k_e={}", s.k_e),
+            format!("station.radius={}", s.radius),
+            format!("station.t_ch={}", s.t_ch),
+            format!("seed={k}"),
+        ];
+        sets.extend(self.robot_extra.get(&robot).cloned().unwrap_or_default());
+        let args = robot_args(
+            &self.fleet,
+            &robot,
+            s.speedup,
+            self.epoch,
+            self.agent_ports[&robot],
+            s.control_rate_hz,
+            &sets,
+        );
+        let child = Child::spawn(&format!("{robot}.robot"), &sim_bin(), &args, &[]);
+        self.robots.insert(robot, child);
+    }
+
+    /// Starts the station, every agent and every simulated robot.
     pub fn start_all(&mut self) {
         self.start_station();
         for k in 0..self.spec.robots {
             self.start_agent(k);
+            self.start_robot(k);
         }
     }
 
@@ -247,6 +298,7 @@ impl Swarm {
         self.station
             .iter()
             .chain(self.agents.values())
+            .chain(self.robots.values())
             .map(|c| format!("--- {} ---\n{}", c.name(), c.log_tail(20)))
             .collect::<Vec<_>>()
             .join("\n")
@@ -255,7 +307,12 @@ impl Swarm {
     /// Panics (with logs) if a child has exited.
     pub fn assert_running(&mut self) {
         let mut dead = Vec::new();
-        for c in self.station.iter_mut().chain(self.agents.values_mut()) {
+        for c in self
+            .station
+            .iter_mut()
+            .chain(self.agents.values_mut())
+            .chain(self.robots.values_mut())
+        {
             if let Some(s) = c.try_status() {
                 dead.push(format!("{}: {s}", c.name()));
             }
@@ -280,6 +337,7 @@ impl Swarm {
 impl Drop for Swarm {
     fn drop(&mut self) {
         // Children first (their own Drop kills them), then the folder.
+        self.robots.clear();
         self.agents.clear();
         self.station = None;
         if !std::thread::panicking() {
@@ -295,8 +353,10 @@ impl Drop for Swarm {
 pub struct Measured {
     pub tracker: ArrivalTracker,
     pub events: Vec<OccupancyEvent>,
-    /// V, least `V − V_lb` per robot over every estimate.
+    /// V, least `V − V_lb` per robot over every telemetry sample.
     pub min_margin: BTreeMap<String, f64>,
+    /// Telemetry samples seen per robot.
+    pub samples: BTreeMap<String, u64>,
     /// Estimates decoded per robot.
     pub estimates: BTreeMap<String, u64>,
     /// Latest (stamp, phase) per robot.
@@ -327,7 +387,7 @@ impl Measured {
 pub struct Recorder {
     pub session: Session,
     measured: Arc<Mutex<Measured>>,
-    _sub: zenoh::pubsub::Subscriber<()>,
+    _subs: Vec<zenoh::pubsub::Subscriber<()>>,
 }
 
 impl Recorder {
@@ -360,6 +420,7 @@ impl Recorder {
             )),
             events: Vec::new(),
             min_margin: BTreeMap::new(),
+            samples: BTreeMap::new(),
             estimates: BTreeMap::new(),
             latest: BTreeMap::new(),
         }));
@@ -390,17 +451,38 @@ impl Recorder {
                     tracker, events, ..
                 } = &mut *g;
                 tracker.observe(e.stamp, &id, d, events);
-                let margin = g.min_margin.entry(id.clone()).or_insert(f64::INFINITY);
-                *margin = margin.min(e.voltage - V_LB);
                 *g.estimates.entry(id.clone()).or_insert(0) += 1;
                 g.latest.insert(id, (e.stamp, e.phase));
             })
             .await
             .expect("estimate subscriber");
+        let m = measured.clone();
+        let fleet = swarm.fleet.clone();
+        let telemetry = session
+            .declare_subscriber(keys::telemetry_all(&swarm.fleet))
+            .callback(move |sample| {
+                let Some(robot) =
+                    keys::parse_robot_from_telemetry_key(&fleet, sample.key_expr().as_str())
+                else {
+                    return;
+                };
+                let Ok(t) = wire::decode_json::<wire::Telemetry>(&sample.payload().to_bytes())
+                else {
+                    return;
+                };
+                let Some(v) = t.voltage else { return };
+                let mut g = m.lock().unwrap_or_else(|p| p.into_inner());
+                let id = robot.to_string();
+                let margin = g.min_margin.entry(id.clone()).or_insert(f64::INFINITY);
+                *margin = margin.min(v - V_LB);
+                *g.samples.entry(id).or_insert(0) += 1;
+            })
+            .await
+            .expect("telemetry subscriber");
         Self {
             session,
             measured,
-            _sub: sub,
+            _subs: vec![sub, telemetry],
         }
     }
 

@@ -1,4 +1,4 @@
-//! Bad input (SPEC §5.4): a rogue publisher in the test process sends garbage on the agents'
+//! Bad input: a rogue publisher in the test process sends garbage on the agents'
 //! estimate keys — random bytes, a wrong schema version, NaN fields, trailing bytes, a payload
 //! for another robot, and an impostor with the same robot id — and every one is refused and
 //! counted while the agents keep running with their peers.

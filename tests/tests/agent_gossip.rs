@@ -1,4 +1,4 @@
-//! Three `homeward-agent --sim` processes on loopback (explicit endpoints, multicast off)
+//! Three agents with their simulated robots on loopback (explicit endpoints, multicast off)
 //! discover each other through one seed and exchange estimates; peer tables age `T_a`.
 
 use homeward_tests::{status, wait_until, Fleet, Observer, DEADLINE};
@@ -50,7 +50,7 @@ async fn three_agents_discover_each_other_and_exchange_estimates() {
     })
     .await;
 
-    // Ageing (SPEC §5.3): in r1's table, T_a(now) = T_a,reported − (now − stamp), the age is
+    // Ageing: in r1's table, T_a(now) = T_a,reported − (now − stamp), the age is
     // bounded by the staleness age, and the reported T_a is what r2 published.
     let s1 = obs.status("r1").expect("status of r1");
     let p = status::peer(&s1, "r2").expect("r2 in r1's table");

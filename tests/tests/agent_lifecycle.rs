@@ -56,7 +56,7 @@ fn run_to_exit(args: &[&str]) -> (Option<i32>, String) {
 
 #[test]
 fn configuration_errors_exit_2_and_name_the_field() {
-    let (code, err) = run_to_exit(&["--sim", "--speedup=-1"]);
+    let (code, err) = run_to_exit(&["--speedup=-1"]);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("clock.speedup"), "{err}");
 

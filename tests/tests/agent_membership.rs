@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use homeward_tests::{status, wait_until, Fleet, Observer, DEADLINE};
 
-/// Liveliness loss on SIGKILL is measured at 2–4 ms (ZENOH-NOTES); allow for a loaded machine.
+/// Liveliness loss on SIGKILL is 2–4 ms when measured across processes here; allow for a loaded machine.
 const LIVELINESS_WINDOW: Duration = Duration::from_secs(5);
 
 async fn all_see_all(obs: &Observer, robots: &[&str]) {

@@ -1,5 +1,6 @@
-//! FW2 path mode (thesis chapter 6) end to end: one `homeward-agent --sim` in `mode = "path"`
-//! with a small energy budget, the test as a scripted planner publishing waypoint lists (robot
+//! FW2 path mode (thesis chapter 6) end to end: one `homeward-agent` in `mode = "path"` with a
+//! small energy budget driving a simulated robot (`homeward-sim robot`, energy plant) over the
+//! robot I/O keys, the test as a scripted planner publishing waypoint lists (robot
 //! → detour corner → station) on `robot/<robot>/path`, and bad path payloads that must be
 //! refused and counted while the agent keeps running. From the status feed: paths admitted,
 //! `s` rises, the reference returns, the robot arrives and charges with energy to spare, and
@@ -11,7 +12,9 @@ use std::time::Duration;
 
 use homeward_common::ids::FleetId;
 use homeward_common::keys;
-use homeward_tests::{agent_bin, free_port, robot, unique, wait_until, within, Child, DEADLINE};
+use homeward_tests::{
+    agent_bin, free_port, robot, robot_args, sim_bin, unique, wait_until, within, Child, DEADLINE,
+};
 use homeward_transport::session::ZenohSettings;
 use serde_json::Value;
 
@@ -32,10 +35,10 @@ fn sets(extra: &[&str]) -> Vec<String> {
 async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
     let fleet = FleetId::new(unique("p")).expect("valid fleet id");
     let r1 = robot("r1");
-    let seed = format!("tcp/127.0.0.1:{}", free_port());
+    let port = free_port();
+    let seed = format!("tcp/127.0.0.1:{port}");
     let epoch = homeward_transport::clock::wall_unix_now().floor();
     let mut args: Vec<String> = [
-        "--sim",
         "--fleet",
         fleet.as_str(),
         "--robot",
@@ -58,12 +61,28 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
         "model.u_max=1.0",
         "path.e_nom=1000",
         SINGLE_INTEGRATOR,
-        "sim.start=[2.5, 2.0]",
         "station.t_ch=4",
         "control.rate_hz=20",
         "status.rate_hz=10",
     ]));
     let mut agent = Child::spawn("path-r1", &agent_bin(), &args, &[]);
+    // Its robot: the same single integrator and station, 20 samples per second.
+    let robot_sets: Vec<String> = [
+        "plant=energy",
+        &SINGLE_INTEGRATOR.replace("path.robot=", "power="),
+        "start=[2.5, 2.0]",
+        "station.t_ch=4",
+        "u_max=1.0",
+    ]
+    .iter()
+    .map(|s| (*s).to_owned())
+    .collect();
+    let mut sim = Child::spawn(
+        "path-r1.robot",
+        &sim_bin(),
+        &robot_args(&fleet, "r1", 2.0, epoch, port, 20.0, &robot_sets),
+        &[],
+    );
 
     let settings = ZenohSettings {
         listen: vec!["tcp/127.0.0.1:0".into()],
@@ -189,7 +208,7 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
         })
     })
     .await;
-    let ticks_after_bad = refused["control"]["ticks"].as_u64().unwrap_or(0);
+    let steps_after_bad = refused["control"]["steps"].as_u64().unwrap_or(0);
 
     // The return and the charge: ≈ 6 s of wall to the return, ≈ 3 s home, 2 s docked.
     let charged = wait_until(
@@ -206,7 +225,12 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
         agent.log_tail(30)
     );
     assert!(
-        charged["control"]["ticks"].as_u64().unwrap_or(0) > ticks_after_bad + 20,
+        sim.try_status().is_none(),
+        "robot exited\n{}",
+        sim.log_tail(30)
+    );
+    assert!(
+        charged["control"]["steps"].as_u64().unwrap_or(0) > steps_after_bad + 20,
         "kept stepping after the bad input: {charged}"
     );
 

@@ -2,9 +2,9 @@
 //! machinery of its daemon, so an example that no longer parses, names an unknown field or
 //! fails validation fails CI.
 //!
-//! * `agent/agent.example.toml` (simulation flavour) and `deploy/config/agent.example.toml`
-//!   (robot flavour) through `homeward_agent::config::AgentConfig` and the shared `Loader`;
-//!   the deploy one must also mention every field of the agent's configuration outside `[sim]`.
+//! * `agent/agent.example.toml` (every default) and `deploy/config/agent.example.toml` (a real
+//!   robot's) through `homeward_agent::config::AgentConfig` and the shared `Loader`; the deploy
+//!   one must also mention every field of the agent's configuration.
 //! * `deploy/config/station.example.toml` through `homeward-station run --config` (the station
 //!   crate has no library target): the service must come up on it, and exit 0 on SIGTERM.
 //! * `deploy/zenoh/*.json5` through Zenoh's own parser.
@@ -31,7 +31,7 @@ fn load_agent(path: &Path, overrides: Vec<Override>) -> AgentConfig {
 }
 
 #[test]
-fn the_agent_sim_example_loads() {
+fn the_agent_example_loads() {
     let cfg = load_agent(&repo().join("agent/agent.example.toml"), Vec::new());
     cfg.zenoh
         .to_config()
@@ -51,7 +51,6 @@ fn the_deploy_agent_example_loads_and_is_a_robot_config() {
             zenoh_file.display().to_string(),
         )],
     );
-    assert!(!cfg.sim.enabled, "the robot flavour runs real robot I/O");
     assert_eq!(cfg.clock.speedup, 1.0, "deployment runs on the wall clock");
     assert_eq!(cfg.clock.epoch, 0.0);
     assert!(
@@ -86,6 +85,7 @@ fn the_deploy_agent_example_mentions_every_field() {
     for (s, k) in [
         ("peers", "max_age_s"),
         ("peers", "max_future_s"),
+        ("control", "voltage_max"),
         ("model", "initial_v_m"),
         ("path", "delta_m"),
         ("zenoh", "lease_ms"),
@@ -102,7 +102,6 @@ fn the_deploy_agent_example_mentions_every_field() {
     };
     let missing: Vec<String> = all
         .iter()
-        .filter(|(section, _)| !section.starts_with("sim"))
         .filter(|(_, key)| !mentioned(key))
         .map(|(s, k)| {
             if s.is_empty() {

@@ -514,7 +514,7 @@ fn station_run_refuses_bad_config_with_exit_2() {
     assert_eq!(out.status.code(), Some(2));
 }
 
-/// With real `homeward-agent --sim` processes: the station sees both robots (liveliness and
+/// With real agents and their simulated robots: the station sees both robots (liveliness and
 /// estimates, nothing rejected), answers capacity for their advertised batteries exactly as
 /// the capacity module does, and drops a killed agent from the fleet it counts.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

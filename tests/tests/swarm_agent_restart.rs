@@ -1,6 +1,7 @@
-//! Swarm test 3: SIGKILL one agent mid-run. The others drop it within the liveliness window
-//! and keep the guarantees among themselves; restarted (a new incarnation of the same robot
-//! id), it rejoins their views and is coordinated without a violation.
+//! Swarm test 3: SIGKILL one agent mid-run. Its robot stops once the last command expires
+//! (nothing drives a robot whose agent is gone), the others drop it within the liveliness
+//! window; restarted (a new incarnation of the same robot id, on the port its robot is a client
+//! of), it picks its robot up again, rejoins their views and is coordinated without a violation.
 
 use std::time::{Duration, Instant};
 
@@ -13,7 +14,7 @@ use homeward_tests::{status, wait_until, Observer, DEADLINE};
 /// `tol = 2 (T_g + T_c)`, `T_g = 40 / 20 Hz = 2 s`, `T_c = 40 / 100 Hz = 0.4 s`: `tol = 4.8 s`.
 const SPEC: SwarmSpec = SwarmSpec::THREE_ROBOTS_X40;
 
-/// Liveliness loss on SIGKILL is measured at 2–4 ms (ZENOH-NOTES); the statuses come at 4 Hz;
+/// Liveliness loss on SIGKILL is 2–4 ms when measured across processes here; the statuses come at 4 Hz;
 /// allow for a loaded 2-core machine.
 const LIVELINESS_WINDOW: Duration = Duration::from_secs(5);
 
@@ -31,17 +32,24 @@ async fn a_killed_agent_leaves_and_rejoins_without_a_violation() {
         .wait_cycles(&mut swarm, &robots, 1, Duration::from_secs(90))
         .await;
 
-    // Kill r2 while it is out on its mission (not inside: its last estimate would leave it
-    // "inside" for any observer).
-    wait_until(DEADLINE, "r2 on its mission", || {
-        recorder
-            .with(|m| {
-                m.latest
-                    .get("r2")
-                    .is_some_and(|(_, p)| *p == Phase::Mission)
-            })
-            .then_some(())
-    })
+    // Kill r2 just after a charge, out on its mission (full: standing still while its agent is
+    // down costs it only a little charge; not inside: its last estimate would leave it "inside"
+    // for any observer).
+    let cycles = recorder.with(|m| m.cycles("r2"));
+    wait_until(
+        Duration::from_secs(60),
+        "r2 leaves the station after a charge",
+        || {
+            recorder
+                .with(|m| {
+                    m.cycles("r2") > cycles
+                        && m.latest
+                            .get("r2")
+                            .is_some_and(|(_, p)| *p == Phase::Mission)
+                })
+                .then_some(())
+        },
+    )
     .await;
     let old_incarnation = observer
         .wait_status("r1", "r2's incarnation known", |s| {
@@ -51,6 +59,7 @@ async fn a_killed_agent_leaves_and_rejoins_without_a_violation() {
     let old_incarnation = status::peer(&old_incarnation, "r2")
         .map(|e| e["incarnation"].clone())
         .unwrap_or_default();
+    let commands_before = observer.sim("r2").map_or(0, |s| s.counters.commands);
     swarm.kill_agent("r2");
     let killed = Instant::now();
     for peer in ["r1", "r3"] {
@@ -68,19 +77,24 @@ async fn a_killed_agent_leaves_and_rejoins_without_a_violation() {
         .await;
     }
     assert!(killed.elapsed() < LIVELINESS_WINDOW);
+    // The robot honours valid_until: stopped, and standing still.
+    let stopped = wait_until(DEADLINE, "r2's robot stops on the expired command", || {
+        observer
+            .sim("r2")
+            .filter(|s| s.counters.expirations >= 1 && s.command.as_ref().is_some_and(|c| !c.valid))
+    })
+    .await;
+    let later = wait_until(DEADLINE, "a later ground truth of r2", || {
+        observer.sim("r2").filter(|s| s.now > stopped.now + 20.0)
+    })
+    .await;
+    assert_eq!(
+        stopped.position, later.position,
+        "r2 stands still without its agent"
+    );
+    assert!(stopped.counters.commands >= commands_before);
 
-    // The two others keep charging, one cycle more each.
-    let before = recorder.with(|m| (m.cycles("r1"), m.cycles("r3")));
-    let survivors = ["r1".to_owned(), "r3".to_owned()];
-    recorder
-        .wait_cycles(&mut swarm, &survivors[..1], before.0 + 1, CYCLE_WAIT)
-        .await;
-    recorder
-        .wait_cycles(&mut swarm, &survivors[1..], before.1 + 1, CYCLE_WAIT)
-        .await;
-    recorder.assert_guarantees(&SPEC, |_| false);
-
-    // Restart r2: a new incarnation on a new port; both peers take it back.
+    // Restart r2: a new incarnation on its port; its robot reconnects, both peers take it back.
     let r2_cycles = recorder.with(|m| m.cycles("r2"));
     let restarted_at =
         swarm.spec.speedup * (homeward_transport::clock::wall_unix_now() - swarm.epoch);
@@ -90,6 +104,13 @@ async fn a_killed_agent_leaves_and_rejoins_without_a_violation() {
             .wait_status(peer, "r2 back in view", |s| status::in_view(s, "r2"))
             .await;
     }
+    wait_until(DEADLINE, "r2's robot takes fresh commands", || {
+        observer
+            .sim("r2")
+            .filter(|s| s.counters.commands > later.counters.commands)
+    })
+    .await;
+    let survivors = ["r1".to_owned(), "r3".to_owned()];
     // It is coordinated: it charges again, and so do the others after it.
     recorder
         .wait_cycles(&mut swarm, &["r2".to_owned()], r2_cycles + 1, CYCLE_WAIT)

@@ -1,13 +1,12 @@
 //! Swarm test 2: the Table 5.2 fleet — 7 agents, `k_e` 0.00195, `δ_t` 105 s (`δ_t,cr` 106.8 s),
-//! `T_ch` 25 s, random-walk missions — run by `homeward-station demo` (one station and seven
-//! `homeward-agent --sim` over Zenoh on loopback), checked on its `report.json`: no
+//! `T_ch` 25 s, random-walk missions — run by `homeward-sim demo` (one station, seven agents and
+//! seven simulated robots over Zenoh on loopback), checked on its `report.json`: no
 //! `V < V_lb`, never two robots inside, consecutive arrivals at least `δ_t − tol` apart.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
-use homeward_tests::swarm::station_bin;
-use homeward_tests::{agent_bin, unique, Child};
+use homeward_tests::{agent_bin, sim_bin, station_bin, unique, Child};
 
 const SPEEDUP: f64 = 25.0;
 const CONTROL_HZ: f64 = 125.0;
@@ -54,11 +53,13 @@ fn seven_agents_of_table_5_2_keep_the_guarantees() {
         &out.to_string_lossy(),
         "--agent-bin",
         &agent.to_string_lossy(),
+        "--station-bin",
+        &station_bin().to_string_lossy(),
     ]
     .iter()
     .map(|s| (*s).to_owned())
     .collect();
-    let mut demo = Demo(Child::spawn("demo", &station_bin(), &args, &[]));
+    let mut demo = Demo(Child::spawn("demo", &sim_bin(), &args, &[]));
     // 2 cycles ≈ 2 × 745 s fleet ≈ 60 s wall at ×25; the demo gives up by itself after
     // (cycles + 2) cycles + 30 s ≈ 150 s.
     let status = demo
@@ -81,7 +82,7 @@ fn seven_agents_of_table_5_2_keep_the_guarantees() {
     assert!(
         d["exit_codes"]
             .as_object()
-            .is_some_and(|m| m.len() == 8 && m.values().all(|c| c == 0)),
+            .is_some_and(|m| m.len() == 15 && m.values().all(|c| c == 0)),
         "every child exited 0 on SIGTERM: {}",
         d["exit_codes"]
     );

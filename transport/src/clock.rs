@@ -1,4 +1,4 @@
-//! The shared fleet clock (SPEC §5.3): `t = speedup × (wall − epoch)`, in seconds.
+//! The shared fleet clock: `t = speedup × (wall − epoch)`, in seconds.
 //!
 //! Every process of a fleet is started with the same `speedup` and `epoch`, so that they agree
 //! on time without talking to each other: in deployment `speedup = 1`, `epoch = 0` (Unix time);
@@ -92,6 +92,45 @@ impl FleetClock {
     /// The wall duration during which `fleet_s` fleet seconds elapse (0 for non-positive input).
     pub fn wall_span(&self, fleet_s: f64) -> Duration {
         Duration::try_from_secs_f64(fleet_s / self.speedup).unwrap_or(Duration::ZERO)
+    }
+}
+
+/// Where a daemon's loop reads the fleet time: the wall clock in every process, a clock on
+/// tokio's (pausable) time in tests of the loop.
+pub trait Clock {
+    /// s, fleet time now.
+    fn now(&self) -> f64;
+}
+
+impl Clock for FleetClock {
+    fn now(&self) -> f64 {
+        FleetClock::now(self)
+    }
+}
+
+/// A fleet clock on tokio's monotonic time, starting at `start` fleet seconds: under
+/// `tokio::time::pause` it advances only when the test advances time.
+#[derive(Debug, Clone, Copy)]
+pub struct TokioClock {
+    origin: tokio::time::Instant,
+    start: f64,
+    speedup: f64,
+}
+
+impl TokioClock {
+    /// A clock reading `start` now and running `speedup` times tokio's time.
+    pub fn new(start: f64, speedup: f64) -> Self {
+        Self {
+            origin: tokio::time::Instant::now(),
+            start,
+            speedup,
+        }
+    }
+}
+
+impl Clock for TokioClock {
+    fn now(&self) -> f64 {
+        self.start + self.speedup * self.origin.elapsed().as_secs_f64()
     }
 }
 

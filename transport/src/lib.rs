@@ -19,6 +19,7 @@
 pub mod clock;
 pub mod config;
 pub mod exit;
+pub mod flags;
 pub mod keys;
 pub mod liveliness;
 pub mod logging;

@@ -1,4 +1,4 @@
-//! Liveliness helpers: a token per process, and a membership watch (SPEC §5.2).
+//! Liveliness helpers: a token per process, and a membership watch (keys `alive/...`).
 //!
 //! The watch is declared with `history(true)`, so tokens that existed before it are reported
 //! as `up` too. Events go through a FIFO channel (membership changes must not be dropped; the

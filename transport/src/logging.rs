@@ -55,12 +55,35 @@ pub fn init(settings: &LogSettings) -> Result<(), TransportError> {
         _ => EnvFilter::try_new(&settings.filter),
     }
     .map_err(|e| TransportError::Logging(format!("bad filter: {e}")))?;
+    // Colours only on a terminal: a log file or the journal gets plain text.
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_writer(std::io::stderr);
     let res = match settings.format {
         LogFormat::Text => builder.try_init(),
         LogFormat::Json => builder.json().flatten_event(true).try_init(),
     };
     res.map_err(|e| TransportError::Logging(e.to_string()))
+}
+
+/// Whether the `n`th occurrence of something a remote sender controls deserves a log line:
+/// the 1st, 10th, 100th, … (the others are only counted). Keeps a flood out of the journal.
+pub fn worth_logging(n: u64) -> bool {
+    let mut k = n;
+    while k >= 10 && k % 10 == 0 {
+        k /= 10;
+    }
+    k == 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::worth_logging;
+
+    #[test]
+    fn logs_powers_of_ten_only() {
+        let logged: Vec<u64> = (0..=1000).filter(|n| worth_logging(*n)).collect();
+        assert_eq!(logged, vec![1, 10, 100, 1000]);
+    }
 }

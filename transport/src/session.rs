@@ -2,7 +2,7 @@
 //!
 //! Order of application: the JSON5 file (`config_file`, or Zenoh's defaults) → the typed
 //! settings below → the `KEY:VALUE` overrides (like `zenohd --cfg`), last wins. The defaults
-//! follow `ZENOH-NOTES.md`: peer mode, gossip scouting on, multicast scouting **off**, listen
+//! follow what was measured with Zenoh 1.10 (docs/architecture.md, "Topology"): peer mode, gossip scouting on, multicast scouting **off**, listen
 //! on `tcp/127.0.0.1:0` unless told otherwise.
 
 use std::path::PathBuf;

@@ -26,7 +26,7 @@ impl TieBreak {
 }
 
 /// `h_cij = ln(|T_ai − T_aj| / δ_t)` (5.23) with the decentralised derivative (5.25)–(5.26),
-/// keeping the `k_e` factor that (5.26) drops (SPEC errata):
+/// keeping the `k_e` factor that (5.26) drops ((5.25) has it):
 /// `ḣ = −(T_ai − T_aj)/|T_ai − T_aj|² · η_i / (k_ei (k_bi + V_mi − V0i))`; the `−1`s of both
 /// `Ṫ_a` cancel, so the drift is zero.
 ///
@@ -66,7 +66,7 @@ pub fn lower_bound_barrier(v_m: f64, v_lb: f64, k_p: f64) -> Barrier {
     }
 }
 
-/// `h_U = k_p ln(V_m,max / V_m)`; `ḣ_U = −k_p η / V_m` (SPEC §1.3, an engineering guard).
+/// `h_U = k_p ln(V_m,max / V_m)`; `ḣ_U = −k_p η / V_m` (not in the thesis: an engineering guard below `V0`).
 pub fn upper_bound_barrier(v_m: f64, v_m_max: f64, k_p: f64) -> Barrier {
     Barrier {
         h: k_p * (v_m_max / v_m).ln(),

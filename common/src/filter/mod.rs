@@ -115,6 +115,9 @@ pub enum FallbackReason {
     RejectedSolution,
     /// The problem data contained a NaN or infinity.
     NonFiniteData,
+    /// FW1: the measured voltage is below what the straight return at `v_r` needs even with
+    /// `V_m` at its floor (`V − Γ(D) < V_lb`): no solve, the fastest straight return.
+    ShortOfEnergy,
 }
 
 /// How the command came about.

@@ -62,11 +62,21 @@ impl ClarabelQp {
         self.nzval.clear();
         self.b.clear();
         self.colptr.push(0);
+        // Each row scaled to a unit normal: the same half-space, but gains of 1e6 (a pair of
+        // almost tied arrival times) and 1e-3 no longer share one matrix unscaled.
+        let scale = |r: &Row| {
+            let n = super::norm(&r.a);
+            if n > 0.0 {
+                1.0 / n
+            } else {
+                1.0
+            }
+        };
         for c in 0..DIM {
             for (k, r) in rows.iter().enumerate() {
                 if r.a[c] != 0.0 {
                     self.rowval.push(k);
-                    self.nzval.push(-r.a[c]);
+                    self.nzval.push(-r.a[c] * scale(r));
                 }
             }
             if let Some(l) = objective.speed_limit {
@@ -79,7 +89,7 @@ impl ClarabelQp {
             }
             self.colptr.push(self.rowval.len());
         }
-        self.b.extend(rows.iter().map(|r| -r.rhs));
+        self.b.extend(rows.iter().map(|r| -r.rhs * scale(r)));
         if let Some(l) = objective.speed_limit {
             self.b.extend([l.max, 0.0, 0.0]);
         }

@@ -13,6 +13,7 @@ use homeward_common::capacity::{
 use homeward_common::ids::{FleetId, RobotId, StationId};
 use homeward_common::keys;
 use homeward_common::occupancy::{ArrivalTracker, ErrorStats, OccupancyConfig, OccupancyEvent};
+use homeward_common::peers::seq_jump;
 use homeward_common::wire::{self, Discharge, Phase, WireError};
 
 use super::selector::WhatIf;
@@ -21,6 +22,11 @@ use super::status::{
     StationStatus, STATUS_SCHEMA,
 };
 use crate::eventlog::LogRecord;
+
+/// Estimates a robot's `seq` may jump at once, and per fleet second after that: far above any
+/// gossip rate (the station does not know the agents'), far below a forged `seq` near 2⁶⁴.
+const SEQ_SLACK: u64 = 1024;
+const MAX_SEQ_RATE: f64 = 1000.0;
 
 /// Why an estimate was refused; [`Rejection::reason`] is the counter's name.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -37,6 +43,9 @@ pub enum Rejection {
     /// Same incarnation, sequence number not above the last one.
     #[error("robot `{robot}`: sequence {seq} not above the last accepted {last}")]
     OutOfOrder { robot: String, seq: u64, last: u64 },
+    /// Same incarnation, a sequence number further ahead than any sender could have counted.
+    #[error("robot `{robot}`: sequence {seq} jumps too far beyond the last accepted {last}")]
+    SeqJump { robot: String, seq: u64, last: u64 },
     /// Another incarnation with an older stamp: a second process with the same id, or a replay.
     #[error("robot `{robot}`: incarnation {incarnation} with stamp {stamp} s older than the current one's {last_stamp} s (duplicate robot id?)")]
     Duplicate {
@@ -60,6 +69,7 @@ impl Rejection {
             Rejection::Wire(WireError::Id(_)) => "bad_id",
             Rejection::RobotMismatch { .. } => "robot_mismatch",
             Rejection::OutOfOrder { .. } => "out_of_order",
+            Rejection::SeqJump { .. } => "seq_jump",
             Rejection::Duplicate { .. } => "duplicate",
         }
     }
@@ -270,6 +280,14 @@ impl StationCore {
             if e.incarnation == last.incarnation {
                 if e.seq <= last.seq {
                     return Err(Rejection::OutOfOrder {
+                        robot: robot.into_string(),
+                        seq: e.seq,
+                        last: last.seq,
+                    });
+                }
+                let elapsed = now - view.last_rx;
+                if seq_jump(last.seq, e.seq, elapsed, SEQ_SLACK, MAX_SEQ_RATE) {
+                    return Err(Rejection::SeqJump {
                         robot: robot.into_string(),
                         seq: e.seq,
                         last: last.seq,
@@ -731,6 +749,25 @@ mod tests {
         assert_eq!(st.counters.rejected_total, 6);
         assert_eq!(st.counters.rejected.get("malformed"), Some(&1));
         assert_eq!(st.counters.estimates_accepted, 1);
+    }
+
+    /// Regression: a forged estimate reusing a robot's (public) incarnation with a `seq` near
+    /// 2⁶⁴ used to be followed, and the real robot was then refused as out of order.
+    #[test]
+    fn a_seq_near_the_top_cannot_lock_the_real_robot_out() {
+        let mut c = core();
+        let mut ev = Vec::new();
+        feed(&mut c, "a", 5, 1.0, [3.0, 1.0]);
+        let (k, forged) = est("a", u64::MAX - 3, 1.1, [1.0, 1.0], 0.0012);
+        let r = c.on_estimate(1.1, &k, &forged, &mut ev).expect_err("jump");
+        assert_eq!(r.reason(), "seq_jump");
+        assert!(ev.is_empty(), "no false arrival");
+        assert!(
+            feed(&mut c, "a", 6, 1.2, [3.0, 1.0]).is_empty(),
+            "the real stream goes on"
+        );
+        let (st, _) = c.status(2.0);
+        assert_eq!(st.counters.rejected.get("seq_jump"), Some(&1));
     }
 
     #[test]

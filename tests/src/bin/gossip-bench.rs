@@ -117,6 +117,9 @@ async fn sink(a: &Args) -> anyhow::Result<()> {
             max_future: 1.0,
             require_liveliness: false,
             members: None,
+            // The bench sends thousands of estimates in seconds of fleet time.
+            max_seq_rate: 1e6,
+            ..PeerTableConfig::default()
         },
     );
     let (mut lb, mut le, mut rejected) = (Vec::new(), Vec::new(), 0u64);
@@ -213,7 +216,9 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
         position: [1.0, 2.0],
         voltage: 7.9,
         v_m: 7.4,
-        t_a: 300.0,
+        // (5.20) of the voltage and V_m below: a self-consistent estimate, as agents send.
+        t_a: homeward_common::battery::ExponentialBattery::new(8.1, 1.1911, 0.0012)?
+            .arrival_time(7.9, 7.4),
         phase: Phase::Mission,
         discharge: Discharge {
             v0: 8.1,

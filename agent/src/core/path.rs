@@ -1,0 +1,391 @@
+//! FW2 (`mode = "path"`, thesis chapter 6) inside the agent's core: the core's [`Homing`]
+//! filter on each accepted telemetry sample, and the planner's paths through Algorithm 2.
+//!
+//! FW2 is single-robot: path mode gossips no arrival estimate (it keeps its liveliness token).
+
+use std::time::Instant;
+
+use homeward_common::filter::Resolution;
+use homeward_common::homing::{
+    Admission, Homing, HomingInput, HomingParams, HomingStep, RobotModel,
+};
+use homeward_common::power::ReturnStability;
+use homeward_common::unicycle::HandleMap;
+use homeward_common::wire::{CommandMode, PathMsg, Telemetry};
+use homeward_common::Vec2;
+use homeward_transport::config::ConfigError;
+
+use crate::config::AgentConfig;
+use crate::status::{AdmissionCounters, AdmissionView, PathView};
+
+/// What one step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathDecision {
+    pub u: Vec2,
+    /// `(v, ω)` for a unicycle with a known heading.
+    pub vw: Option<(f64, f64)>,
+    pub mode: CommandMode,
+    pub step_us: f64,
+    pub fallback: bool,
+}
+
+/// The latest state the filter was fed.
+#[derive(Debug, Clone, Copy)]
+struct Sensed {
+    stamp: f64,
+    position: Vec2,
+    heading: Option<f64>,
+    energy: f64,
+    power: f64,
+}
+
+/// The path-mode controller.
+#[derive(Debug)]
+pub struct PathMode {
+    homing: Homing,
+    params: HomingParams,
+    stability: ReturnStability,
+    map: Option<HandleMap>,
+    sensed: Option<Sensed>,
+    nominal: Vec2,
+    was_inside: Option<bool>,
+    step: Option<HomingStep>,
+    command: Vec2,
+    vw: Option<(f64, f64)>,
+    mode: CommandMode,
+    admissions: AdmissionCounters,
+    last_admission: Option<AdmissionView>,
+    charges: u64,
+    arrivals: u64,
+    energy_on_arrival: Option<f64>,
+    min_h_e: Option<f64>,
+}
+
+fn mode_of(resolution: Resolution) -> CommandMode {
+    match resolution {
+        Resolution::PassedThrough => CommandMode::Passed,
+        Resolution::Fallback { .. } => CommandMode::FallbackReturn,
+        Resolution::Modified | Resolution::Relaxed { .. } => CommandMode::Filtered,
+    }
+}
+
+fn kind(a: &Admission) -> &'static str {
+    match a {
+        Admission::Admitted => "admitted",
+        Admission::Sequential { .. } => "sequential",
+        Admission::Frozen => "frozen",
+        Admission::Invalid { .. } => "invalid",
+    }
+}
+
+impl PathMode {
+    /// Builds the controller from a validated path-mode configuration.
+    pub fn new(cfg: &AgentConfig) -> Result<Self, ConfigError> {
+        let (params, stability) = cfg.homing_params()?;
+        // The first path starts at the robot: reset on the first telemetry.
+        let homing = Homing::new(params, cfg.path.policy, params.station.center)
+            .map_err(|e| ConfigError::invalid("path", e.to_string()))?;
+        let map = match params.robot {
+            RobotModel::Unicycle { reserve, .. } => Some(HandleMap {
+                handle: reserve.handle,
+                ..HandleMap::default()
+            }),
+            RobotModel::SingleIntegrator { .. } => None,
+        };
+        Ok(Self {
+            homing,
+            params,
+            stability,
+            map,
+            sensed: None,
+            nominal: Vec2::zeros(),
+            was_inside: None,
+            step: None,
+            command: Vec2::zeros(),
+            vw: None,
+            mode: CommandMode::LostStop,
+            admissions: AdmissionCounters::default(),
+            last_admission: None,
+            charges: 0,
+            arrivals: 0,
+            energy_on_arrival: None,
+            min_h_e: None,
+        })
+    }
+
+    /// The core's parameters.
+    pub fn params(&self) -> &HomingParams {
+        &self.params
+    }
+
+    /// Lemma 12's figures.
+    pub fn stability(&self) -> ReturnStability {
+        self.stability
+    }
+
+    /// Offers a planner's path to Algorithm 2 at the latest sensed state; `Err` if there is
+    /// no state to offer it at yet.
+    pub fn on_path(
+        &mut self,
+        msg: &PathMsg,
+        now: f64,
+    ) -> Result<Admission, (&'static str, String)> {
+        let Some(sensed) = self.sensed else {
+            return Err((
+                "no_state",
+                "no telemetry yet: a path needs the robot's position and energy".to_owned(),
+            ));
+        };
+        let waypoints: Vec<Vec2> = msg
+            .waypoints
+            .iter()
+            .map(|p| Vec2::new(p[0], p[1]))
+            .collect();
+        // (6.47b) is checked at the nominal command: P(u_nom) of the straight-line model.
+        let nominal_power = self.params.robot.linear().power(self.nominal.norm());
+        let admission =
+            self.homing
+                .offer(&waypoints, sensed.position, sensed.energy, nominal_power);
+        match &admission {
+            Admission::Admitted => self.admissions.admitted += 1,
+            Admission::Sequential { .. } => self.admissions.sequential += 1,
+            Admission::Frozen => self.admissions.frozen += 1,
+            Admission::Invalid { .. } => self.admissions.invalid += 1,
+        }
+        let changed = self
+            .last_admission
+            .as_ref()
+            .is_none_or(|l| kind(&l.admission) != kind(&admission));
+        let (h_e, reason) = match &admission {
+            Admission::Sequential { h_e } => (Some(*h_e), None),
+            Admission::Invalid { reason } => (None, Some(reason.as_str())),
+            _ => (None, None),
+        };
+        let n = msg.waypoints.len();
+        let s = self.homing.s();
+        if changed || matches!(admission, Admission::Invalid { .. }) {
+            tracing::info!(
+                admission = kind(&admission),
+                waypoints = n,
+                s,
+                h_e,
+                reason,
+                energy = sensed.energy,
+                "path offered"
+            );
+        } else {
+            tracing::debug!(
+                admission = kind(&admission),
+                waypoints = n,
+                s,
+                h_e,
+                "path offered"
+            );
+        }
+        self.last_admission = Some(AdmissionView {
+            stamp: now,
+            plan_stamp: msg.stamp,
+            waypoints: n,
+            admission: admission.clone(),
+        });
+        Ok(admission)
+    }
+
+    /// One step on an accepted telemetry sample `t` (with `energy`), `dt` fleet seconds after
+    /// the previous one, with the mission's fresh `nominal`.
+    pub fn step(&mut self, t: &Telemetry, dt: f64, nominal: Vec2) -> PathDecision {
+        self.nominal = nominal;
+        let energy = t.energy.unwrap_or(0.0);
+        // E counts up from the last charge: a drop is a charge.
+        let charged = self.sensed.is_some_and(|s| energy < s.energy - 1e-9);
+        let power = t.power.unwrap_or_else(|| self.model_power());
+        let sensed = Sensed {
+            stamp: t.stamp,
+            position: Vec2::new(t.position[0], t.position[1]),
+            heading: t.heading,
+            energy,
+            power,
+        };
+        if self.sensed.is_none() {
+            // The first path starts at the robot, not where the controller was built.
+            self.homing.reset(sensed.position);
+        }
+        if charged {
+            self.charges += 1;
+            self.homing.reset(sensed.position);
+            tracing::info!(charges = self.charges, "charged; the reference starts over");
+        }
+        let inside = self.homing.arrived(sensed.position);
+        if inside && self.was_inside == Some(false) {
+            self.arrivals += 1;
+            let eoa = self.params.e_nom - sensed.energy;
+            self.energy_on_arrival = Some(eoa);
+            if eoa < 0.0 {
+                tracing::error!(eoa, "arrived over the energy budget");
+            } else {
+                tracing::info!(eoa, arrivals = self.arrivals, "arrived at the station");
+            }
+        }
+        self.was_inside = Some(inside);
+        self.sensed = Some(sensed);
+
+        let t0 = Instant::now();
+        let step = self.homing.step(
+            &HomingInput {
+                position: sensed.position,
+                energy: sensed.energy,
+                power: sensed.power,
+                nominal: self.nominal,
+            },
+            dt,
+        );
+        let qp_us = t0.elapsed().as_secs_f64() * 1e6;
+        let u = Vec2::new(step.u[0], step.u[1]);
+        let vw = match (self.map, sensed.heading) {
+            (Some(m), Some(h)) => Some(m.inputs(h, u)),
+            _ => None,
+        };
+        if self.step.is_some_and(|p| p.returning != step.returning) {
+            tracing::info!(
+                returning = step.returning,
+                s = step.s,
+                h_e = step.h_e,
+                energy = sensed.energy,
+                "return state change"
+            );
+        }
+        self.min_h_e = Some(self.min_h_e.map_or(step.h_e, |m| m.min(step.h_e)));
+        let mode = mode_of(step.resolution);
+        self.step = Some(step);
+        self.command = u;
+        self.vw = vw;
+        self.mode = mode;
+        PathDecision {
+            u,
+            vw,
+            mode,
+            step_us: qp_us,
+            fallback: matches!(step.resolution, Resolution::Fallback { .. }),
+        }
+    }
+
+    /// The last known position of the controlled point.
+    pub fn known_position(&self) -> Option<Vec2> {
+        self.sensed.map(|s| s.position)
+    }
+
+    /// `(v, ω)` of `u` at the last known heading (unicycles).
+    pub fn inputs(&self, u: Vec2) -> Option<(f64, f64)> {
+        match (self.map, self.sensed.and_then(|s| s.heading)) {
+            (Some(m), Some(h)) => Some(m.inputs(h, u)),
+            _ => None,
+        }
+    }
+
+    /// Records a command the daemon sent on its own (telemetry loss), so that the modelled
+    /// power follows what the robot was told.
+    pub fn commanded(&mut self, u: Vec2, mode: CommandMode) {
+        self.command = u;
+        self.vw = self.inputs(u);
+        self.mode = mode;
+    }
+
+    /// W, the power model at the last command: `P_u(v, ω)` (6.51) or `P(‖u‖)` (6.5).
+    fn model_power(&self) -> f64 {
+        match (self.params.robot, self.vw) {
+            (RobotModel::Unicycle { power, .. }, Some((v, w))) => power.power(v, w),
+            (robot, _) => robot.linear().power(self.command.norm()),
+        }
+    }
+
+    /// The status feed's `path` object.
+    pub fn view(&self) -> PathView {
+        PathView {
+            stamp: self.sensed.map(|s| s.stamp),
+            position: self.sensed.map(|s| [s.position.x, s.position.y]),
+            heading: self.sensed.and_then(|s| s.heading),
+            energy: self.sensed.map(|s| s.energy),
+            power: self.sensed.map(|s| s.power),
+            e_nom: self.params.e_nom,
+            policy: self.homing.policy(),
+            step: self.step,
+            min_h_e: self.min_h_e,
+            command: [self.command.x, self.command.y],
+            v: self.vw.map(|(v, _)| v),
+            omega: self.vw.map(|(_, w)| w),
+            mode: self.mode,
+            admissions: self.admissions,
+            last_admission: self.last_admission.clone(),
+            counters: self.homing.counters(),
+            charges: self.charges,
+            arrivals: self.arrivals,
+            energy_on_arrival: self.energy_on_arrival,
+            stability: self.stability,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ENV_PREFIX;
+    use homeward_transport::config::{Loader, Override};
+
+    fn robot_io() -> PathMode {
+        let cfg: AgentConfig = Loader::new(ENV_PREFIX)
+            .overrides(
+                ["mode=path", "model.u_max=1.0", "path.e_nom=2000"]
+                    .iter()
+                    .map(|s| Override::parse_assignment("--set", s).expect("assignment")),
+            )
+            .load()
+            .expect("valid path config");
+        PathMode::new(&cfg).expect("path mode")
+    }
+
+    fn telemetry(position: [f64; 2], energy: Option<f64>) -> Telemetry {
+        Telemetry {
+            stamp: 1.0,
+            position,
+            heading: Some(0.0),
+            voltage: None,
+            energy,
+            power: None,
+        }
+    }
+
+    #[test]
+    fn a_path_needs_a_state_first() {
+        let mut p = robot_io();
+        let plan = PathMsg {
+            stamp: 0.0,
+            waypoints: vec![[3.0, 0.0], [0.0, 0.0]],
+        };
+        assert_eq!(p.on_path(&plan, 0.0).map_err(|e| e.0), Err("no_state"));
+        assert!(p.view().step.is_none());
+        assert_eq!(p.known_position(), None);
+    }
+
+    #[test]
+    fn robot_io_steps_models_power_and_counts_charges() {
+        let mut p = robot_io();
+        let d = p.step(
+            &telemetry([3.0, 0.0], Some(100.0)),
+            0.1,
+            Vec2::new(0.5, 0.0),
+        );
+        assert!(d.vw.is_some(), "a unicycle with a heading gets (v, ω)");
+        let plan = PathMsg {
+            stamp: 0.0,
+            waypoints: vec![[3.0, 0.0], [3.0, 2.0], [0.0, 0.0]],
+        };
+        assert_eq!(p.on_path(&plan, 0.1), Ok(Admission::Admitted));
+        let v = p.view();
+        assert_eq!(v.admissions.admitted, 1);
+        // No measured power: the model at the last command, at least the idle power m0.
+        assert!(v.power.is_some_and(|w| w >= 21.0), "{:?}", v.power);
+        // E drops: a charge.
+        p.step(&telemetry([0.1, 0.0], Some(5.0)), 0.1, Vec2::zeros());
+        assert_eq!(p.view().charges, 1);
+    }
+}

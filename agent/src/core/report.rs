@@ -1,0 +1,229 @@
+//! The agent's status: what it knows, what it refused and what needs attention.
+
+use std::collections::{BTreeMap, VecDeque};
+
+use super::{AgentCore, Framework};
+use crate::status::{
+    Alarm, AlarmKind, CapacityView, DuplicateView, GossipCounters, PeerLine, PeersView,
+    QuarantineView, StateView, Status, STATUS_SCHEMA,
+};
+
+fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let idx = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted.get(idx).copied()
+}
+
+fn percentiles(window: &VecDeque<f64>) -> (Option<f64>, Option<f64>) {
+    let mut v: Vec<f64> = window.iter().copied().collect();
+    v.sort_by(f64::total_cmp);
+    (percentile(&v, 0.5), percentile(&v, 0.99))
+}
+
+impl AgentCore {
+    /// The status at fleet time `now`; `uptime_s` is the process's wall uptime.
+    pub fn status(&self, now: f64, uptime_s: f64) -> Status {
+        let mut rejected: BTreeMap<String, BTreeMap<String, u64>> = self
+            .io_rejected
+            .iter()
+            .map(|(input, m)| {
+                let m = m.iter().map(|(r, n)| ((*r).to_owned(), *n)).collect();
+                ((*input).to_owned(), m)
+            })
+            .collect();
+        rejected.insert(
+            "estimate".to_owned(),
+            self.table
+                .rejected()
+                .map(|(r, n)| (r.as_str().to_owned(), n))
+                .collect(),
+        );
+        let mut control = self.control.clone();
+        (control.latency_us_p50, control.latency_us_p99) = percentiles(&self.latencies);
+        let mut gossip: GossipCounters = self.gossip.clone();
+        (gossip.latency_ms_p50, gossip.latency_ms_p99) = percentiles(&self.gossip_latencies);
+        Status {
+            schema: STATUS_SCHEMA,
+            robot: self.cfg.robot.to_string(),
+            fleet: self.cfg.fleet.to_string(),
+            incarnation: self.incarnation,
+            now,
+            uptime_s,
+            alarms: self.alarms(now),
+            state: self.state_view(),
+            diagnostics: self
+                .voltage()
+                .and_then(|v| v.last())
+                .and_then(|l| l.out.as_ref())
+                .map(|o| o.diagnostics.clone()),
+            capacity: self.capacity_view(),
+            control,
+            gossip,
+            peers: self.peers_view(now),
+            rejected,
+            suspicions: self
+                .table
+                .suspicions()
+                .map(|(s, n)| (s.as_str().to_owned(), n))
+                .collect(),
+            duplicates: self
+                .table
+                .duplicates()
+                .iter()
+                .map(|(r, d)| DuplicateView {
+                    robot: r.to_string(),
+                    accepted_incarnation: d.accepted_incarnation,
+                    rival_incarnation: d.rival_incarnation,
+                    rejected: d.rejected,
+                })
+                .collect(),
+            path: self.path().map(|p| p.view()),
+        }
+    }
+
+    fn state_view(&self) -> Option<StateView> {
+        let command = self.last_command.as_ref();
+        let (cmd, mode, valid_until) = command.map_or(([0.0, 0.0], None, None), |c| {
+            (c.u, Some(c.mode), Some(c.valid_until))
+        });
+        match &self.framework {
+            Framework::Voltage(v) => {
+                let l = v.last()?;
+                let own = v.own();
+                Some(StateView {
+                    stamp: l.stamp,
+                    position: [l.position.x, l.position.y],
+                    voltage: l.voltage,
+                    v_m: own.v_m,
+                    t_a: l.t_a,
+                    eta: l.out.as_ref().map_or(0.0, |o| o.eta),
+                    phase: own.phase,
+                    command: cmd,
+                    mode: mode.unwrap_or(l.mode),
+                    valid_until,
+                    charges: v.charges,
+                    arrivals: v.arrivals,
+                })
+            }
+            // FW2's state is its `path` object.
+            Framework::Path(_) => None,
+        }
+    }
+
+    fn capacity_view(&self) -> Option<CapacityView> {
+        let v = self.voltage()?;
+        let c = v.capacity.as_ref()?;
+        let delta_t = v.params().delta_t;
+        Some(CapacityView {
+            robots: c.robots,
+            delta_t,
+            delta_t_cr: c.delta_t_cr,
+            delta_t_kept: v.over_capacity.as_ref().map_or(delta_t, |o| o.delta_t_kept),
+            over_capacity: v.over_capacity.is_some(),
+            neediest: c.neediest.as_ref().map(|r| r.to_string()),
+        })
+    }
+
+    fn peers_view(&self, now: f64) -> PeersView {
+        let entries = self
+            .table
+            .summary(now)
+            .into_iter()
+            .map(|s| PeerLine {
+                robot: s.robot.to_string(),
+                alive: s.alive,
+                in_view: s.in_view,
+                incarnation: s.entry.map(|e| e.estimate.incarnation),
+                seq: s.entry.map(|e| e.estimate.seq),
+                stamp: s.entry.map(|e| e.estimate.stamp),
+                age_s: s.entry.map(|e| e.age(now)),
+                t_a_reported: s.entry.map(|e| e.estimate.t_a),
+                t_a_aged: s.entry.map(|e| e.estimate.t_a_at(now)),
+                phase: s.entry.map(|e| e.estimate.phase),
+                accepted: s.entry.map_or(0, |e| e.accepted),
+                restarts: s.entry.map_or(0, |e| e.restarts),
+                quarantine: s.quarantine.map(|q| QuarantineView {
+                    reason: q.reason.as_str().to_owned(),
+                    since: q.since,
+                    until: q.until,
+                }),
+                offences: s.entry.map_or(0, |e| e.offences()),
+            })
+            .collect();
+        PeersView {
+            in_view: self.table.view_len(now),
+            entries,
+        }
+    }
+
+    fn alarms(&self, now: f64) -> Vec<Alarm> {
+        let mut alarms = Vec::new();
+        if let Some(since) = self.lost_since {
+            alarms.push(Alarm {
+                kind: AlarmKind::InputLost,
+                since,
+                message: format!(
+                    "no fresh, plausible telemetry since {since:.1} s: {}",
+                    self.last_command
+                        .as_ref()
+                        .map_or("stopped", |c| c.mode.as_str())
+                ),
+            });
+        }
+        if let Some(v) = self.voltage() {
+            if let Some(o) = &v.over_capacity {
+                alarms.push(Alarm {
+                    kind: AlarmKind::OverCapacity,
+                    since: o.since,
+                    message: format!(
+                        "delta_t {:.1} s exceeds delta_t,cr {:.1} s of the {} robots in view: keeping {:.1} s, energy first",
+                        v.params().delta_t,
+                        o.capacity.delta_t_cr,
+                        o.capacity.robots,
+                        o.delta_t_kept
+                    ),
+                });
+            }
+            if let Some(since) = v.fallback_since {
+                let reason = v
+                    .last()
+                    .and_then(|l| l.out.as_ref())
+                    .and_then(|o| o.diagnostics.resolution)
+                    .map_or_else(String::new, |r| format!("{r:?}"));
+                alarms.push(Alarm {
+                    kind: AlarmKind::Fallback,
+                    since,
+                    message: format!("straight return at the fastest admissible speed ({reason})"),
+                });
+            }
+        }
+        for (robot, d) in self.table.duplicates() {
+            alarms.push(Alarm {
+                kind: AlarmKind::DuplicateId,
+                since: d.last_seen,
+                message: format!(
+                    "robot `{robot}`: incarnation {} followed, {} estimates of incarnation {} refused",
+                    d.accepted_incarnation, d.rejected, d.rival_incarnation
+                ),
+            });
+        }
+        for s in self.table.summary(now) {
+            if let Some(q) = s.quarantine {
+                alarms.push(Alarm {
+                    kind: AlarmKind::PeerQuarantined,
+                    since: q.since,
+                    message: format!(
+                        "peer `{}` quarantined until {:.1} s ({}, offence {})",
+                        s.robot,
+                        q.until,
+                        q.reason.as_str(),
+                        q.offences
+                    ),
+                });
+            }
+        }
+        alarms
+    }
+}

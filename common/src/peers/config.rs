@@ -1,0 +1,63 @@
+//! Settings of the peer table.
+
+use std::collections::BTreeSet;
+
+use crate::ids::RobotId;
+
+/// Settings of the table. Times on the fleet clock, seconds. [`Default`] gives the values
+/// listed on each field; the agent sets them from its own configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PeerTableConfig {
+    /// s, an estimate older than this (`now − stamp`) is stale: it leaves the view, and a new
+    /// incarnation of its robot is accepted as a restart. > 0. Default 1 s (five periods of
+    /// 5 Hz gossip).
+    pub max_age: f64,
+    /// s, an estimate stamped more than this ahead of `now` is refused. ≥ 0. Default 1 s.
+    pub max_future: f64,
+    /// Peers are in the view only while their liveliness token is up. Default true.
+    pub require_liveliness: bool,
+    /// If set, only these robots are accepted ([`Reject::UnknownRobot`] otherwise).
+    /// Default none.
+    ///
+    /// [`Reject::UnknownRobot`]: super::Reject::UnknownRobot
+    pub members: Option<BTreeSet<RobotId>>,
+    /// Estimates, a `seq` may run this far ahead of the last accepted one at no elapsed time
+    /// (bursts, reordering). Default 64.
+    pub seq_slack: u64,
+    /// Estimates per fleet second a peer can publish at most; with `seq_slack` it bounds how
+    /// far `seq` may have advanced since the last accepted estimate arrived. Default 50 /s.
+    pub max_seq_rate: f64,
+    /// s, how far a reported `T_a` may be from the arrival time (5.20) of its own voltage,
+    /// `V_m` and discharge model (plus 1e-6 of `|T_a|` for rounding). Default 0.5 s.
+    pub t_a_tolerance: f64,
+    /// s of stamps, the span over which a peer's voltage must have run down. Default 60 s.
+    pub check_window: f64,
+    /// The least fraction of a window that the voltage drop must be worth in model time
+    /// before the peer is suspected of not discharging. Dimensionless, in (0, 1]. Default
+    /// 0.25 (a battery four times slower than its model).
+    pub min_discharge_ratio: f64,
+    /// s, how much longer than its own `T_a,full` (5.19) a peer may stay returning.
+    /// Default 60 s.
+    pub overdue_slack: f64,
+    /// s, the first quarantine of a robot; each further offence doubles it, up to 16 times.
+    /// Default 60 s.
+    pub quarantine: f64,
+}
+
+impl Default for PeerTableConfig {
+    fn default() -> Self {
+        Self {
+            max_age: 1.0,
+            max_future: 1.0,
+            require_liveliness: true,
+            members: None,
+            seq_slack: 64,
+            max_seq_rate: 50.0,
+            t_a_tolerance: 0.5,
+            check_window: 60.0,
+            min_discharge_ratio: 0.25,
+            overdue_slack: 60.0,
+            quarantine: 60.0,
+        }
+    }
+}

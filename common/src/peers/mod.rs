@@ -1,0 +1,494 @@
+//! The peer table: what a robot knows about its fleet (docs/energy-guarantee.md, "Peers are evidence").
+//!
+//! Pure: no clock, no I/O. The daemon feeds it decoded (or raw) estimates and liveliness
+//! events with the fleet time `now` (s), and asks it for the [`PeerView`] slice of the next
+//! agent step.
+//!
+//! Peers are evidence, not orders: an estimate is refused if it cannot belong to the stream
+//! the table follows, and a peer whose accepted estimates contradict themselves is
+//! quarantined (kept in the table and the status, out of the view).
+//!
+//! Rules:
+//! * **Ordering.** Within one incarnation `seq` must increase and `stamp` must not decrease: a
+//!   lower `seq` or an earlier stamp is [`Reject::OutOfOrder`]; an equal `seq` with equal
+//!   content is a replay, [`Reject::DuplicateSeq`]; an equal `seq` with other content is a
+//!   [`Reject::SeqConflict`] (two sources speak as one incarnation): a [`DuplicateReport`], and
+//!   the robot is quarantined as [`Suspicion::Contested`].
+//! * **Sequence jumps.** `seq` may run ahead of the last accepted one by at most
+//!   `seq_slack + max_seq_rate × (now − received_at)` ([`Reject::SeqJump`] otherwise): receiver
+//!   time, since a peer's stamps freeze while its telemetry is lost. A hijacker announcing a
+//!   huge `seq` cannot lock the real robot out.
+//! * **Restarts.** A new incarnation of a known robot is a restart, accepted only if the robot's
+//!   liveliness token went down since its last accepted estimate (the old process is gone) or
+//!   its last estimate is stale. Otherwise it is a [`Reject::IncarnationConflict`] and recorded
+//!   as a [`DuplicateReport`]: two processes claim the same robot id (the usual cause is a
+//!   mis-configured second robot; an impostor looks the same). A restart lifts a quarantine
+//!   and clears the plausibility history; the offence count stays.
+//! * **Our own id.** An estimate claiming our robot id from another process is
+//!   [`Reject::OwnRobotId`] and a duplicate report for ourselves.
+//! * **Time.** An estimate stamped more than `max_age` ago is refused on arrival
+//!   ([`Reject::TooOld`]) and leaves the view once it ages past `max_age`; one stamped more than
+//!   `max_future` ahead of `now` is refused ([`Reject::FromFuture`]). Peers' `T_a` are aged on
+//!   use: `T_a(now) = T_a − (now − stamp)`.
+//! * **Membership.** With `require_liveliness` a peer is in the view only while its liveliness
+//!   token is up; a token going down removes it at once.
+//! * **Plausibility.** Every accepted estimate is stored, then judged
+//!   ([`plausibility`]): `t_a` must be the arrival time (5.20) of its own voltage, `V_m` and
+//!   discharge ([`Suspicion::InconsistentArrival`]); `V_m ≥ V_lb`
+//!   ([`Suspicion::VmBelowFloor`]); away from the station the voltage must run down at least
+//!   `min_discharge_ratio` of model time per `check_window` of stamps
+//!   ([`Suspicion::NotDischarging`]); a returning stretch may last at most
+//!   `T_a,full + overdue_slack` ([`Suspicion::Overdue`]).
+//! * **Quarantine.** A verdict keeps the peer out of the view for
+//!   `quarantine × 2^(offences − 1)` (at most 16 × `quarantine`) from the verdict; a verdict
+//!   during a quarantine extends it without counting a new offence. A quarantined peer's
+//!   estimates are still accepted and judged.
+
+mod config;
+mod fleet;
+pub mod plausibility;
+mod reject;
+#[cfg(test)]
+mod tests;
+
+use std::collections::{BTreeMap, BTreeSet};
+
+pub use config::PeerTableConfig;
+pub use fleet::FleetCapacity;
+pub use plausibility::{Quarantine, Suspicion};
+pub use reject::Reject;
+
+use crate::agent::PeerView;
+use crate::ids::RobotId;
+use crate::wire::{self, Estimate, Phase};
+use plausibility::Tracking;
+
+/// Whether `seq` runs further ahead of `last_seq` than a sender could have counted in
+/// `elapsed` fleet seconds since `last_seq` arrived: `slack` estimates at once, then
+/// `max_rate` per fleet second (the receiver's clock: stamps freeze while a sender's telemetry
+/// is lost). A hijacker announcing a `seq` near 2⁶⁴ cannot lock the real stream out.
+pub fn seq_jump(last_seq: u64, seq: u64, elapsed: f64, slack: u64, max_rate: f64) -> bool {
+    let beyond_slack = seq.saturating_sub(last_seq).saturating_sub(slack);
+    // u64 → f64 rounds, but only far beyond any honest rate.
+    beyond_slack > 0 && beyond_slack as f64 > max_rate * elapsed.max(0.0)
+}
+
+/// What an accepted estimate was.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Accepted {
+    /// The first estimate of this robot.
+    New,
+    /// The next estimate of a known incarnation.
+    Update,
+    /// A new incarnation replacing `previous` (the robot's process restarted).
+    Restart {
+        /// The incarnation it replaced.
+        previous: u64,
+    },
+}
+
+/// Two processes claim one robot id (or one incarnation, for [`Reject::SeqConflict`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DuplicateReport {
+    /// The incarnation the table follows (ours, for [`Reject::OwnRobotId`]).
+    pub accepted_incarnation: u64,
+    /// The other incarnation seen most recently (the followed one itself after a
+    /// [`Reject::SeqConflict`]).
+    pub rival_incarnation: u64,
+    /// How many rival estimates were refused.
+    pub rejected: u64,
+    /// s, fleet time of the last rival estimate.
+    pub last_seen: f64,
+}
+
+/// One known peer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PeerEntry {
+    /// The last accepted estimate.
+    pub estimate: Estimate,
+    /// s, fleet time at which it was accepted.
+    pub received_at: f64,
+    /// Estimates accepted from this robot (all incarnations).
+    pub accepted: u64,
+    /// Restarts seen.
+    pub restarts: u64,
+    /// The liveliness token went down since the last accepted estimate.
+    down_since_accept: bool,
+    /// History of the current incarnation for the plausibility checks.
+    tracking: Tracking,
+    /// The last quarantine, in force or not.
+    quarantine: Option<Quarantine>,
+    /// Verdicts that opened a quarantine, all incarnations.
+    offences: u32,
+}
+
+impl PeerEntry {
+    fn new(estimate: Estimate, now: f64) -> Self {
+        Self {
+            estimate,
+            received_at: now,
+            accepted: 0,
+            restarts: 0,
+            down_since_accept: false,
+            tracking: Tracking::default(),
+            quarantine: None,
+            offences: 0,
+        }
+    }
+
+    /// s, age of the last estimate at `now`.
+    pub fn age(&self, now: f64) -> f64 {
+        now - self.estimate.stamp
+    }
+
+    /// The quarantine in force at `now`, if any.
+    pub fn quarantine(&self, now: f64) -> Option<&Quarantine> {
+        self.quarantine.as_ref().filter(|q| q.is_active(now))
+    }
+
+    /// Offences so far (quarantines opened), kept across restarts.
+    pub fn offences(&self) -> u32 {
+        self.offences
+    }
+
+    /// Applies a verdict at `now`: extends a quarantine in force, or opens the next offence.
+    fn convict(&mut self, reason: Suspicion, now: f64, base: f64) {
+        if let Some(q) = self.quarantine.as_mut().filter(|q| q.is_active(now)) {
+            let until = now + plausibility::quarantine_length(base, q.offences);
+            q.until = q.until.max(until);
+            return;
+        }
+        self.offences = self.offences.saturating_add(1);
+        self.quarantine = Some(Quarantine {
+            reason,
+            since: now,
+            until: now + plausibility::quarantine_length(base, self.offences),
+            offences: self.offences,
+        });
+    }
+}
+
+/// The table. See the [module docs](self).
+#[derive(Debug, Clone)]
+pub struct PeerTable {
+    own: RobotId,
+    own_incarnation: u64,
+    cfg: PeerTableConfig,
+    peers: BTreeMap<RobotId, PeerEntry>,
+    alive: BTreeMap<RobotId, bool>,
+    duplicates: BTreeMap<RobotId, DuplicateReport>,
+    rejected: [u64; Reject::ALL.len()],
+    suspected: [u64; Suspicion::ALL.len()],
+}
+
+/// A summary line per peer, for status feeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PeerSummary<'a> {
+    /// The robot.
+    pub robot: &'a RobotId,
+    /// Its entry, if an estimate was accepted.
+    pub entry: Option<&'a PeerEntry>,
+    /// Liveliness token state, if one was ever seen.
+    pub alive: Option<bool>,
+    /// In the step's view now.
+    pub in_view: bool,
+    /// The quarantine in force now, if any.
+    pub quarantine: Option<Quarantine>,
+}
+
+impl PeerTable {
+    /// An empty table for robot `own` running as `own_incarnation`.
+    pub fn new(own: RobotId, own_incarnation: u64, cfg: PeerTableConfig) -> Self {
+        Self {
+            own,
+            own_incarnation,
+            cfg,
+            peers: BTreeMap::new(),
+            alive: BTreeMap::new(),
+            duplicates: BTreeMap::new(),
+            rejected: [0; Reject::ALL.len()],
+            suspected: [0; Suspicion::ALL.len()],
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &PeerTableConfig {
+        &self.cfg
+    }
+
+    /// Counts a refusal made outside the table (e.g. a key that is not an estimate key).
+    pub fn count(&mut self, reason: Reject) {
+        self.rejected[reason.index()] += 1;
+    }
+
+    /// Refusal counters, every reason (zeros included), in [`Reject::ALL`] order.
+    pub fn rejected(&self) -> impl Iterator<Item = (Reject, u64)> + '_ {
+        Reject::ALL.iter().map(|r| (*r, self.rejected[r.index()]))
+    }
+
+    /// The count for one reason.
+    pub fn rejected_count(&self, reason: Reject) -> u64 {
+        self.rejected[reason.index()]
+    }
+
+    /// Verdict counters, every reason (zeros included), in [`Suspicion::ALL`] order.
+    pub fn suspicions(&self) -> impl Iterator<Item = (Suspicion, u64)> + '_ {
+        Suspicion::ALL
+            .iter()
+            .map(|s| (*s, self.suspected[s.index()]))
+    }
+
+    /// The verdict count for one reason.
+    pub fn suspicion_count(&self, reason: Suspicion) -> u64 {
+        self.suspected[reason.index()]
+    }
+
+    /// Robots claimed by two processes (ourselves included).
+    pub fn duplicates(&self) -> &BTreeMap<RobotId, DuplicateReport> {
+        &self.duplicates
+    }
+
+    /// The entry of `robot`.
+    pub fn get(&self, robot: &RobotId) -> Option<&PeerEntry> {
+        self.peers.get(robot)
+    }
+
+    /// The quarantine of `robot` in force at `now`, if any.
+    pub fn quarantine(&self, robot: &RobotId, now: f64) -> Option<&Quarantine> {
+        self.peers.get(robot).and_then(|e| e.quarantine(now))
+    }
+
+    /// Decodes `bytes` received on the estimate key of `key_robot` and offers it to the table.
+    pub fn offer_bytes(
+        &mut self,
+        key_robot: &RobotId,
+        bytes: &[u8],
+        now: f64,
+    ) -> Result<Accepted, (Reject, String)> {
+        let estimate = match wire::decode(bytes) {
+            Ok(e) => e,
+            Err(e) => {
+                let r = Reject::from(&e);
+                self.count(r);
+                return Err((r, e.to_string()));
+            }
+        };
+        if &estimate.robot != key_robot {
+            self.count(Reject::KeyMismatch);
+            return Err((
+                Reject::KeyMismatch,
+                format!(
+                    "payload robot `{}` on the key of `{key_robot}`",
+                    estimate.robot
+                ),
+            ));
+        }
+        self.offer(estimate, now)
+            .map_err(|r| (r, "refused by the peer table".to_owned()))
+    }
+
+    /// Offers a validated estimate received at fleet time `now`. An accepted estimate is
+    /// stored, then judged; a verdict quarantines its robot but does not refuse the estimate.
+    pub fn offer(&mut self, e: Estimate, now: f64) -> Result<Accepted, Reject> {
+        let kind = match self.check(&e, now) {
+            Ok(kind) => kind,
+            Err(reason) => {
+                self.count(reason);
+                return Err(reason);
+            }
+        };
+        let robot = e.robot.clone();
+        let entry = self
+            .peers
+            .entry(robot)
+            .or_insert_with(|| PeerEntry::new(e.clone(), now));
+        if matches!(kind, Accepted::Restart { .. }) {
+            entry.restarts += 1;
+            entry.tracking = Tracking::default();
+            entry.quarantine = None;
+        }
+        entry.estimate = e;
+        entry.received_at = now;
+        entry.accepted += 1;
+        entry.down_since_accept = false;
+        for reason in plausibility::judge(&entry.estimate, &mut entry.tracking, &self.cfg) {
+            self.suspected[reason.index()] += 1;
+            entry.convict(reason, now, self.cfg.quarantine);
+        }
+        Ok(kind)
+    }
+
+    fn check(&mut self, e: &Estimate, now: f64) -> Result<Accepted, Reject> {
+        if e.robot == self.own {
+            let accepted = self.own_incarnation;
+            self.report_duplicate(&e.robot, accepted, e.incarnation, now);
+            return Err(Reject::OwnRobotId);
+        }
+        if let Some(members) = &self.cfg.members {
+            if !members.contains(&e.robot) {
+                return Err(Reject::UnknownRobot);
+            }
+        }
+        if e.stamp > now + self.cfg.max_future {
+            return Err(Reject::FromFuture);
+        }
+        if now - e.stamp > self.cfg.max_age {
+            return Err(Reject::TooOld);
+        }
+        let Some(entry) = self.peers.get(&e.robot) else {
+            return Ok(Accepted::New);
+        };
+        let last = &entry.estimate;
+        if e.incarnation == last.incarnation {
+            return self.check_same_incarnation(e, now);
+        }
+        let stale = entry.age(now) > self.cfg.max_age;
+        if stale || entry.down_since_accept {
+            return Ok(Accepted::Restart {
+                previous: last.incarnation,
+            });
+        }
+        let accepted = last.incarnation;
+        self.report_duplicate(&e.robot, accepted, e.incarnation, now);
+        Err(Reject::IncarnationConflict)
+    }
+
+    /// The next estimate of the followed incarnation: in order, not too far ahead, and the
+    /// only one with its `seq`.
+    fn check_same_incarnation(&mut self, e: &Estimate, now: f64) -> Result<Accepted, Reject> {
+        let Some(entry) = self.peers.get_mut(&e.robot) else {
+            return Ok(Accepted::New);
+        };
+        let last = &entry.estimate;
+        match e.seq.cmp(&last.seq) {
+            std::cmp::Ordering::Less => Err(Reject::OutOfOrder),
+            std::cmp::Ordering::Greater => {
+                if e.stamp < last.stamp {
+                    return Err(Reject::OutOfOrder);
+                }
+                let elapsed = now - entry.received_at;
+                if seq_jump(
+                    last.seq,
+                    e.seq,
+                    elapsed,
+                    self.cfg.seq_slack,
+                    self.cfg.max_seq_rate,
+                ) {
+                    return Err(Reject::SeqJump);
+                }
+                Ok(Accepted::Update)
+            }
+            std::cmp::Ordering::Equal if e == last => Err(Reject::DuplicateSeq),
+            std::cmp::Ordering::Equal => {
+                self.suspected[Suspicion::Contested.index()] += 1;
+                entry.convict(Suspicion::Contested, now, self.cfg.quarantine);
+                let incarnation = e.incarnation;
+                self.report_duplicate(&e.robot, incarnation, incarnation, now);
+                Err(Reject::SeqConflict)
+            }
+        }
+    }
+
+    fn report_duplicate(&mut self, robot: &RobotId, accepted: u64, rival: u64, now: f64) {
+        let d = self
+            .duplicates
+            .entry(robot.clone())
+            .or_insert(DuplicateReport {
+                accepted_incarnation: accepted,
+                rival_incarnation: rival,
+                rejected: 0,
+                last_seen: now,
+            });
+        d.accepted_incarnation = accepted;
+        d.rival_incarnation = rival;
+        d.rejected += 1;
+        d.last_seen = now;
+    }
+
+    /// A liveliness change of `robot` (token up or down).
+    pub fn liveliness(&mut self, robot: &RobotId, up: bool) {
+        if robot == &self.own {
+            return;
+        }
+        self.alive.insert(robot.clone(), up);
+        if !up {
+            if let Some(e) = self.peers.get_mut(robot) {
+                e.down_since_accept = true;
+            }
+        }
+    }
+
+    fn is_alive(&self, robot: &RobotId) -> bool {
+        match self.alive.get(robot) {
+            Some(up) => *up,
+            None => !self.cfg.require_liveliness,
+        }
+    }
+
+    fn in_view(&self, robot: &RobotId, entry: &PeerEntry, now: f64) -> bool {
+        self.is_alive(robot)
+            && entry.age(now) <= self.cfg.max_age
+            && entry.quarantine(now).is_none()
+    }
+
+    /// The peers in the view at `now`.
+    fn peers_in_view(&self, now: f64) -> impl Iterator<Item = (&RobotId, &PeerEntry)> + '_ {
+        self.peers
+            .iter()
+            .filter(move |(r, e)| self.in_view(r, e, now))
+    }
+
+    /// Fills `out` with the peers of the next step: live, fresh, not quarantined, `T_a` aged
+    /// to `now`.
+    pub fn view<'a>(&'a self, now: f64, out: &mut Vec<PeerView<'a>>) {
+        out.clear();
+        out.extend(self.peers_in_view(now).map(|(robot, entry)| PeerView {
+            id: robot.as_str(),
+            t_a: entry.estimate.t_a_at(now),
+            phase: entry.estimate.phase,
+        }));
+    }
+
+    /// How many peers are in the view at `now`.
+    pub fn view_len(&self, now: f64) -> usize {
+        self.peers_in_view(now).count()
+    }
+
+    /// Every robot the table knows of (estimate or token), for status feeds.
+    pub fn summary(&self, now: f64) -> Vec<PeerSummary<'_>> {
+        let mut robots: BTreeSet<&RobotId> = self.peers.keys().collect();
+        robots.extend(self.alive.keys());
+        robots
+            .into_iter()
+            .map(|robot| {
+                let entry = self.peers.get(robot);
+                PeerSummary {
+                    robot,
+                    entry,
+                    alive: self.alive.get(robot).copied(),
+                    in_view: entry.is_some_and(|e| self.in_view(robot, e, now)),
+                    quarantine: entry.and_then(|e| e.quarantine(now)).copied(),
+                }
+            })
+            .collect()
+    }
+
+    /// Forgets peers whose token is down and whose estimate is older than `forget_after` s, and
+    /// duplicate reports not refreshed for as long; bounds the table's memory.
+    pub fn prune(&mut self, now: f64, forget_after: f64) {
+        let alive = &self.alive;
+        self.peers.retain(|robot, e| {
+            alive.get(robot).copied().unwrap_or(true) || e.age(now) <= forget_after
+        });
+        let peers = &self.peers;
+        self.alive
+            .retain(|robot, up| *up || peers.contains_key(robot));
+        self.duplicates
+            .retain(|_, d| now - d.last_seen <= forget_after);
+    }
+
+    /// The phase of a peer in the view, if any (convenience for tests and status).
+    pub fn phase_of(&self, robot: &RobotId) -> Option<Phase> {
+        self.peers.get(robot).map(|e| e.estimate.phase)
+    }
+}

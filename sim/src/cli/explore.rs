@@ -1,0 +1,271 @@
+//! `homeward-sim explore`: the FW2 campaign of thesis §6.7 — ES-CBF against the threshold
+//! baseline (6.76) in generated mazes — writing `runs.jsonl`, `summary.json` and the plots of
+//! Figure 6.12, and printing the comparison.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use homeward_sim::exploration::{ExplorationConfig, Method};
+use homeward_sim::maze::Maze;
+use homeward_sim::maze_campaign::{
+    run_maze_campaign, MazeCampaignConfig, MazeCampaignSummary, MazeProgress,
+};
+
+use crate::{EXIT_FAILURE, EXIT_USAGE};
+use homeward_sim::plots;
+
+/// Flags of `explore`.
+#[derive(Debug, Clone, Args)]
+pub struct ExploreArgs {
+    /// Output folder.
+    #[arg(long, default_value = "runs/explore")]
+    pub out: PathBuf,
+    /// Seeds per maze, method and return speed.
+    #[arg(long, default_value_t = 50)]
+    pub seeds: u64,
+    /// First seed (seeds are first-seed .. first-seed + seeds).
+    #[arg(long, default_value_t = 0)]
+    pub first_seed: u64,
+    /// A built-in maze (corridors, rooms, cave); repeat for several. Default: all three.
+    #[arg(long = "maze", value_name = "NAME")]
+    pub mazes: Vec<String>,
+    /// Return speed v_r, m/s; repeat for several. Default: 0.1 and 0.5 (thesis §6.7).
+    #[arg(long = "v-r", value_name = "M/S")]
+    pub return_speeds: Vec<f64>,
+    /// Baseline threshold tau (return once the remaining energy share falls to it); repeat.
+    /// Default: 0.3, 0.5 and 0.6.
+    #[arg(long = "tau")]
+    pub taus: Vec<f64>,
+    /// Returns to the station per run (default: the config's, 2).
+    #[arg(long)]
+    pub sorties: Option<u32>,
+    /// Energy budget E_nom, J (default: the config's, 12000).
+    #[arg(long)]
+    pub e_nom: Option<f64>,
+    /// A TOML file with the run parameters (`ExplorationConfig`; see the README); flags win.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Worker threads (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Skip the SVG plots.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// Print only the summary table, not a line per run.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn usage(message: impl std::fmt::Display) -> ExitCode {
+    eprintln!("homeward-sim explore: {message}");
+    ExitCode::from(EXIT_USAGE)
+}
+
+/// Run the campaign; exit 0 when ES-CBF's claims hold, 1 when they do not.
+pub fn run(args: &ExploreArgs) -> ExitCode {
+    let mut exploration = match &args.config {
+        None => ExplorationConfig::default(),
+        Some(path) => {
+            let text = match std::fs::read_to_string(path) {
+                Ok(t) => t,
+                Err(e) => return usage(format!("cannot read `{}`: {e}", path.display())),
+            };
+            match toml::from_str::<ExplorationConfig>(&text) {
+                Ok(c) => c,
+                Err(e) => return usage(format!("`{}`: {e}", path.display())),
+            }
+        }
+    };
+    if let Some(n) = args.sorties {
+        if n == 0 {
+            return usage("--sorties must be at least 1");
+        }
+        exploration.sorties = n;
+    }
+    if let Some(e) = args.e_nom {
+        exploration.e_nom = e;
+    }
+    let builtin = Maze::builtin();
+    let mazes: Vec<Maze> = if args.mazes.is_empty() {
+        builtin
+    } else {
+        let mut chosen = Vec::new();
+        for name in &args.mazes {
+            match builtin.iter().find(|m| &m.name == name) {
+                Some(m) => chosen.push(m.clone()),
+                None => {
+                    let names: Vec<&str> = builtin.iter().map(|m| m.name.as_str()).collect();
+                    return usage(format!(
+                        "unknown maze `{name}` (built-in: {})",
+                        names.join(", ")
+                    ));
+                }
+            }
+        }
+        chosen
+    };
+    let return_speeds = if args.return_speeds.is_empty() {
+        vec![0.1, 0.5]
+    } else {
+        args.return_speeds.clone()
+    };
+    let taus = if args.taus.is_empty() {
+        vec![0.3, 0.5, 0.6]
+    } else {
+        args.taus.clone()
+    };
+    let mut methods = vec![Method::EsCbf];
+    methods.extend(taus.iter().map(|&tau| Method::Threshold { tau }));
+    if args.seeds == 0 {
+        return usage("--seeds must be at least 1");
+    }
+    // Validate every combination before the first run: an unstable v_r or a bad tau is a
+    // usage error naming the value, not a failure an hour in.
+    for &v_r in &return_speeds {
+        let cfg = ExplorationConfig {
+            v_r,
+            ..exploration.clone()
+        };
+        let params = cfg.homing_params(mazes[0].station);
+        match params.validate() {
+            Ok(st) => eprintln!(
+                "v_r {v_r} m/s: Lemma 12 holds (v_r <= sqrt(m0/m2) = {:.3} <= u_max = {}); \
+                 power disturbance margin Delta_p* (6.28) = {:.1} W; return priced at {:.1} J/m",
+                st.v_star, st.u_max, st.disturbance_margin, st.per_metre
+            ),
+            Err(e) => return usage(format!("--v-r {v_r}: {e}")),
+        }
+    }
+    for m in &methods {
+        if let Err(e) = m.policy().validate() {
+            return usage(format!("--tau: {e}"));
+        }
+    }
+    let config = MazeCampaignConfig {
+        mazes,
+        seeds: (args.first_seed..args.first_seed + args.seeds).collect(),
+        return_speeds,
+        methods,
+        exploration,
+        threads: args.threads.max(1),
+        out: Some(args.out.clone()),
+    };
+    let total =
+        config.mazes.len() * config.seeds.len() * config.return_speeds.len() * config.methods.len();
+    eprintln!(
+        "explore: {} maze(s) x {} seed(s) x {} v_r x {} method(s) = {total} runs on {} thread(s) -> {}",
+        config.mazes.len(),
+        config.seeds.len(),
+        config.return_speeds.len(),
+        config.methods.len(),
+        config.threads,
+        args.out.display()
+    );
+    let quiet = args.quiet;
+    let progress = |p: &MazeProgress| {
+        let r = p.run;
+        if quiet {
+            if p.done % 50 == 0 || p.done == p.total {
+                eprintln!("[{}/{}]", p.done, p.total);
+            }
+            return;
+        }
+        let eoa: Vec<String> = r.eoa.iter().map(|e| format!("{e:.0}")).collect();
+        eprintln!(
+            "[{}/{}] {:<9} {:<14} v_r {:.2} seed {:>3}: EOA [{}] J{} area {:.0} m2 ({:.1} s)",
+            p.done,
+            p.total,
+            r.maze,
+            r.method.label(),
+            r.v_r,
+            r.seed,
+            eoa.join(", "),
+            if r.violated { " VIOLATED" } else { "" },
+            r.area,
+            p.wall
+        );
+    };
+    let summary = match run_maze_campaign(&config, progress) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("homeward-sim explore: {e}");
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    };
+    print_summary(&summary);
+    if !args.no_plots {
+        for (name, result) in [
+            (
+                "area.svg",
+                plots::area_boxplot(&summary, &args.out.join("area.svg")),
+            ),
+            (
+                "eoa.svg",
+                plots::eoa_histograms(&summary, &args.out.join("eoa.svg")),
+            ),
+        ] {
+            if let Err(e) = result {
+                eprintln!("homeward-sim explore: plot {name}: {e}");
+                return ExitCode::from(EXIT_FAILURE);
+            }
+        }
+    }
+    println!(
+        "wrote {}/summary.json, runs.jsonl{}",
+        args.out.display(),
+        if args.no_plots {
+            ""
+        } else {
+            ", area.svg, eoa.svg"
+        }
+    );
+    if summary.claims.es_cbf_no_violation && summary.claims.es_cbf_eoa_within_2pct {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_FAILURE)
+    }
+}
+
+fn print_summary(s: &MazeCampaignSummary) {
+    println!(
+        "E_nom {:.0} J, mazes {}, {} seed(s); EOA = E_nom - E on arrival",
+        s.e_nom,
+        s.mazes.join(", "),
+        s.seeds
+    );
+    println!(
+        "{:<14} {:>5} {:>5} {:>10} {:>12} {:>13} {:>13} {:>13} {:>10}",
+        "method",
+        "v_r",
+        "runs",
+        "violations",
+        "|EOA|/E_nom",
+        "median EOA J",
+        "unused J",
+        "worst EOA J",
+        "area m2"
+    );
+    for g in &s.groups {
+        println!(
+            "{:<14} {:>5.2} {:>5} {:>10} {:>11.2}% {:>13.0} {:>13.0} {:>13.0} {:>10.0}",
+            g.method,
+            g.v_r,
+            g.runs,
+            g.violations,
+            100.0 * g.eoa_median_abs_frac,
+            g.eoa_median,
+            g.unused_median,
+            g.worst_overdraw,
+            g.area_median
+        );
+    }
+    println!(
+        "claims: ES-CBF no violation: {}; ES-CBF median |EOA| <= 2 % of E_nom: {}",
+        s.claims.es_cbf_no_violation, s.claims.es_cbf_eoa_within_2pct
+    );
+    println!(
+        "timing: {:.1} s wall, {:.0} control steps/s per thread",
+        s.timing.wall_seconds, s.timing.steps_per_second
+    );
+}

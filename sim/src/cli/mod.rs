@@ -1,0 +1,6 @@
+//! The subcommands of `homeward-sim`, one module each.
+
+pub mod demo;
+pub mod explore;
+pub mod robot;
+pub mod simulate;

@@ -1,0 +1,695 @@
+//! The lockstep fleet: `N` robots, each running the agent step ([`homeward_common::agent::Agent`]) at the
+//! control period over a body, a true battery and the dock, with missions and gossip.
+//!
+//! Every step, in order: measure voltages, publish and deliver estimates, compute every
+//! robot's nominal command from the same snapshot, run every agent step, then advance every
+//! plant by `dt`. Randomness comes from ChaCha8 streams derived from the seed (placement,
+//! noise, gossip, one per robot's mission), so a seed fixes the run bit for bit.
+
+use super::gossip::{Estimate, Gossip};
+use super::mission::{random_point, Mission, Obstacle, WorldView};
+use super::plant::{BatteryPlant, Body, Dock, Kinematics};
+use super::scenario::{Scenario, ScenarioError};
+use homeward_common::agent::{Agent, OwnState, PeerView, Relaxation, StepError, StepInput};
+use homeward_common::filter::Resolution;
+use homeward_common::occupancy::{ArrivalTracker, OccupancyConfig, OccupancyEvent, Separation};
+use homeward_common::wire::Phase;
+use homeward_common::Vec2;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+
+/// Why a run could not be carried out.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error("invalid scenario: {0}")]
+    Scenario(#[from] ScenarioError),
+    #[error("robot {robot} at t = {time} s: {source}")]
+    Step {
+        robot: usize,
+        time: f64,
+        #[source]
+        source: StepError,
+    },
+    #[error("mission of robot {robot}: {source}")]
+    Mission {
+        robot: usize,
+        #[source]
+        source: super::mission::MissionError,
+    },
+    #[error("could not place {what} in the arena after {attempts} attempts: the arena is too crowded (fewer robots/obstacles or a smaller `initial_spacing`/`clearance`)")]
+    Placement { what: &'static str, attempts: u32 },
+    #[error("writing the time series failed: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// One arrival at the station.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Arrival {
+    /// s.
+    pub t: f64,
+    pub robot: usize,
+    /// V, true voltage on entry.
+    pub voltage: f64,
+    /// V, the robot's `V_m` on entry (before the jump).
+    pub v_m: f64,
+}
+
+/// The summary of one run (`run.json`). Everything in it is a function of the scenario and
+/// the seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub scenario: String,
+    pub seed: u64,
+    pub robots: usize,
+    /// s.
+    pub delta_t: f64,
+    /// s, `δ_t,cr` of the robots' model (5.38).
+    pub delta_t_cr: f64,
+    /// s, simulated time.
+    pub duration: f64,
+    pub steps: u64,
+    /// Robot-steps simulated (`steps × robots`).
+    pub robot_steps: u64,
+    /// Every robot completed the scenario's `cycles` before the time cap.
+    pub completed: bool,
+    /// Fewest charging cycles completed by any robot.
+    pub cycles: u32,
+    /// Charging cycles completed per robot.
+    pub charges: Vec<u32>,
+    /// V, the least true `V − V_lb` seen (any robot, any time).
+    pub min_voltage_margin: f64,
+    /// Robot-steps with true `V < V_lb`.
+    pub voltage_violation_steps: u64,
+    pub voltage_violation: bool,
+    pub arrivals: Vec<Arrival>,
+    /// Every consecutive-arrival pair (from [`ArrivalTracker`]).
+    pub separations: Vec<Separation>,
+    /// s, `ΔT − δ_t` of the pairs after the first cycle (the later arrival is not that
+    /// robot's first).
+    pub separation_errors: Vec<f64>,
+    /// s, the least of `separation_errors`.
+    pub min_separation_error: Option<f64>,
+    /// Times a robot entered while another was inside.
+    pub station_overlaps: u64,
+    /// Robots that waited at the edge while another was inside.
+    pub queueing: u64,
+    /// Agent steps that ended in the fallback (straight return).
+    pub fallbacks: u64,
+    /// Agent steps solved only after relaxing rows.
+    pub relaxations: u64,
+    /// Relaxations by how far they went: `[coordination dropped, also h_U]` (the floor `h_L`
+    /// and the energy row are never dropped).
+    pub relaxation_stages: [u64; 2],
+    /// Relaxations while the robot was returning (energy row binding).
+    pub relaxations_returning: u64,
+    /// Agent steps whose QP modified the nominal command.
+    pub modified: u64,
+    /// First-QP (mission) counters.
+    pub mission_modified: u64,
+    pub mission_relaxed: u64,
+    pub mission_fallbacks: u64,
+    /// Least `h_c` (5.32) over robots outside the station, after the first cycle.
+    pub min_h_c_steady: Option<f64>,
+    /// Least inter-robot distance seen among robots outside the station, m.
+    pub min_robot_distance: f64,
+    /// Obstacles of this run.
+    pub obstacles: Vec<Obstacle>,
+}
+
+/// The time series of a run kept in memory for plotting (Figures 5.6 / 5.8).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Series {
+    /// s.
+    pub time: Vec<f64>,
+    /// V, per robot: `voltage[robot][sample]`.
+    pub voltage: Vec<Vec<f64>>,
+    /// V, per robot.
+    pub v_m: Vec<Vec<f64>>,
+    /// m, per robot.
+    pub distance: Vec<Vec<f64>>,
+    /// Least `h_c` over the robots outside the station (NaN when all are inside).
+    pub min_h_c: Vec<f64>,
+    /// V, `V_lb`.
+    pub v_lb: f64,
+}
+
+struct Robot {
+    agent: Agent,
+    body: Body,
+    battery: BatteryPlant,
+    dock: Dock,
+    state: OwnState,
+    /// Last measured voltage.
+    measured: f64,
+    /// Last step's diagnostics for the record.
+    h_s: Option<f64>,
+    h_c: f64,
+    t_a: f64,
+}
+
+/// A fleet ready to run.
+pub struct Fleet {
+    scenario: Scenario,
+    seed: u64,
+    ids: Vec<String>,
+    robots: Vec<Robot>,
+    mission: Mission,
+    obstacles: Vec<Obstacle>,
+    gossip: Gossip,
+    noise: ChaCha8Rng,
+    tracker: ArrivalTracker,
+    events: Vec<OccupancyEvent>,
+    time: f64,
+    steps: u64,
+    summary: RunSummary,
+    // Scratch.
+    positions: Vec<Vec2>,
+    headings: Vec<Option<f64>>,
+    charging: Vec<bool>,
+    nominal: Vec<Vec2>,
+    commands: Vec<Vec2>,
+}
+
+const PLACEMENT_ATTEMPTS: u32 = 100_000;
+
+fn stream(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(stream);
+    rng
+}
+
+fn place_obstacles(s: &Scenario, rng: &mut ChaCha8Rng) -> Result<Vec<Obstacle>, SimError> {
+    let o = s.obstacles;
+    let center = s.charging_station().center;
+    let keep_out = s.mission.station.delta_safe + o.radius + o.clearance;
+    let mut out: Vec<Obstacle> = Vec::with_capacity(o.count);
+    let mut attempts = 0;
+    while out.len() < o.count {
+        attempts += 1;
+        if attempts > PLACEMENT_ATTEMPTS {
+            return Err(SimError::Placement {
+                what: "the obstacles",
+                attempts,
+            });
+        }
+        let p = random_point(rng, &s.arena, center, keep_out, o.radius + o.clearance);
+        if out
+            .iter()
+            .all(|q| (q.center() - p).norm() >= 2.0 * o.radius + o.clearance)
+        {
+            out.push(Obstacle {
+                center: [p.x, p.y],
+                radius: o.radius,
+            });
+        }
+    }
+    Ok(out)
+}
+
+fn place_robots(
+    s: &Scenario,
+    obstacles: &[Obstacle],
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<(Vec2, f64)>, SimError> {
+    let center = s.charging_station().center;
+    let keep_out = s.mission.station.delta_safe + 0.1;
+    let margin = s.body.radius + 0.1;
+    let mut out: Vec<(Vec2, f64)> = Vec::with_capacity(s.robots);
+    let mut attempts = 0;
+    while out.len() < s.robots {
+        attempts += 1;
+        if attempts > PLACEMENT_ATTEMPTS {
+            return Err(SimError::Placement {
+                what: "the robots",
+                attempts,
+            });
+        }
+        let p = random_point(rng, &s.arena, center, keep_out, margin);
+        let heading = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let clear = out
+            .iter()
+            .all(|(q, _)| (q - p).norm() >= s.body.initial_spacing)
+            && obstacles
+                .iter()
+                .all(|o| (o.center() - p).norm() >= o.radius + margin);
+        if clear {
+            out.push((p, heading));
+        }
+    }
+    Ok(out)
+}
+
+impl Fleet {
+    /// Build the fleet of `scenario` for `seed`. The scenario is validated; the capacity check
+    /// is the caller's (a campaign may study infeasible `δ_t` on purpose).
+    pub fn new(scenario: &Scenario, seed: u64) -> Result<Self, SimError> {
+        scenario.validate()?;
+        let s = scenario.clone();
+        let params = s.agent_params()?;
+        let truth = s.truth()?;
+        let mut placement = stream(seed, 0);
+        let obstacles = place_obstacles(&s, &mut placement)?;
+        let poses = place_robots(&s, &obstacles, &mut placement)?;
+        let n = s.robots;
+        let ids: Vec<String> = (0..n).map(|k| format!("r{k}")).collect();
+        let initial_v_m = s.initial_v_ms()?;
+        let mut robots = Vec::with_capacity(n);
+        for (k, (p, heading)) in poses.iter().enumerate() {
+            let agent =
+                Agent::new(ids[k].clone(), params.clone()).map_err(|source| SimError::Step {
+                    robot: k,
+                    time: 0.0,
+                    source,
+                })?;
+            let heading = match s.body.kinematics {
+                Kinematics::SingleIntegrator => 0.0,
+                Kinematics::Unicycle { .. } => *heading,
+            };
+            let v_m = initial_v_m[k];
+            let battery = BatteryPlant::full(truth, s.truth.noise_std);
+            robots.push(Robot {
+                agent,
+                body: Body::new(*p, heading, s.body.kinematics, s.agent.u_max),
+                measured: battery.voltage,
+                battery,
+                dock: Dock::Free,
+                state: OwnState {
+                    position: *p,
+                    voltage: truth.v0(),
+                    v_m,
+                    phase: Phase::Mission,
+                },
+                h_s: None,
+                h_c: f64::NAN,
+                t_a: f64::NAN,
+            });
+        }
+        let station = s.charging_station();
+        let mission = Mission::new(
+            s.mission.clone(),
+            n,
+            s.arena,
+            station.center,
+            station.radius,
+            s.agent.u_max,
+            seed,
+        )
+        .map_err(|source| SimError::Mission { robot: 0, source })?;
+        let delta_t_cr = s.capacity()?.delta_t_cr();
+        let summary = RunSummary {
+            scenario: s.name.clone(),
+            seed,
+            robots: n,
+            delta_t: s.delta_t,
+            delta_t_cr,
+            charges: vec![0; n],
+            obstacles: obstacles.clone(),
+            ..RunSummary::default()
+        };
+        Ok(Self {
+            tracker: ArrivalTracker::new(OccupancyConfig::new(station.radius, s.delta_t)),
+            gossip: Gossip::new(s.gossip, n, stream(seed, 2)),
+            noise: stream(seed, 1),
+            seed,
+            ids,
+            robots,
+            mission,
+            obstacles,
+            events: Vec::new(),
+            time: 0.0,
+            steps: 0,
+            summary,
+            positions: vec![Vec2::zeros(); n],
+            headings: vec![None; n],
+            charging: vec![false; n],
+            nominal: vec![Vec2::zeros(); n],
+            commands: vec![Vec2::zeros(); n],
+            scenario: s,
+        })
+    }
+
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+
+    /// Position (m) and true voltage (V) of every robot.
+    pub fn robots(&self) -> impl Iterator<Item = (Vec2, f64)> + '_ {
+        self.robots
+            .iter()
+            .map(|r| (r.body.position, r.battery.voltage))
+    }
+
+    /// Fewest charges completed by any robot.
+    pub fn cycles(&self) -> u32 {
+        self.summary.charges.iter().copied().min().unwrap_or(0)
+    }
+
+    /// One control step of the whole fleet.
+    pub fn step(&mut self) -> Result<(), SimError> {
+        let now = self.time;
+        let dt = self.scenario.dt;
+        let n = self.robots.len();
+        // Measure, publish, deliver.
+        for (k, r) in self.robots.iter_mut().enumerate() {
+            r.measured = r.battery.measure(&mut self.noise);
+            r.state.voltage = r.measured;
+            r.state.position = r.body.position;
+            let t_a = r.agent.arrival_time(r.measured, r.state.v_m);
+            self.gossip.publish(
+                k,
+                Estimate {
+                    sent: now,
+                    t_a,
+                    phase: r.state.phase,
+                },
+            );
+            self.positions[k] = r.body.position;
+            self.headings[k] = match r.body.kinematics {
+                Kinematics::SingleIntegrator => None,
+                Kinematics::Unicycle { .. } => Some(r.body.heading),
+            };
+            self.charging[k] = r.dock != Dock::Free;
+        }
+        self.gossip.deliver(now);
+        // Nominal commands from one snapshot.
+        let world = WorldView {
+            time: now,
+            dt,
+            positions: &self.positions,
+            headings: &self.headings,
+            charging: &self.charging,
+            obstacles: &self.obstacles,
+        };
+        for k in 0..n {
+            self.nominal[k] = self
+                .mission
+                .nominal(k, &world)
+                .map_err(|source| SimError::Mission { robot: k, source })?;
+        }
+        // Agent steps.
+        let steady = self.cycles() >= 1;
+        let mut peers: Vec<PeerView<'_>> = Vec::with_capacity(n);
+        let mut min_h_c = f64::INFINITY;
+        for k in 0..n {
+            peers.clear();
+            peers.extend(self.gossip.view(k, now).map(|(j, t_a, phase)| PeerView {
+                id: self.ids[j].as_str(),
+                t_a,
+                phase,
+            }));
+            let r = &mut self.robots[k];
+            let out = r
+                .agent
+                .step(&StepInput {
+                    state: r.state,
+                    peers: &peers,
+                    u_nom: self.nominal[k],
+                    dt,
+                    delta_t: None,
+                })
+                .map_err(|source| SimError::Step {
+                    robot: k,
+                    time: now,
+                    source,
+                })?;
+            let d = &out.diagnostics;
+            match d.resolution {
+                Some(Resolution::Fallback { .. }) => self.summary.fallbacks += 1,
+                Some(Resolution::Modified) => self.summary.modified += 1,
+                _ => {}
+            }
+            let stage = match d.relaxation {
+                Relaxation::None => None,
+                Relaxation::Coordination => Some(0),
+                Relaxation::UpperGuard => Some(1),
+            };
+            if let Some(stage) = stage {
+                self.summary.relaxations += 1;
+                self.summary.relaxation_stages[stage] += 1;
+                if out.phase == Phase::Returning {
+                    self.summary.relaxations_returning += 1;
+                }
+            }
+            r.h_s = d.h_s;
+            r.h_c = d.h_c;
+            r.t_a = out.t_a;
+            if out.phase != Phase::Charging {
+                min_h_c = min_h_c.min(d.h_c);
+            }
+            r.state.v_m = out.v_m;
+            r.state.phase = out.phase;
+            self.commands[k] = out.command;
+        }
+        if steady && min_h_c.is_finite() {
+            let m = self
+                .summary
+                .min_h_c_steady
+                .map_or(min_h_c, |x| x.min(min_h_c));
+            self.summary.min_h_c_steady = Some(m);
+        }
+        // Plants.
+        let t1 = now + dt;
+        let t_ch = self.scenario.station.t_ch;
+        let station = self.scenario.charging_station();
+        let v_lb = self.scenario.battery.v_lb;
+        let arena = self.scenario.arena;
+        let body_radius = self.scenario.body.radius;
+        for k in 0..n {
+            let r = &mut self.robots[k];
+            let v_m_before = r.state.v_m;
+            r.body.advance(self.commands[k], dt);
+            // Walls and obstacles are solid: push the body back out.
+            let mut p = arena.clamp(r.body.position, body_radius);
+            for o in &self.obstacles {
+                let c = o.center();
+                let rr = o.radius + body_radius;
+                let off = p - c;
+                let dist = off.norm();
+                if dist < rr {
+                    p = if dist > 1e-12 {
+                        c + off * (rr / dist)
+                    } else {
+                        c + Vec2::new(rr, 0.0)
+                    };
+                }
+            }
+            r.body.position = p;
+            // Docked robots run on the station's power: no discharge while held.
+            if !r.dock.holding() {
+                r.battery.discharge(dt);
+            }
+            let inside = station.contains(p);
+            let was_free = r.dock == Dock::Free;
+            if r.dock.update(t1, inside, t_ch) {
+                r.battery.swap();
+                self.summary.charges[k] += 1;
+            }
+            if was_free && r.dock.holding() {
+                self.summary.arrivals.push(Arrival {
+                    t: t1,
+                    robot: k,
+                    voltage: r.battery.voltage,
+                    v_m: v_m_before,
+                });
+            }
+            let margin = r.battery.voltage - v_lb;
+            if margin < self.summary.min_voltage_margin {
+                self.summary.min_voltage_margin = margin;
+            }
+            if margin < 0.0 {
+                self.summary.voltage_violation_steps += 1;
+            }
+            self.tracker
+                .observe(t1, &self.ids[k], station.distance(p), &mut self.events);
+        }
+        self.events.clear();
+        for i in 0..n {
+            if self.robots[i].dock != Dock::Free {
+                continue;
+            }
+            for j in (i + 1)..n {
+                if self.robots[j].dock != Dock::Free {
+                    continue;
+                }
+                let d = (self.robots[i].body.position - self.robots[j].body.position).norm();
+                if d < self.summary.min_robot_distance {
+                    self.summary.min_robot_distance = d;
+                }
+            }
+        }
+        self.time = t1;
+        self.steps += 1;
+        Ok(())
+    }
+
+    fn csv_header(&self, out: &mut dyn Write) -> std::io::Result<()> {
+        write!(out, "time")?;
+        for k in 0..self.robots.len() {
+            write!(
+                out,
+                ",x_{k},y_{k},v_{k},v_m_{k},t_a_{k},phase_{k},h_s_{k},h_c_{k}"
+            )?;
+        }
+        writeln!(out)
+    }
+
+    fn csv_row(&self, out: &mut dyn Write) -> std::io::Result<()> {
+        write!(out, "{:.1}", self.time)?;
+        for r in &self.robots {
+            let phase = match r.state.phase {
+                Phase::Mission => "mission",
+                Phase::Returning => "returning",
+                Phase::Charging => "charging",
+            };
+            write!(
+                out,
+                ",{:.4},{:.4},{:.6},{:.6},{:.3},{phase},",
+                r.body.position.x, r.body.position.y, r.battery.voltage, r.state.v_m, r.t_a
+            )?;
+            if let Some(h) = r.h_s {
+                write!(out, "{h:.6}")?;
+            }
+            write!(out, ",{:.6}", r.h_c)?;
+        }
+        writeln!(out)
+    }
+
+    fn sample(&self, series: &mut Series) {
+        let station = self.scenario.charging_station();
+        series.time.push(self.time);
+        let mut min_h_c = f64::INFINITY;
+        for (k, r) in self.robots.iter().enumerate() {
+            series.voltage[k].push(r.battery.voltage);
+            series.v_m[k].push(r.state.v_m);
+            series.distance[k].push(station.distance(r.body.position));
+            if r.state.phase != Phase::Charging && r.h_c.is_finite() {
+                min_h_c = min_h_c.min(r.h_c);
+            }
+        }
+        series.min_h_c.push(if min_h_c.is_finite() {
+            min_h_c
+        } else {
+            f64::NAN
+        });
+    }
+
+    /// Run until every robot has completed the scenario's cycles (or the time cap), writing
+    /// the CSV time series to `csv` (every `record_period`) and keeping the in-memory series
+    /// when `keep_series`. `progress` is called about once per simulated minute with the time.
+    pub fn run(
+        mut self,
+        mut csv: Option<&mut dyn Write>,
+        keep_series: bool,
+        progress: &mut dyn FnMut(f64, u32),
+    ) -> Result<(RunSummary, Option<Series>), SimError> {
+        let cap = self.scenario.time_cap()?;
+        let dt = self.scenario.dt;
+        let period = self.scenario.record_period;
+        let every = if period > 0.0 {
+            ((period / dt).round() as u64).max(1)
+        } else {
+            ((1.0 / dt).round() as u64).max(1)
+        };
+        let progress_every = ((60.0 / dt).round() as u64).max(1);
+        let n = self.robots.len();
+        let mut series = keep_series.then(|| Series {
+            voltage: vec![Vec::new(); n],
+            v_m: vec![Vec::new(); n],
+            distance: vec![Vec::new(); n],
+            v_lb: self.scenario.battery.v_lb,
+            ..Series::default()
+        });
+        if period > 0.0 {
+            if let Some(w) = csv.as_deref_mut() {
+                self.csv_header(w)?;
+            }
+        }
+        let target = self.scenario.cycles;
+        while self.time < cap - 1e-9 && self.cycles() < target {
+            self.step()?;
+            if self.steps % every == 0 {
+                if period > 0.0 {
+                    if let Some(w) = csv.as_deref_mut() {
+                        self.csv_row(w)?;
+                    }
+                }
+                if let Some(s) = series.as_mut() {
+                    self.sample(s);
+                }
+            }
+            if self.steps % progress_every == 0 {
+                progress(self.time, self.cycles());
+            }
+        }
+        Ok((self.finish(), series))
+    }
+
+    fn finish(mut self) -> RunSummary {
+        let mut s = std::mem::take(&mut self.summary);
+        s.duration = self.time;
+        s.steps = self.steps;
+        s.robot_steps = self.steps * self.robots.len() as u64;
+        s.cycles = s.charges.iter().copied().min().unwrap_or(0);
+        s.completed = s.cycles >= self.scenario.cycles;
+        s.voltage_violation = s.voltage_violation_steps > 0;
+        s.separations = self.tracker.separations().to_vec();
+        s.separation_errors = self.tracker.steady_errors().collect();
+        s.min_separation_error = s.separation_errors.iter().copied().min_by(f64::total_cmp);
+        s.station_overlaps = self.tracker.overlaps();
+        s.queueing = self.tracker.queueing();
+        let m = self.mission.stats();
+        s.mission_modified = m.modified;
+        s.mission_relaxed = m.relaxed;
+        s.mission_fallbacks = m.fallbacks;
+        let _ = self.seed;
+        s
+    }
+}
+
+impl Default for RunSummary {
+    fn default() -> Self {
+        Self {
+            scenario: String::new(),
+            seed: 0,
+            robots: 0,
+            delta_t: 0.0,
+            delta_t_cr: 0.0,
+            duration: 0.0,
+            steps: 0,
+            robot_steps: 0,
+            completed: false,
+            cycles: 0,
+            charges: Vec::new(),
+            min_voltage_margin: f64::INFINITY,
+            voltage_violation_steps: 0,
+            voltage_violation: false,
+            arrivals: Vec::new(),
+            separations: Vec::new(),
+            separation_errors: Vec::new(),
+            min_separation_error: None,
+            station_overlaps: 0,
+            queueing: 0,
+            fallbacks: 0,
+            relaxations: 0,
+            relaxation_stages: [0; 2],
+            relaxations_returning: 0,
+            modified: 0,
+            mission_modified: 0,
+            mission_relaxed: 0,
+            mission_fallbacks: 0,
+            min_h_c_steady: None,
+            min_robot_distance: f64::INFINITY,
+            obstacles: Vec::new(),
+        }
+    }
+}

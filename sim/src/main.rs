@@ -1,0 +1,77 @@
+//! `homeward-sim`: Homeward's lab. `robot` runs one simulated robot behind the robot I/O keys;
+//! `demo` runs a whole fleet (a station, agents and simulated robots) on this machine;
+//! `simulate` and `explore` run the thesis's FW1 and FW2 campaigns in one process.
+//!
+//! Exit codes: 0 success, [`EXIT_FAILURE`] (1) when the command ran but its answer is "no" (a
+//! claim failed, a child died), [`EXIT_USAGE`] (2) for invalid arguments or input files.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+/// The command ran, but the answer is negative (e.g. a claim failed) or output failed.
+pub const EXIT_FAILURE: u8 = 1;
+/// Invalid arguments, parameters or input files.
+pub const EXIT_USAGE: u8 = 2;
+
+/// Homeward's lab: simulated robots, the local swarm demo, the thesis campaigns.
+#[derive(Debug, Parser)]
+#[command(name = "homeward-sim", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// One simulated robot over Zenoh: publishes robot/<robot>/telemetry and .../nominal, obeys
+    /// robot/<robot>/command (stopping when a command expires), docks and swaps its battery.
+    Robot(Box<cli::robot::RobotArgs>),
+    /// Run a whole fleet on this machine: one station, N agents and N simulated robots over
+    /// Zenoh on 127.0.0.1, a live table, then report.json and plots (Ctrl-C stops and reports).
+    Demo(Box<cli::demo::DemoArgs>),
+    /// Simulate FW1 fleet campaigns (scenarios x seeds): CSV/JSON per run, summary.json, SVG plots.
+    Simulate(Box<cli::simulate::SimulateArgs>),
+    /// FW2 campaign (thesis section 6.7): ES-CBF vs the threshold baseline in generated mazes;
+    /// runs.jsonl, summary.json, area and energy-on-arrival plots.
+    Explore(Box<cli::explore::ExploreArgs>),
+}
+
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    // Logs go to stderr so that stdout stays machine-readable.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(err) => {
+            // `--help` and `--version` land here too, with exit code 0.
+            let _ = err.print();
+            return ExitCode::from(u8::try_from(err.exit_code()).unwrap_or(EXIT_USAGE));
+        }
+    };
+    match cli.command {
+        // The robot installs its own subscriber from its configuration (`[log]`).
+        Command::Robot(args) => cli::robot::run(*args).into(),
+        Command::Demo(args) => {
+            init_tracing();
+            cli::demo::run(&args)
+        }
+        Command::Simulate(args) => {
+            init_tracing();
+            cli::simulate::run(&args)
+        }
+        Command::Explore(args) => {
+            init_tracing();
+            cli::explore::run(&args)
+        }
+    }
+}

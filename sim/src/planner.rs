@@ -1,0 +1,428 @@
+//! Path planning on occupancy grids: A*, line-of-sight shortening, and the homing planner.
+//!
+//! In a maze the way home is not the straight line the arena's safety function assumes; its
+//! length is what the energy budget must cover. [`HomingPlanner`] plans that way over what the
+//! robot has actually seen (a cell never observed is not assumed free), with the robot's clearance
+//! added around known walls.
+
+use super::explore::Knowledge;
+use super::maze::{Cell, Grid};
+use homeward_common::Vec2;
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, VecDeque};
+
+/// An f64 with a total order, for the priority queue (costs are finite and non-negative).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Cost(f64);
+
+impl Eq for Cost {}
+
+impl PartialOrd for Cost {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Cost {
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+/// A queue entry; the heap is a max-heap, so the order is reversed: lowest `f` first, then the
+/// deepest (highest `g`, which heads straight for the goal among equals), then the lowest index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Open {
+    f: Cost,
+    g: Cost,
+    index: usize,
+}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .f
+            .cmp(&self.f)
+            .then(self.g.cmp(&other.g))
+            .then(other.index.cmp(&self.index))
+    }
+}
+
+/// Octile distance in cells: exact on an empty 8-connected grid, so admissible and consistent.
+fn octile(a: Cell, b: Cell) -> f64 {
+    let dx = a.0.abs_diff(b.0) as f64;
+    let dy = a.1.abs_diff(b.1) as f64;
+    dx.max(dy) + (std::f64::consts::SQRT_2 - 1.0) * dx.min(dy)
+}
+
+/// Cells from `start` to `goal` through free cells, 8-connected without cutting an occupied
+/// corner; `None` when either is occupied or off the grid, or no way exists.
+pub fn astar_cells(grid: &Grid, start: Cell, goal: Cell) -> Option<Vec<Cell>> {
+    if grid.is_occupied(start) || grid.is_occupied(goal) {
+        return None;
+    }
+    let n = grid.cols * grid.rows;
+    let mut g = vec![f64::INFINITY; n];
+    let mut parent = vec![usize::MAX; n];
+    let mut closed = vec![false; n];
+    let (s, t) = (grid.index(start), grid.index(goal));
+    g[s] = 0.0;
+    let mut open = BinaryHeap::from([Open {
+        f: Cost(octile(start, goal)),
+        g: Cost(0.0),
+        index: s,
+    }]);
+    while let Some(Open { index, .. }) = open.pop() {
+        if closed[index] {
+            continue;
+        }
+        if index == t {
+            let mut cells = vec![goal];
+            let mut i = t;
+            while i != s {
+                i = parent[i];
+                cells.push(grid.cell_at(i));
+            }
+            cells.reverse();
+            return Some(cells);
+        }
+        closed[index] = true;
+        let c = grid.cell_at(index);
+        for (m, len) in grid.passable_moves(c) {
+            let j = grid.index(m);
+            let gj = g[index] + len;
+            if !closed[j] && gj < g[j] {
+                g[j] = gj;
+                parent[j] = index;
+                open.push(Open {
+                    f: Cost(gj + octile(m, goal)),
+                    g: Cost(gj),
+                    index: j,
+                });
+            }
+        }
+    }
+    None
+}
+
+/// Path from `from` to `to` on `grid` (8-connected A*, no corner cutting): the centres of the
+/// cells on the way, with the first replaced by `from` and the last by `to` exactly.
+pub fn astar(grid: &Grid, from: Vec2, to: Vec2) -> Option<Vec<Vec2>> {
+    let cells = astar_cells(grid, grid.cell_of(from)?, grid.cell_of(to)?)?;
+    let mut path: Vec<Vec2> = cells.iter().map(|&c| grid.centre(c)).collect();
+    if path.len() == 1 {
+        path.push(to);
+    }
+    path[0] = from;
+    let last = path.len() - 1;
+    path[last] = to;
+    Some(path)
+}
+
+/// m, cost to reach every cell from `start` over `grid` with the A* moves (∞ where unreachable),
+/// in row-major order. The explorer ranks frontiers by it.
+pub fn distances(grid: &Grid, start: Cell) -> Vec<f64> {
+    let n = grid.cols * grid.rows;
+    let mut dist = vec![f64::INFINITY; n];
+    if grid.is_occupied(start) {
+        return dist;
+    }
+    let s = grid.index(start);
+    dist[s] = 0.0;
+    let mut open = BinaryHeap::from([Open {
+        f: Cost(0.0),
+        g: Cost(0.0),
+        index: s,
+    }]);
+    while let Some(Open { f, index, .. }) = open.pop() {
+        if f.0 > dist[index] {
+            continue;
+        }
+        for (m, len) in grid.passable_moves(grid.cell_at(index)) {
+            let j = grid.index(m);
+            let d = dist[index] + len * grid.cell;
+            if d < dist[j] {
+                dist[j] = d;
+                open.push(Open {
+                    f: Cost(d),
+                    g: Cost(d),
+                    index: j,
+                });
+            }
+        }
+    }
+    dist
+}
+
+/// Line-of-sight shortening: from each kept point, jump to the furthest later point the straight
+/// segment reaches through free cells (the next point when none does). Keeps both endpoints and,
+/// by the triangle inequality, never lengthens the path.
+pub fn shorten(grid: &Grid, path: &[Vec2]) -> Vec<Vec2> {
+    let Some(&first) = path.first() else {
+        return Vec::new();
+    };
+    let mut out = vec![first];
+    let mut i = 0;
+    while i + 1 < path.len() {
+        let j = (i + 2..path.len())
+            .rev()
+            .find(|&j| grid.segment_free(path[i], path[j]))
+            .unwrap_or(i + 1);
+        out.push(path[j]);
+        i = j;
+    }
+    out
+}
+
+/// m, length of a polyline.
+pub fn path_length(path: &[Vec2]) -> f64 {
+    path.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+}
+
+/// The passable cell nearest to `p` by a walk over cells `knowledge` holds free (breadth first,
+/// the Euclidean nearest among the first ring that has one): where a robot pushed into an
+/// inflated cell rejoins the plannable space.
+pub fn nearest_passable(passable: &Grid, knowledge: &Knowledge, p: Vec2) -> Option<Cell> {
+    let start = passable.cell_of(p)?;
+    if !passable.is_occupied(start) {
+        return Some(start);
+    }
+    let mut depth = vec![usize::MAX; passable.cols * passable.rows];
+    depth[passable.index(start)] = 0;
+    let mut queue = VecDeque::from([start]);
+    let mut best: Option<(usize, f64, Cell)> = None;
+    while let Some(c) = queue.pop_front() {
+        let d = depth[passable.index(c)];
+        if best.is_some_and(|(bd, _, _)| d > bd) {
+            break;
+        }
+        for (n, len) in passable.neighbours8(c) {
+            let j = passable.index(n);
+            if len != 1.0 || depth[j] != usize::MAX || !knowledge.is_free(n) {
+                continue;
+            }
+            depth[j] = d + 1;
+            if passable.is_occupied(n) {
+                queue.push_back(n);
+            } else {
+                let e = (passable.centre(n) - p).norm();
+                if best.is_none_or(|(_, be, _)| e < be) {
+                    best = Some((d + 1, e, n));
+                }
+            }
+        }
+    }
+    best.map(|(_, _, c)| c)
+}
+
+/// Plans the way home over what a robot knows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HomingPlanner {
+    /// m, kept from every known wall: robot radius plus margin. Default 0.35.
+    pub clearance: f64,
+}
+
+impl Default for HomingPlanner {
+    fn default() -> Self {
+        Self { clearance: 0.35 }
+    }
+}
+
+impl HomingPlanner {
+    /// A path from `from` (first point, exactly) to `goal` (last point, exactly) through cells
+    /// `knowledge` holds free, at least `clearance` from known walls; unknown cells are
+    /// impassable. When `from` or `goal` sits inside the clearance band, the search starts or
+    /// ends at the nearest passable cell. At least two points, no consecutive duplicates (except
+    /// `[from, goal]` when the two coincide).
+    pub fn plan(&self, knowledge: &Knowledge, from: Vec2, goal: Vec2) -> Option<Vec<Vec2>> {
+        let passable = knowledge.passable_grid(self.clearance);
+        let s = nearest_passable(&passable, knowledge, from)?;
+        let t = nearest_passable(&passable, knowledge, goal)?;
+        let cells = astar_cells(&passable, s, t)?;
+        let mut path = Vec::with_capacity(cells.len() + 2);
+        path.push(from);
+        path.extend(cells.iter().map(|&c| passable.centre(c)));
+        path.push(goal);
+        // The robot's own cell and the station's stand for themselves: drop their centres.
+        if passable.cell_of(from) == Some(s) {
+            path.remove(1);
+        }
+        if passable.cell_of(goal) == Some(t) && path.len() > 2 {
+            path.remove(path.len() - 2);
+        }
+        let mut path = shorten(&passable, &path);
+        path.dedup();
+        if path.len() < 2 {
+            return Some(vec![from, goal]);
+        }
+        Some(path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::explore::CellKnowledge;
+    use crate::maze::Maze;
+
+    /// The free cell nearest the upper-right corner.
+    fn far_corner(grid: &Grid) -> Vec2 {
+        (0..grid.cols * grid.rows)
+            .map(|i| grid.cell_at(i))
+            .filter(|&c| !grid.is_occupied(c))
+            .max_by_key(|&(x, y)| (x + y, x))
+            .map(|c| grid.centre(c))
+            .expect("a free cell")
+    }
+
+    fn adjacent(grid: &Grid, a: Vec2, b: Vec2) -> bool {
+        match (grid.cell_of(a), grid.cell_of(b)) {
+            (Some(p), Some(q)) => p != q && p.0.abs_diff(q.0) <= 1 && p.1.abs_diff(q.1) <= 1,
+            _ => false,
+        }
+    }
+
+    #[test]
+    fn astar_crosses_every_builtin_maze() {
+        for m in Maze::builtin() {
+            let g = &m.grid;
+            let goal = far_corner(g);
+            let path = astar(g, m.start, goal).expect("a path");
+            assert_eq!(path[0], m.start);
+            assert_eq!(*path.last().expect("non-empty"), goal);
+            assert!(path.iter().all(|&p| !g.occupied_at(p)), "{}", m.name);
+            for w in path.windows(2) {
+                assert!(
+                    adjacent(g, w[0], w[1]),
+                    "{}: {:?} → {:?}",
+                    m.name,
+                    w[0],
+                    w[1]
+                );
+            }
+            // A maze: the way is much longer than the straight line.
+            let straight = (goal - m.start).norm();
+            let len = path_length(&path);
+            assert!(len >= straight, "{}", m.name);
+            let short = shorten(g, &path);
+            assert_eq!(short[0], m.start);
+            assert_eq!(*short.last().expect("non-empty"), goal);
+            assert!(path_length(&short) <= len + 1e-9, "{}", m.name);
+            assert!(short.len() < path.len(), "{}: nothing shortened", m.name);
+            for w in short.windows(2) {
+                assert!(g.segment_free(w[0], w[1]), "{}", m.name);
+            }
+        }
+    }
+
+    #[test]
+    fn astar_fails_when_the_goal_is_walled_off() {
+        let mut g = Grid::new(20, 20, 0.5, Vec2::zeros());
+        for i in 10..15 {
+            g.set((i, 10), true);
+            g.set((i, 14), true);
+            g.set((10, i), true);
+            g.set((14, i), true);
+        }
+        let inside = g.centre((12, 12));
+        assert!(astar(&g, Vec2::new(1.0, 1.0), inside).is_none());
+        // One diagonal gap in the corner is not a way in either (no corner cutting).
+        g.set((14, 14), false);
+        g.set((13, 14), true);
+        g.set((14, 13), true);
+        assert!(astar(&g, Vec2::new(1.0, 1.0), inside).is_none());
+        g.set((13, 14), false);
+        let path = astar(&g, Vec2::new(1.0, 1.0), inside).expect("door open");
+        assert!(path.iter().any(|&p| g.cell_of(p) == Some((13, 14))));
+        assert!(astar(&g, Vec2::new(1.0, 1.0), g.centre((10, 10))).is_none());
+        assert!(astar(&g, Vec2::new(-1.0, 1.0), inside).is_none());
+    }
+
+    #[test]
+    fn astar_takes_the_octile_shortest_way() {
+        let g = Grid::new(10, 10, 1.0, Vec2::zeros());
+        let path = astar(&g, Vec2::new(0.5, 0.5), Vec2::new(9.5, 3.5)).expect("open grid");
+        assert!((path_length(&path) - (6.0 + 3.0 * std::f64::consts::SQRT_2)).abs() < 1e-9);
+        assert_eq!(
+            astar(&g, Vec2::new(0.2, 0.2), Vec2::new(0.7, 0.7)).map(|p| p.len()),
+            Some(2)
+        );
+        let d = distances(&g, (0, 0));
+        assert!((d[g.index((9, 3))] - path_length(&path)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn shorten_handles_short_paths() {
+        let g = Grid::new(4, 4, 1.0, Vec2::zeros());
+        assert!(shorten(&g, &[]).is_empty());
+        let one = [Vec2::new(1.0, 1.0)];
+        assert_eq!(shorten(&g, &one), one.to_vec());
+        let line = [
+            Vec2::new(0.5, 0.5),
+            Vec2::new(1.5, 1.5),
+            Vec2::new(3.5, 3.5),
+        ];
+        assert_eq!(shorten(&g, &line), vec![line[0], line[2]]);
+    }
+
+    /// Knowledge of a whole maze, as if it had been fully explored.
+    fn omniscient(m: &Maze) -> Knowledge {
+        let mut k = Knowledge::new(&m.grid);
+        for i in 0..m.grid.cols * m.grid.rows {
+            let c = m.grid.cell_at(i);
+            let state = if m.grid.is_occupied(c) {
+                CellKnowledge::Occupied
+            } else {
+                CellKnowledge::Free
+            };
+            k.set(c, state);
+        }
+        k
+    }
+
+    #[test]
+    fn homing_plans_over_known_free_space_with_clearance() {
+        let planner = HomingPlanner::default();
+        for m in Maze::builtin() {
+            let k = omniscient(&m);
+            let from = far_corner(&m.grid);
+            let path = planner.plan(&k, from, m.station).expect("a way home");
+            assert_eq!(path[0], from);
+            assert_eq!(*path.last().expect("non-empty"), m.station);
+            assert!(path.windows(2).all(|w| w[0] != w[1]));
+            // Away from the ends, every segment keeps the clearance from walls.
+            let passable = k.passable_grid(planner.clearance);
+            for w in path[1..path.len() - 1].windows(2) {
+                assert!(passable.segment_free(w[0], w[1]), "{}", m.name);
+            }
+            for w in path.windows(2) {
+                assert!(m.grid.segment_free(w[0], w[1]), "{}", m.name);
+            }
+            assert!(path_length(&path) > (m.station - from).norm());
+        }
+    }
+
+    #[test]
+    fn homing_knows_only_what_was_seen() {
+        let m = Maze::generate(crate::maze::MazeLayout::Corridors, 1);
+        let planner = HomingPlanner::default();
+        let mut k = Knowledge::new(&m.grid);
+        k.mark_free_disc(m.station, 1.2);
+        let near = m.station + Vec2::new(0.8, 0.3);
+        let path = planner
+            .plan(&k, near, m.station)
+            .expect("inside the known disc");
+        assert_eq!(path, vec![near, m.station]);
+        assert!(planner.plan(&k, far_corner(&m.grid), m.station).is_none());
+        // Already home: the two points still make a path.
+        assert!(planner
+            .plan(&k, m.station, m.station)
+            .is_some_and(|p| p.len() == 2));
+    }
+}

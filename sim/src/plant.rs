@@ -1,0 +1,230 @@
+//! Plants: the robot's kinematics, its true battery, and the charging dock.
+//!
+//! The same plant backs the in-process simulator and the simulated robot (`homeward-sim robot`).
+
+use homeward_common::battery::ExponentialBattery;
+use homeward_common::Vec2;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// How the robot moves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Kinematics {
+    /// `ẋ = u`, with `‖u‖` clamped to the speed limit.
+    SingleIntegrator,
+    /// Unicycle following the single-integrator command through the handle-point map (5.44):
+    /// `v = cos θ u_x + sin θ u_y`, `ω = (−sin θ u_x + cos θ u_y)/ℓ`; the handle point
+    /// `x + ℓ (cos θ, sin θ)` then moves with `u`.
+    Unicycle {
+        /// m, handle distance `ℓ`.
+        handle: f64,
+    },
+}
+
+/// The robot body: pose and kinematics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Body {
+    /// m, the controlled point (the handle point for a unicycle).
+    pub position: Vec2,
+    /// rad, heading (unicycle only; kept at 0 for a single integrator).
+    pub heading: f64,
+    pub kinematics: Kinematics,
+    /// m/s, speed limit on the controlled point.
+    pub speed_limit: f64,
+}
+
+impl Body {
+    pub fn new(position: Vec2, heading: f64, kinematics: Kinematics, speed_limit: f64) -> Self {
+        Self {
+            position,
+            heading,
+            kinematics,
+            speed_limit,
+        }
+    }
+
+    /// Clamp `u` to the speed limit.
+    pub fn limit(&self, u: Vec2) -> Vec2 {
+        let n = u.norm();
+        if n > self.speed_limit && n > 0.0 {
+            u * (self.speed_limit / n)
+        } else {
+            u
+        }
+    }
+
+    /// `(v, ω)` of the unicycle map (5.44) for a command `u`; `None` for a single integrator.
+    pub fn unicycle_inputs(&self, u: Vec2) -> Option<(f64, f64)> {
+        match self.kinematics {
+            Kinematics::SingleIntegrator => None,
+            Kinematics::Unicycle { handle } => {
+                let (s, c) = self.heading.sin_cos();
+                Some((c * u.x + s * u.y, (-s * u.x + c * u.y) / handle))
+            }
+        }
+    }
+
+    /// Advance by `dt` under command `u`; returns the velocity actually applied to the point.
+    pub fn advance(&mut self, u: Vec2, dt: f64) -> Vec2 {
+        let u = self.limit(u);
+        match self.kinematics {
+            Kinematics::SingleIntegrator => {
+                self.position += u * dt;
+                u
+            }
+            Kinematics::Unicycle { handle } => {
+                // Integrate the wheel-centre pose exactly for constant (v, ω), then place the
+                // handle point again; this is the unicycle, not the integrator it imitates.
+                let (v, w) = self.unicycle_inputs(u).unwrap_or((0.0, 0.0));
+                let th = self.heading;
+                let centre = self.position - handle * Vec2::new(th.cos(), th.sin());
+                let th1 = th + w * dt;
+                let centre1 = if w.abs() < 1e-9 {
+                    centre + v * dt * Vec2::new(th.cos(), th.sin())
+                } else {
+                    centre + (v / w) * Vec2::new(th1.sin() - th.sin(), th.cos() - th1.cos())
+                };
+                self.heading = th1;
+                let p1 = centre1 + handle * Vec2::new(th1.cos(), th1.sin());
+                let applied = (p1 - self.position) / dt;
+                self.position = p1;
+                applied
+            }
+        }
+    }
+}
+
+/// The true battery of a simulated robot: its own discharge parameters (which may differ from
+/// the model the robot's agent uses) and optional Gaussian measurement noise.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatteryPlant {
+    pub truth: ExponentialBattery,
+    /// V, the true voltage.
+    pub voltage: f64,
+    /// V, standard deviation of the measurement noise (0: exact).
+    pub noise_std: f64,
+}
+
+impl BatteryPlant {
+    pub fn full(truth: ExponentialBattery, noise_std: f64) -> Self {
+        Self {
+            truth,
+            voltage: truth.v0(),
+            noise_std,
+        }
+    }
+
+    /// Discharge exactly for `dt` seconds (5.6).
+    pub fn discharge(&mut self, dt: f64) {
+        self.voltage = self.truth.discharge(self.voltage, dt);
+    }
+
+    /// Battery swap: back to `V0`.
+    pub fn swap(&mut self) {
+        self.voltage = self.truth.v0();
+    }
+
+    /// A measurement: the true voltage plus noise drawn from `rng` (Box–Muller).
+    pub fn measure(&self, rng: &mut ChaCha8Rng) -> f64 {
+        if self.noise_std <= 0.0 {
+            return self.voltage;
+        }
+        let u1: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
+        let u2: f64 = rng.gen();
+        let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        self.voltage + self.noise_std * g
+    }
+}
+
+/// The charging dock: inside the station radius the robot is held for `T_ch`, then its battery
+/// is swapped (Theorem 5, thesis §5.7).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Dock {
+    /// Outside the station.
+    Free,
+    /// Held since `since` (s), until `since + T_ch`.
+    Charging { since: f64 },
+    /// Charged and still inside, on its way out.
+    Charged,
+}
+
+impl Dock {
+    /// Update at time `now` given whether the robot is inside; returns `true` when a charge
+    /// completes this step (the caller swaps the battery).
+    pub fn update(&mut self, now: f64, inside: bool, t_ch: f64) -> bool {
+        match *self {
+            Dock::Free if inside => {
+                *self = Dock::Charging { since: now };
+                false
+            }
+            Dock::Charging { since } if now - since >= t_ch => {
+                *self = Dock::Charged;
+                true
+            }
+            Dock::Charged if !inside => {
+                *self = Dock::Free;
+                false
+            }
+            _ => false,
+        }
+    }
+
+    pub fn holding(&self) -> bool {
+        matches!(self, Dock::Charging { .. })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn single_integrator_respects_the_speed_limit() {
+        let mut b = Body::new(Vec2::zeros(), 0.0, Kinematics::SingleIntegrator, 0.3);
+        let applied = b.advance(Vec2::new(3.0, 4.0), 1.0);
+        assert!((applied.norm() - 0.3).abs() < 1e-12);
+        assert!((b.position - Vec2::new(0.18, 0.24)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn unicycle_handle_point_follows_the_command() {
+        // For small dt the handle point moves with u (the point of (5.44)).
+        let mut b = Body::new(
+            Vec2::new(1.0, 1.0),
+            0.3,
+            Kinematics::Unicycle { handle: 0.05 },
+            1.0,
+        );
+        let u = Vec2::new(0.1, -0.05);
+        let applied = b.advance(u, 1e-4);
+        assert!((applied - u).norm() < 1e-4, "{applied:?}");
+    }
+
+    #[test]
+    fn noise_is_deterministic_per_seed() {
+        let bat = ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid");
+        let p = BatteryPlant::full(bat, 0.01);
+        let mut a = ChaCha8Rng::seed_from_u64(7);
+        let mut b = ChaCha8Rng::seed_from_u64(7);
+        assert_eq!(p.measure(&mut a), p.measure(&mut b));
+        assert_eq!(BatteryPlant::full(bat, 0.0).measure(&mut a), 8.1);
+    }
+
+    #[test]
+    fn dock_holds_for_t_ch_then_releases() {
+        let mut d = Dock::Free;
+        assert!(!d.update(10.0, true, 25.0));
+        assert!(d.holding());
+        assert!(!d.update(34.9, true, 25.0));
+        assert!(d.update(35.0, true, 25.0));
+        assert!(!d.holding());
+        // Still inside right after the charge: not held again until it has left.
+        assert!(!d.update(35.1, true, 25.0));
+        assert_eq!(d, Dock::Charged);
+        assert!(!d.update(36.0, false, 25.0));
+        assert_eq!(d, Dock::Free);
+    }
+}

@@ -1,0 +1,226 @@
+//! The simulated robot's configuration (`homeward-sim robot`): one strict `serde` tree merged
+//! by the transport's loader from defaults → TOML file (`--config`) → environment
+//! (`HOMEWARD_SIM_<SECTION>__<FIELD>`) → flags, like the daemons'.
+
+use homeward_common::battery::BatterySettings;
+use homeward_common::homing::RobotModel;
+use homeward_common::ids::{FleetId, RobotId};
+use homeward_common::site::StationSite;
+use homeward_common::Vec2;
+use homeward_transport::clock::ClockSettings;
+use homeward_transport::config::{ConfigError, Validate};
+use homeward_transport::flags::DaemonConfig;
+use homeward_transport::logging::LogSettings;
+use homeward_transport::session::ZenohSettings;
+use serde::{Deserialize, Serialize};
+
+use crate::mission::{Arena, MissionConfig, MissionKind};
+use crate::plant::Kinematics;
+
+/// Prefix of the simulated robot's environment variables.
+pub const ENV_PREFIX: &str = "HOMEWARD_SIM_";
+
+/// What the robot's battery reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantKind {
+    /// A battery voltage following (5.6) with the `[battery]` truth (for FW1 agents).
+    Voltage,
+    /// The energy consumed since the last charge, integrating the `[power]` model (6.4) (for
+    /// FW2 agents), with the power drawn.
+    Energy,
+}
+
+/// The whole configuration of one simulated robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// Fleet id. Default `"default"`. Flag `--fleet`.
+    pub fleet: FleetId,
+    /// Robot id: it answers `robot/<robot>/command` and writes `robot/<robot>/{telemetry,nominal}`.
+    /// Default `"r1"`. Flag `--robot`.
+    pub robot: RobotId,
+    /// `"voltage"` (default) or `"energy"`.
+    pub plant: PlantKind,
+    /// The shared fleet clock (the agents' and the station's).
+    pub clock: ClockSettings,
+    /// Hz (wall clock), how often the plant advances and telemetry and the nominal are sent.
+    /// Default 10.
+    pub rate_hz: f64,
+    /// Hz (wall clock), rate of the JSON status on `sim/<robot>/status`. Default 1.
+    pub status_rate_hz: f64,
+    /// Seed of the start position, the mission and the noise. Unset: a hash of the robot id.
+    pub seed: Option<u64>,
+    /// m, start of the controlled point. Unset: random in the arena, clear of the station.
+    pub start: Option<[f64; 2]>,
+    /// The true battery (`"voltage"` plant). Default: Table 5.1.
+    pub battery: BatterySettings,
+    /// V, the true start voltage. Unset: full.
+    pub initial_voltage: Option<f64>,
+    /// V, standard deviation of the voltage measurement noise. Default 0.
+    pub noise_std: f64,
+    /// `{ type = "single_integrator" }` (default) or `{ type = "unicycle", handle = 0.05 }`: the
+    /// base follows the command's `u` through its own handle-point map (5.44).
+    pub kinematics: Kinematics,
+    /// m/s, the base's speed limit. Default 0.3.
+    pub u_max: f64,
+    /// The arena. Default −3..3 × −3..3.
+    pub arena: Arena,
+    /// The mission that writes `robot/<robot>/nominal`. Default: waypoint navigation through
+    /// random waypoints.
+    pub mission: MissionConfig,
+    /// The station: where the dock holds the robot for `t_ch` and swaps its battery.
+    pub station: StationSite,
+    /// The power model of the `"energy"` plant (default: the Scout Mini fit (6.75) + 20 W on a
+    /// unicycle with a 0.3 m handle); its handle also places the controlled point.
+    pub power: RobotModel,
+    /// Zenoh.
+    pub zenoh: ZenohSettings,
+    /// Logging.
+    pub log: LogSettings,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            fleet: FleetId::new("default").unwrap_or_else(|_| unreachable!("valid literal")),
+            robot: RobotId::new("r1").unwrap_or_else(|_| unreachable!("valid literal")),
+            plant: PlantKind::Voltage,
+            clock: ClockSettings::default(),
+            rate_hz: 10.0,
+            status_rate_hz: 1.0,
+            seed: None,
+            start: None,
+            battery: BatterySettings::default(),
+            initial_voltage: None,
+            noise_std: 0.0,
+            kinematics: Kinematics::SingleIntegrator,
+            u_max: 0.3,
+            arena: Arena::default(),
+            mission: MissionConfig {
+                kind: MissionKind::Waypoint {
+                    gain: 0.5,
+                    tolerance: 0.1,
+                    waypoints: Vec::new(),
+                },
+                ..MissionConfig::default()
+            },
+            station: StationSite::default(),
+            power: RobotModel::default(),
+            zenoh: ZenohSettings::default(),
+            log: LogSettings::default(),
+        }
+    }
+}
+
+impl RobotConfig {
+    /// The seed: configured, or FNV-1a of the robot id (stable across runs and platforms).
+    pub fn seed(&self) -> u64 {
+        self.seed.unwrap_or_else(|| {
+            self.robot
+                .as_str()
+                .bytes()
+                .fold(0xcbf2_9ce4_8422_2325, |h, b| {
+                    (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+                })
+        })
+    }
+
+    /// The station centre.
+    pub fn station_center(&self) -> Vec2 {
+        Vec2::new(self.station.center[0], self.station.center[1])
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            field,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
+impl Validate for RobotConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        self.clock.validate("clock")?;
+        for (field, v) in [
+            ("rate_hz", self.rate_hz),
+            ("status_rate_hz", self.status_rate_hz),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 1000.0) {
+                return Err(ConfigError::invalid(
+                    field,
+                    format!("must be in (0, 1000] Hz, got {v}"),
+                ));
+            }
+        }
+        let battery = self
+            .battery
+            .build()
+            .map_err(|e| ConfigError::invalid("battery", e.to_string()))?;
+        if let Some(v) = self.initial_voltage {
+            if !(v.is_finite() && v > battery.floor() && v <= battery.v0()) {
+                return Err(ConfigError::invalid(
+                    "initial_voltage",
+                    format!(
+                        "{v} V must lie in (v0 - k_b, v0] = ({}, {}]",
+                        battery.floor(),
+                        battery.v0()
+                    ),
+                ));
+            }
+        }
+        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+            return Err(ConfigError::invalid(
+                "noise_std",
+                format!("must be finite and >= 0, got {}", self.noise_std),
+            ));
+        }
+        if let Kinematics::Unicycle { handle } = self.kinematics {
+            positive("kinematics.handle", handle)?;
+        }
+        positive("u_max", self.u_max)?;
+        positive("station.radius", self.station.radius)?;
+        positive("station.t_ch", self.station.t_ch)?;
+        let arena = &self.arena;
+        if !(arena.min[0] < arena.max[0] && arena.min[1] < arena.max[1]) {
+            return Err(ConfigError::invalid(
+                "arena",
+                "`min` must be below `max` on both axes",
+            ));
+        }
+        if let Some(p) = self.start {
+            if !arena.contains(Vec2::new(p[0], p[1]), 0.0) {
+                return Err(ConfigError::invalid(
+                    "start",
+                    format!("({}, {}) lies outside the arena", p[0], p[1]),
+                ));
+            }
+        }
+        self.mission
+            .validate(self.station.radius)
+            .map_err(|e| ConfigError::invalid("mission", e.to_string()))?;
+        if self.plant == PlantKind::Energy {
+            let (power, reserve) = match &self.power {
+                RobotModel::SingleIntegrator { power } => (power.validate(), Ok(())),
+                RobotModel::Unicycle { power, reserve } => (power.validate(), reserve.validate()),
+            };
+            power.map_err(|e| ConfigError::invalid("power.power", e.to_string()))?;
+            reserve.map_err(|e| ConfigError::invalid("power.reserve", e.to_string()))?;
+        }
+        self.zenoh.validate("zenoh")?;
+        Ok(())
+    }
+}
+
+impl DaemonConfig for RobotConfig {
+    fn zenoh(&self) -> &ZenohSettings {
+        &self.zenoh
+    }
+    fn log(&self) -> &LogSettings {
+        &self.log
+    }
+}

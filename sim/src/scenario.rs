@@ -1,0 +1,520 @@
+//! Scenario configuration: every parameter of a simulated fleet, serde-strict so that a TOML
+//! or JSON scenario file with a misspelt key is refused, and the built-in scenarios of the
+//! thesis's section 5.7.
+
+use super::gossip::GossipConfig;
+use super::mission::{Arena, CollisionAvoidance, MissionConfig, MissionKind, RandomWalk};
+use super::plant::Kinematics;
+use homeward_common::agent::{AgentParams, Gains};
+use homeward_common::battery::ExponentialBattery;
+use homeward_common::capacity::{CapacityError, ExponentialCapacity, Verdict};
+use homeward_common::cbf::ChargingStation;
+pub use homeward_common::site::StationSite;
+use homeward_common::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// The robot's discharge model (5.6) and its lower bound; the agent uses exactly this model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BatteryConfig {
+    /// V, full voltage `V0`. Default 8.1 (Table 5.1).
+    pub v0: f64,
+    /// V, `k_b`. Default 1.1911 (Table 5.1).
+    pub k_b: f64,
+    /// 1/s, `k_e`. Default 0.0012 (Table 5.1; Table 5.2: 0.00195).
+    pub k_e: f64,
+    /// V, `V_lb`. Default 7.2.
+    pub v_lb: f64,
+}
+
+impl Default for BatteryConfig {
+    fn default() -> Self {
+        Self {
+            v0: 8.1,
+            k_b: 1.1911,
+            k_e: 0.0012,
+            v_lb: 7.2,
+        }
+    }
+}
+
+/// The true battery of the simulated robots, relative to the model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TruthConfig {
+    /// Relative mismatch of `k_e`: the true `k_e` is `k_e (1 + k_e_mismatch)`. Positive values
+    /// make the model optimistic (non-conservative). Default 0.
+    pub k_e_mismatch: f64,
+    /// Relative mismatch of `k_b`: the true `k_b` is `k_b (1 + k_b_mismatch)`. Default 0.
+    pub k_b_mismatch: f64,
+    /// V, standard deviation of the Gaussian voltage-measurement noise. Default 0.
+    pub noise_std: f64,
+}
+
+impl Default for TruthConfig {
+    fn default() -> Self {
+        Self {
+            k_e_mismatch: 0.0,
+            k_b_mismatch: 0.0,
+            noise_std: 0.0,
+        }
+    }
+}
+
+/// The agent's parameters besides the battery model and `δ_t` (see [`AgentParams`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentConfig {
+    /// V, margin above `V_lb` for the lowest targeted `V_m` (`AgentParams::v_lb_margin`).
+    /// Default 0.001.
+    pub v_lb_margin: f64,
+    /// V, upper guard on `V_m` (`h_U`), below `V0`. Default 7.95.
+    pub v_m_max: f64,
+    /// m/s, return speed `v_r` of `Γ` (5.8). Default 0.1.
+    pub v_r: f64,
+    /// m/s, speed limit of the robot (QP cone and plant). Default 0.3.
+    pub u_max: f64,
+    /// CBF gains and QP weights (`beta_s`, `beta_c`, `beta_l`, `k_p`, `epsilon`, `w_eta`).
+    pub gains: Gains,
+    /// s, tie floor on `|T_ai − T_aj|` (Remark 4). Default 0.001.
+    pub tie_floor: f64,
+    /// V, charged once `V ≥ V0 − charged_tolerance`. Default 0.001.
+    pub charged_tolerance: f64,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        Self {
+            v_lb_margin: 1e-3,
+            v_m_max: 7.95,
+            v_r: 0.1,
+            u_max: 0.3,
+            gains: Gains::default(),
+            tie_floor: 1e-3,
+            charged_tolerance: 1e-3,
+        }
+    }
+}
+
+/// Randomly placed cylindrical obstacles (section 5.7.3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObstacleConfig {
+    /// Number of obstacles. Default 0 (9 in `random_walk_obstacles`).
+    pub count: usize,
+    /// m, radius. Default 0.15.
+    pub radius: f64,
+    /// m, least free gap between two obstacles, and between an obstacle and the station's
+    /// keep-out circle. Default 0.3.
+    pub clearance: f64,
+}
+
+impl Default for ObstacleConfig {
+    fn default() -> Self {
+        Self {
+            count: 0,
+            radius: 0.15,
+            clearance: 0.3,
+        }
+    }
+}
+
+/// The robot bodies.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BodyConfig {
+    /// Kinematics: `{ type = "single_integrator" }` (default) or
+    /// `{ type = "unicycle", handle = 0.05 }` (handle `ℓ` in m, (5.44)).
+    pub kinematics: Kinematics,
+    /// m, body radius: walls and obstacles stop the body this far out. Default 0.07 (Khepera IV).
+    pub radius: f64,
+    /// m, least distance between robots' initial positions. Default 0.5.
+    pub initial_spacing: f64,
+}
+
+impl Default for BodyConfig {
+    fn default() -> Self {
+        Self {
+            kinematics: Kinematics::SingleIntegrator,
+            radius: 0.07,
+            initial_spacing: 0.5,
+        }
+    }
+}
+
+/// How the robots' initial `V_m` are chosen (Remark 4: they must differ).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum InitialVm {
+    /// `AgentParams::initial_v_m_spread`: spread evenly in voltage over `[V_lb, V_m,max]`; the
+    /// coordination CBF has to separate the arrivals during the first cycle.
+    Spread,
+    /// `AgentParams::initial_v_m`: arrival times spaced from the last robot (which targets `V_lb`): robot `k`
+    /// targets the `V_m` that makes it arrive `(N − 1 − k) spacing` earlier ((5.20) inverted).
+    /// The spacing is `δ_t,cr` (every gap, the wrap-around included, equals `δ_t,cr ≥ δ_t`),
+    /// reduced if needed so that the highest `V_m` stays below `V_m,max`.
+    Schedule,
+}
+
+/// A complete simulated fleet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// Name used for output folders and plots. Default "custom".
+    pub name: String,
+    /// Number of robots `N`. Default 7.
+    pub robots: usize,
+    /// Charging cycles every robot must complete before the run ends. Default 5.
+    pub cycles: u32,
+    /// s, the run stops here even if not every robot has completed `cycles` (0: automatic,
+    /// `(cycles + 2) (T_a,full + T_ch)`). Default 0.
+    pub max_time: f64,
+    /// s, control period. Default 0.1 (10 Hz, as the thesis's robots).
+    pub dt: f64,
+    /// s, period of the CSV time series (0: no CSV). Default 1.
+    pub record_period: f64,
+    /// s, desired separation of consecutive arrivals `δ_t`. Default 165 (coverage).
+    pub delta_t: f64,
+    pub battery: BatteryConfig,
+    pub truth: TruthConfig,
+    pub agent: AgentConfig,
+    pub station: StationSite,
+    /// The walls. Default: 6 m × 6 m centred on the origin.
+    pub arena: Arena,
+    pub body: BodyConfig,
+    pub obstacles: ObstacleConfig,
+    pub mission: MissionConfig,
+    pub gossip: GossipConfig,
+    /// Initial `V_m`: `{ type = "schedule" }` (default) or `{ type = "spread" }`.
+    pub initial_v_m: InitialVm,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            name: "custom".to_string(),
+            robots: 7,
+            cycles: 5,
+            max_time: 0.0,
+            dt: 0.1,
+            record_period: 1.0,
+            delta_t: 165.0,
+            battery: BatteryConfig::default(),
+            truth: TruthConfig::default(),
+            agent: AgentConfig::default(),
+            station: StationSite::default(),
+            arena: Arena::default(),
+            body: BodyConfig::default(),
+            obstacles: ObstacleConfig::default(),
+            mission: MissionConfig::default(),
+            gossip: GossipConfig::default(),
+            initial_v_m: InitialVm::Schedule,
+        }
+    }
+}
+
+/// Names of the built-in scenarios.
+pub const BUILT_IN: [&str; 4] = [
+    "coverage",
+    "random_walk",
+    "random_walk_obstacles",
+    "waypoint",
+];
+
+/// An invalid scenario.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("unknown built-in scenario `{0}` (known: coverage, random_walk, random_walk_obstacles, waypoint)")]
+    Unknown(String),
+    #[error("`{name}` = {value} must be finite and positive")]
+    NotPositive { name: &'static str, value: f64 },
+    #[error("`{name}` = {value} must be finite and non-negative")]
+    Negative { name: &'static str, value: f64 },
+    #[error("`robots` must be at least 1")]
+    NoRobots,
+    #[error("`cycles` must be at least 1")]
+    NoCycles,
+    #[error("`gossip.drop_rate` = {0} must lie in [0, 1)")]
+    DropRate(f64),
+    #[error("`truth.{name}` = {value} must be above -1 (the true parameter must stay positive)")]
+    Mismatch { name: &'static str, value: f64 },
+    #[error("the station (radius {radius} m at ({x}, {y})) must lie inside the arena")]
+    StationOutside { x: f64, y: f64, radius: f64 },
+    #[error("agent: {0}")]
+    Agent(#[from] homeward_common::agent::StepError),
+    #[error("mission: {0}")]
+    Mission(#[from] super::mission::MissionError),
+    #[error("capacity: {0}")]
+    Capacity(#[from] CapacityError),
+    #[error("the true battery is invalid: {0}")]
+    Truth(homeward_common::battery::BatteryError),
+}
+
+fn positive(name: &'static str, value: f64) -> Result<f64, ScenarioError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(ScenarioError::NotPositive { name, value })
+    }
+}
+
+fn non_negative(name: &'static str, value: f64) -> Result<f64, ScenarioError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(ScenarioError::Negative { name, value })
+    }
+}
+
+impl Scenario {
+    /// A built-in scenario by name.
+    ///
+    /// * `coverage`: Table 5.1, `δ_t` 165 s, Voronoi coverage (5.47) with the station keep-out
+    ///   (5.49).
+    /// * `random_walk`: Table 5.2 (`k_e` 0.00195), `δ_t` 105 s, random walk (5.50)–(5.52) with
+    ///   inter-robot avoidance (5.53).
+    /// * `random_walk_obstacles`: `random_walk` among 9 random cylinders of radius 0.15 m.
+    /// * `waypoint`: Table 5.3 (3 robots, `k_e` 0.00195, `T_ch` 65 s), `δ_t` 220 s, waypoint
+    ///   navigation (5.54) — the thesis's Cognifly experiment.
+    pub fn built_in(name: &str) -> Result<Self, ScenarioError> {
+        let walk = |name: &str, obstacles: usize| Scenario {
+            name: name.to_string(),
+            delta_t: 105.0,
+            battery: BatteryConfig {
+                k_e: 0.00195,
+                ..BatteryConfig::default()
+            },
+            obstacles: ObstacleConfig {
+                count: obstacles,
+                ..ObstacleConfig::default()
+            },
+            mission: MissionConfig {
+                kind: MissionKind::RandomWalk(RandomWalk::default()),
+                collision: CollisionAvoidance {
+                    enabled: true,
+                    ..CollisionAvoidance::default()
+                },
+                ..MissionConfig::default()
+            },
+            ..Scenario::default()
+        };
+        match name {
+            "coverage" => Ok(Scenario {
+                name: name.to_string(),
+                ..Scenario::default()
+            }),
+            "random_walk" => Ok(walk(name, 0)),
+            "random_walk_obstacles" => Ok(walk(name, 9)),
+            "waypoint" => Ok(Scenario {
+                name: name.to_string(),
+                robots: 3,
+                delta_t: 220.0,
+                battery: BatteryConfig {
+                    k_e: 0.00195,
+                    ..BatteryConfig::default()
+                },
+                station: StationSite {
+                    t_ch: 65.0,
+                    ..StationSite::default()
+                },
+                mission: MissionConfig {
+                    kind: MissionKind::Waypoint {
+                        gain: 0.5,
+                        tolerance: 0.1,
+                        waypoints: Vec::new(),
+                    },
+                    ..MissionConfig::default()
+                },
+                ..Scenario::default()
+            }),
+            other => Err(ScenarioError::Unknown(other.to_string())),
+        }
+    }
+
+    /// The robot's (conservative) model.
+    pub fn model(&self) -> Result<ExponentialBattery, ScenarioError> {
+        let b = self.battery;
+        Ok(ExponentialBattery::new(b.v0, b.k_b, b.k_e)
+            .map_err(homeward_common::agent::StepError::from)?)
+    }
+
+    /// The true battery of the plant.
+    pub fn truth(&self) -> Result<ExponentialBattery, ScenarioError> {
+        let b = self.battery;
+        ExponentialBattery::new(
+            b.v0,
+            b.k_b * (1.0 + self.truth.k_b_mismatch),
+            b.k_e * (1.0 + self.truth.k_e_mismatch),
+        )
+        .map_err(ScenarioError::Truth)
+    }
+
+    pub fn charging_station(&self) -> ChargingStation {
+        ChargingStation {
+            center: Vec2::new(self.station.center[0], self.station.center[1]),
+            radius: self.station.radius,
+        }
+    }
+
+    /// The agent parameters every robot runs with.
+    pub fn agent_params(&self) -> Result<AgentParams, ScenarioError> {
+        let a = self.agent;
+        let p = AgentParams {
+            battery: self.model()?,
+            v_lb: self.battery.v_lb,
+            v_lb_margin: a.v_lb_margin,
+            v_m_max: a.v_m_max,
+            delta_t: self.delta_t,
+            station: self.charging_station(),
+            v_r: a.v_r,
+            u_max: Some(a.u_max),
+            gains: a.gains,
+            tie_floor: a.tie_floor,
+            charged_tolerance: a.charged_tolerance,
+        };
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// The station capacity of this fleet (section 5.6), from the robots' model.
+    pub fn capacity(&self) -> Result<ExponentialCapacity, ScenarioError> {
+        Ok(ExponentialCapacity::new(
+            self.model()?,
+            self.battery.v_lb,
+            self.station.t_ch,
+            self.robots as u64,
+        )?)
+    }
+
+    /// The capacity verdict for this scenario's `δ_t` ((5.38)–(5.40)): empty when feasible.
+    pub fn capacity_verdict(&self) -> Result<Verdict, ScenarioError> {
+        Ok(self.capacity()?.check(Some(self.delta_t))?)
+    }
+
+    /// V, the initial `V_m` of every robot (see [`InitialVm`]).
+    pub fn initial_v_ms(&self) -> Result<Vec<f64>, ScenarioError> {
+        let p = self.agent_params()?;
+        let n = self.robots;
+        match self.initial_v_m {
+            InitialVm::Spread => Ok((0..n).map(|k| p.initial_v_m_spread(k, n)).collect()),
+            InitialVm::Schedule => Ok((0..n)
+                .map(|k| p.initial_v_m(k, n, self.station.t_ch))
+                .collect()),
+        }
+    }
+
+    /// s, the run's time cap: `max_time`, or `(cycles + 2)(T_a,full + T_ch)` when 0.
+    pub fn time_cap(&self) -> Result<f64, ScenarioError> {
+        if self.max_time > 0.0 {
+            return Ok(self.max_time);
+        }
+        let cap = self.capacity()?;
+        Ok(f64::from(self.cycles + 2) * (cap.t_a_full() + cap.t_ch()))
+    }
+
+    /// Check every parameter; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        if self.robots == 0 {
+            return Err(ScenarioError::NoRobots);
+        }
+        if self.cycles == 0 {
+            return Err(ScenarioError::NoCycles);
+        }
+        non_negative("max_time", self.max_time)?;
+        positive("dt", self.dt)?;
+        non_negative("record_period", self.record_period)?;
+        positive("delta_t", self.delta_t)?;
+        non_negative("station.t_ch", self.station.t_ch)?;
+        non_negative("truth.noise_std", self.truth.noise_std)?;
+        for (name, value) in [
+            ("k_e_mismatch", self.truth.k_e_mismatch),
+            ("k_b_mismatch", self.truth.k_b_mismatch),
+        ] {
+            if !(value.is_finite() && value > -1.0) {
+                return Err(ScenarioError::Mismatch { name, value });
+            }
+        }
+        self.truth()?;
+        positive("body.radius", self.body.radius)?;
+        non_negative("body.initial_spacing", self.body.initial_spacing)?;
+        if let Kinematics::Unicycle { handle } = self.body.kinematics {
+            positive("body.kinematics.handle", handle)?;
+        }
+        positive("obstacles.radius", self.obstacles.radius)?;
+        non_negative("obstacles.clearance", self.obstacles.clearance)?;
+        positive("arena.width", self.arena.width())?;
+        positive("arena.height", self.arena.height())?;
+        let st = self.charging_station();
+        if !self.arena.contains(st.center, st.radius) {
+            return Err(ScenarioError::StationOutside {
+                x: st.center.x,
+                y: st.center.y,
+                radius: st.radius,
+            });
+        }
+        self.gossip.validate()?;
+        self.agent_params()?;
+        self.mission.validate(self.station.radius)?;
+        self.capacity()?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_ins_are_valid_and_feasible() {
+        for name in BUILT_IN {
+            let s = Scenario::built_in(name).expect("known");
+            s.validate().expect("valid");
+            assert!(s.capacity_verdict().expect("ok").is_feasible(), "{name}");
+        }
+    }
+
+    #[test]
+    fn built_in_limits_match_the_tables() {
+        let cr = |n: &str| {
+            Scenario::built_in(n)
+                .expect("known")
+                .capacity()
+                .expect("ok")
+                .delta_t_cr()
+        };
+        assert!((cr("coverage") - 171.3).abs() < 0.05); // Table 5.1
+        assert!((cr("random_walk") - 106.8).abs() < 0.05); // Table 5.2
+    }
+
+    #[test]
+    fn unknown_keys_are_refused() {
+        let e = serde_json::from_str::<Scenario>(r#"{"robts": 3}"#);
+        assert!(e.is_err());
+        let e = serde_json::from_str::<Scenario>(r#"{"battery": {"ke": 0.1}}"#);
+        assert!(e.is_err());
+        let ok: Scenario =
+            serde_json::from_str(r#"{"robots": 3, "battery": {"k_e": 0.002}}"#).expect("valid");
+        assert_eq!(ok.robots, 3);
+        assert_eq!(ok.battery.k_b, 1.1911);
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let s = Scenario {
+            dt: 0.0,
+            ..Scenario::default()
+        };
+        assert!(matches!(
+            s.validate(),
+            Err(ScenarioError::NotPositive { name: "dt", .. })
+        ));
+        let s = Scenario {
+            truth: TruthConfig {
+                k_e_mismatch: -1.5,
+                ..TruthConfig::default()
+            },
+            ..Scenario::default()
+        };
+        assert!(matches!(s.validate(), Err(ScenarioError::Mismatch { .. })));
+    }
+}

@@ -1,0 +1,97 @@
+//! FW2 in the maze simulator: exploration with returns, ES-CBF against the threshold baseline.
+
+use homeward_sim::exploration::{run, ExplorationConfig, Method};
+use homeward_sim::maze::Maze;
+use homeward_sim::maze_campaign::{run_maze_campaign, MazeCampaignConfig};
+
+fn short(v_r: f64) -> ExplorationConfig {
+    ExplorationConfig {
+        e_nom: 5000.0,
+        sorties: 1,
+        v_r,
+        ..ExplorationConfig::default()
+    }
+}
+
+fn maze(name: &str) -> Maze {
+    Maze::builtin()
+        .into_iter()
+        .find(|m| m.name == name)
+        .expect("built-in maze")
+}
+
+#[test]
+fn es_cbf_explores_and_comes_back_inside_its_budget() {
+    let cfg = short(0.5);
+    let r = run(&cfg, &maze("rooms"), Method::EsCbf, 7).expect("valid run");
+    assert_eq!(r.eoa.len(), 1, "{r:?}");
+    assert!(!r.violated, "{r:?}");
+    let eoa = r.eoa[0];
+    assert!(
+        (0.0..=0.02 * cfg.e_nom).contains(&eoa),
+        "EOA {eoa} J of {}",
+        cfg.e_nom
+    );
+    assert!(r.area > 60.0, "explored only {} m²", r.area);
+    assert!(r.admitted > 0, "the planner's paths were used");
+    assert_eq!(r.timeouts, 0);
+}
+
+#[test]
+fn a_low_threshold_runs_dry_on_a_slow_return_where_es_cbf_does_not() {
+    let cfg = short(0.1);
+    let m = maze("corridors");
+    let baseline = run(&cfg, &m, Method::Threshold { tau: 0.3 }, 2).expect("valid run");
+    assert!(baseline.violated, "{baseline:?}");
+    assert!(baseline.eoa[0] < 0.0);
+    let es = run(&cfg, &m, Method::EsCbf, 2).expect("valid run");
+    assert!(!es.violated, "{es:?}");
+    assert!(es.eoa[0] >= 0.0 && es.eoa[0] <= 0.02 * cfg.e_nom, "{es:?}");
+}
+
+#[test]
+fn campaigns_are_deterministic_and_summarise_per_method_and_speed() {
+    let dir = std::env::temp_dir().join(format!("homeward-maze-campaign-{}", std::process::id()));
+    let config = |threads, out| MazeCampaignConfig {
+        mazes: vec![maze("cave")],
+        seeds: vec![0, 1],
+        return_speeds: vec![0.5],
+        methods: vec![Method::EsCbf, Method::Threshold { tau: 0.5 }],
+        exploration: ExplorationConfig {
+            e_nom: 3000.0,
+            ..short(0.5)
+        },
+        threads,
+        out,
+    };
+    let one = run_maze_campaign(&config(1, None), |_| {}).expect("campaign");
+    let two = run_maze_campaign(&config(2, Some(dir.clone())), |_| {}).expect("campaign");
+    assert_eq!(one.groups, two.groups, "results depend only on the inputs");
+    assert_eq!(one.groups.len(), 2);
+    let es = &one.groups[0];
+    assert_eq!(es.method, "es_cbf");
+    assert_eq!((es.runs, es.eoa.len(), es.area.len()), (2, 2, 2));
+    assert_eq!(es.violations, 0);
+    assert!(one.claims.es_cbf_no_violation && one.claims.es_cbf_eoa_within_2pct);
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written"),
+    )
+    .expect("valid JSON");
+    for field in [
+        "runs",
+        "violations",
+        "eoa",
+        "eoa_median_abs_frac",
+        "area",
+        "v_r",
+        "method",
+    ] {
+        assert!(
+            !summary["groups"][1][field].is_null(),
+            "summary lacks `{field}`"
+        );
+    }
+    let lines = std::fs::read_to_string(dir.join("runs.jsonl")).expect("runs.jsonl written");
+    assert_eq!(lines.lines().count(), 4);
+    let _ = std::fs::remove_dir_all(&dir);
+}

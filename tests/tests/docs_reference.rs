@@ -1,0 +1,101 @@
+//! The reference pages cannot drift from the code: every name they document is checked
+//! against the types that define it.
+
+use std::path::PathBuf;
+
+use homeward_agent::config::AgentConfig;
+use homeward_agent::core::input::InputReject;
+use homeward_common::peers::{Reject, Suspicion};
+use homeward_common::wire::CommandMode;
+
+fn page(name: &str) -> String {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("docs")
+        .join(name);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    // Line breaks are the prose's, not the facts'.
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+fn missing<'a>(text: &str, names: impl IntoIterator<Item = &'a str>) -> Vec<&'a str> {
+    names
+        .into_iter()
+        .filter(|n| !text.contains(&format!("`{n}`")))
+        .collect()
+}
+
+#[test]
+fn robot_io_documents_every_command_mode_and_input_refusal() {
+    let text = page("robot-io.md");
+    let modes = missing(&text, CommandMode::ALL.iter().map(|m| m.as_str()));
+    assert!(
+        modes.is_empty(),
+        "docs/robot-io.md misses command modes {modes:?}"
+    );
+    let reasons = missing(&text, InputReject::ALL.iter().map(|r| r.as_str()));
+    assert!(
+        reasons.is_empty(),
+        "docs/robot-io.md misses refusals {reasons:?}"
+    );
+    // Every [control] setting it names exists, with the default it states.
+    let c = AgentConfig::default().control;
+    for (field, default) in [
+        ("control.command_ttl_s", c.command_ttl_s),
+        ("control.max_input_future_s", c.max_input_future_s),
+        ("control.frozen_after_s", c.frozen_after_s),
+    ] {
+        assert!(text.contains(&format!("`{field}`")), "{field} documented");
+        let stated = format!("{field}` ({default} s");
+        let stated_default = format!("(default {default} s");
+        assert!(
+            text.contains(&stated) || text.contains(&stated_default),
+            "docs/robot-io.md states the default of {field} ({default} s)"
+        );
+    }
+    for field in [
+        "telemetry_timeout_s",
+        "nominal_timeout_s",
+        "voltage_max",
+        "on_telemetry_loss",
+        "rate_hz",
+    ] {
+        assert!(
+            text.contains(&format!("control.{field}")),
+            "control.{field} documented"
+        );
+    }
+}
+
+#[test]
+fn the_energy_guarantee_documents_every_verdict_on_peers() {
+    let text = page("energy-guarantee.md");
+    let verdicts = missing(&text, Suspicion::ALL.iter().map(|s| s.as_str()));
+    assert!(
+        verdicts.is_empty(),
+        "docs/energy-guarantee.md misses verdicts {verdicts:?}"
+    );
+    let refusals = missing(
+        &text,
+        [Reject::SeqJump, Reject::SeqConflict, Reject::OutOfOrder]
+            .iter()
+            .map(|r| r.as_str()),
+    );
+    assert!(
+        refusals.is_empty(),
+        "docs/energy-guarantee.md misses {refusals:?}"
+    );
+    let p = AgentConfig::default().peers;
+    for (field, _) in [
+        ("t_a_tolerance_s", p.t_a_tolerance_s),
+        ("check_window_s", p.check_window_s),
+        ("min_discharge_ratio", p.min_discharge_ratio),
+        ("overdue_slack_s", p.overdue_slack_s),
+        ("quarantine_s", p.quarantine_s),
+    ] {
+        assert!(
+            text.contains(&format!("`{field}`")),
+            "peers.{field} documented"
+        );
+    }
+}
