@@ -559,9 +559,8 @@ impl DaemonConfig for AgentConfig {
     fn log(&self) -> &LogSettings {
         &self.log
     }
-    fn resolved(&self) -> Result<toml::Value, ConfigError> {
-        let c = AgentConfig::resolved(self)?;
-        toml::Value::try_from(c).map_err(|e| ConfigError::Merged(e.to_string()))
+    fn printable(&self) -> Result<String, ConfigError> {
+        toml::to_string_pretty(&self.resolved()?).map_err(|e| ConfigError::Merged(e.to_string()))
     }
 }
 
@@ -733,6 +732,21 @@ mod tests {
         assert!(matches!(c.path.robot, RobotModel::SingleIntegrator { .. }));
         // Voltage mode ignores [path].
         load(&["path.v_r=0.95"]).expect("FW1 unchanged");
+    }
+
+    #[test]
+    fn the_printed_configuration_fills_in_the_computed_defaults() {
+        let c: AgentConfig = Loader::new(ENV_PREFIX).load().expect("defaults run");
+        let r = c.resolved().expect("resolves");
+        assert_eq!(r.peers.max_age_s, Some(1.0));
+        assert_eq!(r.peers.max_future_s, Some(1.0));
+        assert_eq!(r.control.voltage_max, Some(8.6));
+        let v_m = r.model.initial_v_m.expect("scheduled V_m filled in");
+        assert!((v_m - r.agent_params().expect("valid").v_m_floor()).abs() < 1e-12);
+        // What is printed loads back to the same configuration.
+        let text = DaemonConfig::printable(&c).expect("prints");
+        let back: AgentConfig = toml::from_str(&text).expect("the printed config parses");
+        assert_eq!(back, r);
     }
 
     #[test]

@@ -10,12 +10,11 @@ use homeward_common::keys;
 use homeward_common::wire::{self, Command, Estimate};
 use homeward_transport::clock::{Clock, FleetClock};
 use homeward_transport::liveliness::{self, Watch};
-use homeward_transport::{keys as tkeys, Shutdown};
+use homeward_transport::{keys as tkeys, pubsub, Shutdown};
 use tokio::time::MissedTickBehavior;
 use zenoh::bytes::Encoding;
-use zenoh::handlers::{RingChannel, RingChannelHandler};
+use zenoh::handlers::RingChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
-use zenoh::qos::CongestionControl;
 use zenoh::sample::{Locality, Sample};
 use zenoh::Session;
 
@@ -138,14 +137,7 @@ async fn publisher(
     encoding: Encoding,
     express: bool,
 ) -> anyhow::Result<Publisher<'static>> {
-    let ke = tkeys::concrete(key)?;
-    session
-        .declare_publisher(ke.clone())
-        .encoding(encoding)
-        .congestion_control(CongestionControl::Drop)
-        .express(express)
-        .await
-        .map_err(|e| anyhow!("declaring the publisher on `{ke}`: {e}"))
+    Ok(pubsub::publisher(session, key, encoding, express).await?)
 }
 
 async fn subscriber(
@@ -153,13 +145,7 @@ async fn subscriber(
     key: String,
     ring: usize,
 ) -> anyhow::Result<Subscriber<RingChannelHandler<Sample>>> {
-    let ke = tkeys::pattern(key)?;
-    session
-        .declare_subscriber(ke.clone())
-        .allowed_origin(Locality::Remote)
-        .with(RingChannel::new(ring))
-        .await
-        .map_err(|e| anyhow!("declaring the subscriber on `{ke}`: {e}"))
+    Ok(pubsub::ring_subscriber(session, key, ring, Locality::Remote).await?)
 }
 
 /// `recv_async` on an optional subscriber; pending forever when absent.

@@ -219,7 +219,7 @@ pub struct ControlCounters {
     pub step_errors: u64,
     /// Steps that ended in the straight-return fallback.
     pub fallbacks: u64,
-    /// Of those, steps short of energy (`V − Γ(D) < V_lb`).
+    /// Of those, steps short of energy (the straight return at `v_r` would arrive below `V_lb`).
     pub short_of_energy: u64,
     /// Steps by relaxation: `none`, `coordination`, `upper_guard`.
     pub relaxations: BTreeMap<String, u64>,

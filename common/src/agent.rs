@@ -168,10 +168,15 @@ impl AgentParams {
     }
 
     /// V, the model's voltage on reaching the region's edge from distance `d` on the straight
-    /// return at [`Self::fallback_speed`]: (5.6) over `(D − δ)/speed`.
-    pub fn straight_arrival_voltage(&self, voltage: f64, d: f64) -> f64 {
-        let t = (d - self.station.radius).max(0.0) / self.fallback_speed();
+    /// return at `speed`: (5.6) over `(D − δ)/speed`.
+    pub fn arrival_voltage(&self, voltage: f64, d: f64, speed: f64) -> f64 {
+        let t = (d - self.station.radius).max(0.0) / speed;
         self.battery.discharge(voltage, t)
+    }
+
+    /// V, [`Self::arrival_voltage`] at [`Self::fallback_speed`]: what the fallback delivers.
+    pub fn straight_arrival_voltage(&self, voltage: f64, d: f64) -> f64 {
+        self.arrival_voltage(voltage, d, self.fallback_speed())
     }
 
     /// Initial `V_m` for robot `k` of `n` (Remark 4: distinct per robot), scheduled so that
@@ -320,6 +325,14 @@ pub struct Diagnostics {
     pub arrival_voltage: Option<f64>,
 }
 
+/// The barriers of one step outside the station: `h_s` (5.7), `h_L` (5.28), `h_U`.
+#[derive(Debug, Clone, Copy)]
+struct Barriers {
+    energy: Barrier,
+    lower: Barrier,
+    upper: Barrier,
+}
+
 /// What [`Agent::assemble`] found out about the composition, for the diagnostics.
 #[derive(Debug, Clone)]
 struct Assembly {
@@ -344,8 +357,8 @@ pub struct Agent {
 
 /// Relaxation stages (bit `s` of a row's mask: the row is in stage `s`). Stage 0 is the full
 /// problem; stage 1 drops the pairwise rows; stage 2 also drops the upper guard `h_U`. The
-/// energy row (5.31) and the floor `h_L` (5.28)–(5.29) are in every stage: coordination is the
-/// only thing ever given up (docs/energy-guarantee.md).
+/// energy row (5.31) and the floor on `V_m` are in every stage: coordination is the only thing
+/// ever given up (docs/energy-guarantee.md).
 const EVERY_STAGE: u8 = 0b111;
 const STAGES: u8 = 3;
 
@@ -421,16 +434,20 @@ impl Agent {
         }
         let battery = p.battery;
         let own_t_a = battery.arrival_time(s.voltage, s.v_m);
-        let energy = energy_barrier(&battery, &p.station, p.v_r, s.position, s.voltage, s.v_m)?;
-        let lower = lower_bound_barrier(s.v_m, p.v_m_floor(), p.gains.k_p);
-        let upper = upper_bound_barrier(s.v_m, p.v_m_max, p.gains.k_p);
-        // V − Γ(D) is what the robot would arrive with on the straight return at v_r. Below
-        // V_lb no V_m ≥ V_lb can hold h_s ≥ 0: the robot is short of energy, and the fastest
-        // straight return is what brings it home with the most charge left.
-        let shortfall = p.v_lb - (energy.h + s.v_m);
+        let b = Barriers {
+            energy: energy_barrier(&battery, &p.station, p.v_r, s.position, s.voltage, s.v_m)?,
+            lower: lower_bound_barrier(s.v_m, p.v_m_floor(), p.gains.k_p),
+            upper: upper_bound_barrier(s.v_m, p.v_m_max, p.gains.k_p),
+        };
+        // Short of energy: even the thesis's straight return at v_r would arrive below V_lb
+        // by the model (5.6) itself (Γ(D) is the conservative bound of that drop, so the
+        // robot is then outside the safe set too). Under (5.6) the discharge depends on time
+        // only, so the fastest straight return brings it home with the most charge left.
+        // Short of the conservative bound only, the QP's recovering barrier decides.
+        let shortfall = p.v_lb - p.arrival_voltage(s.voltage, distance, p.v_r);
         let delta_t = input.delta_t.unwrap_or(p.delta_t);
-        let assembly = self.assemble(input, own_t_a, delta_t, &energy, &lower, &upper);
-        let ret = self.fallback_point(s.position, &lower);
+        let assembly = self.assemble(input, own_t_a, delta_t, &b);
+        let ret = self.fallback_point(s.position, &b.lower);
         let out = if shortfall > 0.0 {
             FilterOutcome {
                 z: ret,
@@ -445,9 +462,7 @@ impl Agent {
             let objective = self.objective.expect("assemble sets the objective");
             self.filter.filter(&objective, &self.rows, STAGES, ret)
         };
-        Ok(self.finish(
-            input, out, own_t_a, distance, &energy, &lower, &upper, assembly,
-        ))
+        Ok(self.finish(input, out, own_t_a, distance, &b, assembly))
     }
 
     /// The straight return at the fastest admissible speed (Theorem 4 holds at any speed
@@ -467,10 +482,9 @@ impl Agent {
         input: &StepInput<'_>,
         own_t_a: f64,
         delta_t: f64,
-        energy: &Barrier,
-        lower: &Barrier,
-        upper: &Barrier,
+        b: &Barriers,
     ) -> Assembly {
+        let (energy, lower, upper) = (&b.energy, &b.lower, &b.upper);
         let p = &self.params;
         let g = p.gains;
         let v_m = input.state.v_m;
@@ -530,14 +544,22 @@ impl Agent {
                 });
             }
         }
-        // The floor with its own β_L (5.29)–(5.30), in every stage: whatever the pairwise rows
-        // ask, V_m never goes below V_lb + margin (the min-composition alone protects h_L
-        // only while h_ci ≥ 0, which a peer can break).
+        // The floor is in every stage: whatever the pairwise rows ask, V_m never goes below
+        // V_lb + margin (the min-composition alone protects h_L only while h_ci ≥ 0, which a
+        // peer can break). In stage 0 as its level over the step, V_m + η dt ≥ V_f — exact for
+        // the integrator (5.21), and binding only next to the floor, so coordination keeps
+        // the room the thesis gives it; in the relaxed stages as h_L's own row (5.29)–(5.30).
+        self.rows.push(Row {
+            a: [0.0, 0.0, 1.0],
+            rhs: (p.v_m_floor() - v_m) / input.dt,
+            class: RowClass::VmLower,
+            stages: 0b001,
+        });
         self.rows.push(Row {
             a: lower.gain,
             rhs: lower.rhs(g.beta_l),
             class: RowClass::VmLower,
-            stages: EVERY_STAGE,
+            stages: 0b110,
         });
         self.rows.push(Row {
             a: upper.gain,
@@ -554,18 +576,16 @@ impl Agent {
     }
 
     /// The step's output from the filter's outcome.
-    #[allow(clippy::too_many_arguments)]
     fn finish(
         &self,
         input: &StepInput<'_>,
         out: FilterOutcome,
         own_t_a: f64,
         distance: f64,
-        energy: &Barrier,
-        lower: &Barrier,
-        upper: &Barrier,
+        b: &Barriers,
         a: Assembly,
     ) -> StepOutput {
+        let (energy, lower, upper) = (&b.energy, &b.lower, &b.upper);
         let p = &self.params;
         let s = input.state;
         let relaxation = match out.resolution {

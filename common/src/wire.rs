@@ -1229,14 +1229,7 @@ mod tests {
         assert_eq!(c.mode, CommandMode::Filtered);
         assert_eq!(c.telemetry_stamp, Some(12.48));
         assert!(c.is_valid_at(13.0) && !c.is_valid_at(13.01));
-        for mode in [
-            CommandMode::Filtered,
-            CommandMode::Passed,
-            CommandMode::FallbackReturn,
-            CommandMode::Hold,
-            CommandMode::LostStop,
-            CommandMode::LostReturn,
-        ] {
+        for mode in CommandMode::ALL {
             let text = mode.as_str();
             let json =
                 format!(r#"{{"stamp": 1, "valid_until": 2, "u": [0, 0], "mode": "{text}"}}"#);

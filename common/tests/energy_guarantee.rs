@@ -167,9 +167,9 @@ fn a_phantom_pinned_at_thirty_seconds_leaves_the_floor_intact() {
     assert!(r.min_voltage >= p.v_lb, "{r:?}");
 }
 
-/// A measured voltage below what the straight return at `v_r` needs (sag, a late start, a
-/// bad sensor): no `V_m ≥ V_lb` can hold `h_s ≥ 0`, so no QP; the fastest straight return,
-/// counted as a fallback, and its predicted arrival voltage matches the plant's.
+/// A measured voltage from which even the straight return at `v_r` arrives below `V_lb` (sag,
+/// a late start, a bad sensor): no QP, the fastest straight return, counted as a fallback, and
+/// its predicted arrival voltage matches the plant's.
 #[test]
 fn a_robot_short_of_energy_goes_straight_home_at_full_speed() {
     let p = params(0.00195);
@@ -177,9 +177,11 @@ fn a_robot_short_of_energy_goes_straight_home_at_full_speed() {
     let mut agent = Agent::new("r1", p.clone()).expect("valid");
     let start = Vec2::new(2.5, 1.5);
     let d = start.norm();
-    let gamma = p.battery.return_voltage(d, p.station.radius, p.v_r);
-    // 20 mV short of the straight return at v_r.
-    let voltage = p.v_lb + gamma - 0.02;
+    // The straight return at v_r would arrive 5 mV below V_lb.
+    let t = (d - p.station.radius) / p.v_r;
+    let asymptote = p.battery.floor();
+    let voltage = asymptote + (p.v_lb - 0.005 - asymptote) * (p.battery.k_e() * t).exp();
+    assert!((p.arrival_voltage(voltage, d, p.v_r) - (p.v_lb - 0.005)).abs() < 1e-12);
     let state = OwnState {
         position: start,
         voltage,
@@ -227,10 +229,11 @@ fn a_robot_short_of_energy_goes_straight_home_at_full_speed() {
     );
 }
 
-/// Between `V_lb` and the floor (`V_lb + v_lb_margin`) the robot is not short: the QP
-/// steers it home with the recovering barrier, at no more than the speed limit.
+/// Short of the conservative `Γ(D)` but not of the model's own drop (an obstacle's detour, a
+/// reading inside the margin): not short of energy; the QP steers the robot home with the
+/// recovering barrier, at no more than the speed limit.
 #[test]
-fn inside_the_margin_the_filter_still_decides() {
+fn short_of_the_conservative_bound_only_the_filter_still_decides() {
     let p = params(0.00195);
     let mut agent = Agent::new("r1", p.clone()).expect("valid");
     let start = Vec2::new(1.5, 0.0);
@@ -239,7 +242,7 @@ fn inside_the_margin_the_filter_still_decides() {
         .return_voltage(start.norm(), p.station.radius, p.v_r);
     let state = OwnState {
         position: start,
-        voltage: p.v_lb + gamma + 0.5 * p.v_lb_margin,
+        voltage: p.v_lb + gamma - 0.5 * p.v_lb_margin,
         v_m: p.v_m_floor(),
         phase: Phase::Returning,
     };

@@ -39,16 +39,6 @@ enum Command {
     Explore(Box<cli::explore::ExploreArgs>),
 }
 
-fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    // Logs go to stderr so that stdout stays machine-readable.
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
-}
-
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -62,15 +52,15 @@ fn main() -> ExitCode {
         // The robot installs its own subscriber from its configuration (`[log]`).
         Command::Robot(args) => cli::robot::run(*args).into(),
         Command::Demo(args) => {
-            init_tracing();
+            homeward_transport::logging::init_tool();
             cli::demo::run(&args)
         }
         Command::Simulate(args) => {
-            init_tracing();
+            homeward_transport::logging::init_tool();
             cli::simulate::run(&args)
         }
         Command::Explore(args) => {
-            init_tracing();
+            homeward_transport::logging::init_tool();
             cli::explore::run(&args)
         }
     }

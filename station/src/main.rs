@@ -25,16 +25,6 @@ enum Command {
     Log(log_cli::LogArgs),
 }
 
-fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    // Logs go to stderr so that stdout stays machine-readable (`--json`).
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
-}
-
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -48,7 +38,7 @@ fn main() -> ExitCode {
     if let Command::Run(args) = &cli.command {
         return run_cli::run(args);
     }
-    init_tracing();
+    homeward_transport::logging::init_tool();
     match cli.command {
         Command::Capacity(args) => capacity_cli::run(&args),
         Command::Run(args) => run_cli::run(&args),

@@ -20,6 +20,7 @@
 //!   agent's latest status and estimate, and can publish as a rogue; [`robot_io::RobotStack`]
 //!   plays a robot stack (telemetry and nominal out, commands in).
 
+pub mod bench;
 pub mod fleet;
 pub mod observer;
 pub mod robot_io;

@@ -213,6 +213,8 @@ impl Swarm {
             format!("model.fleet_size={}", s.robots),
             format!("station.radius={}", s.radius),
             format!("station.t_ch={}", s.t_ch),
+            // 4 fleet s at ×40: how far a robot drives on its last command once its agent stops.
+            "control.command_ttl_s=0.1".to_owned(),
             members,
         ];
         sets.extend(self.agent_extra.get(&robot).cloned().unwrap_or_default());
@@ -516,6 +518,26 @@ impl Recorder {
             );
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
+    }
+
+    /// Waits until `robot` has charged once more and is out on its mission again (full: the
+    /// moment to fault it without making its own battery the question).
+    pub async fn wait_left_after_charge(&self, robot: &str, deadline: Duration) {
+        let cycles = self.with(|m| m.cycles(robot));
+        crate::wait_until(
+            deadline,
+            &format!("{robot} leaves the station after a charge"),
+            || {
+                self.with(|m| {
+                    m.cycles(robot) > cycles
+                        && m.latest
+                            .get(robot)
+                            .is_some_and(|(_, p)| *p == Phase::Mission)
+                })
+                .then_some(())
+            },
+        )
+        .await;
     }
 
     /// Asserts the three guarantees on everything measured: no `V < V_lb`, never two robots

@@ -46,7 +46,8 @@ async fn rig(extra: &[&str]) -> (Fleet, RobotStack, Observer) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn each_sample_gets_its_command_and_bad_input_stops_the_robot() {
-    let (mut fleet, stack, obs) = rig(&[]).await;
+    // 3 s before telemetry counts as stale: room for the one-at-a-time sends below.
+    let (mut fleet, stack, obs) = rig(&["control.telemetry_timeout_s=3"]).await;
 
     // A good sample and a fresh nominal: answered at once, with the sample's stamp.
     let now = stack.now();
@@ -73,13 +74,13 @@ async fn each_sample_gets_its_command_and_bad_input_stops_the_robot() {
     // Everything a faulty robot stack can send.
     let t = stack.now();
     let bad: Vec<Vec<u8>> = vec![
-        serde_json::to_vec(&sample(t - 2.0, 1.0, 8.0)).expect("json"), // 2 s old
-        serde_json::to_vec(&sample(t + 5.0, 1.0, 8.0)).expect("json"), // 5 s ahead
-        serde_json::to_vec(&sample(now, 1.0, 8.0)).expect("json"),     // republished verbatim
+        serde_json::to_vec(&sample(now, 1.0, 8.0)).expect("json"), // republished verbatim
         serde_json::to_vec(&sample(now - 0.05, 1.0, 8.0)).expect("json"), // older than the last
-        serde_json::to_vec(&sample(t, 1.0, 7950.0)).expect("json"),    // millivolts as volts
-        serde_json::to_vec(&sample(t, 1.0, 6.5)).expect("json"),       // below V0 - k_b
-        br#"{"stamp": 1, "position": [1, 0]}"#.to_vec(),               // no voltage
+        serde_json::to_vec(&sample(t - 6.0, 1.0, 8.0)).expect("json"), // 6 s old
+        serde_json::to_vec(&sample(t + 5.0, 1.0, 8.0)).expect("json"), // 5 s ahead
+        serde_json::to_vec(&sample(t, 1.0, 7950.0)).expect("json"), // millivolts as volts
+        serde_json::to_vec(&sample(t, 1.0, 6.5)).expect("json"),   // below V0 - k_b
+        br#"{"stamp": 1, "position": [1, 0]}"#.to_vec(),           // no voltage
         br#"{"stamp": 1, "position": [1, 0], "voltage": 8.0, "extra": 1}"#.to_vec(),
     ];
     // One at a time, each counted before the next: the agent's input ring keeps the latest

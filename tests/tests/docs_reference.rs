@@ -99,3 +99,24 @@ fn the_energy_guarantee_documents_every_verdict_on_peers() {
         );
     }
 }
+
+#[test]
+fn the_simulated_robot_documents_every_field() {
+    let text = page("simulator.md");
+    let defaults = toml::Table::try_from(homeward_sim::robot::config::RobotConfig::default())
+        .expect("defaults serialise");
+    // `seed`, `start` and `initial_voltage` are unset by default and do not serialise.
+    let fields: Vec<String> = defaults
+        .keys()
+        .cloned()
+        .chain(["seed", "start", "initial_voltage"].map(String::from))
+        .collect();
+    let undocumented: Vec<&String> = fields
+        .iter()
+        .filter(|f| !text.contains(&format!("`{f}")) && !text.contains(&format!("`[{f}]`")))
+        .collect();
+    assert!(
+        undocumented.is_empty(),
+        "docs/simulator.md misses the robot's fields {undocumented:?}"
+    );
+}

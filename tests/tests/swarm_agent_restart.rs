@@ -6,7 +6,6 @@
 use std::time::{Duration, Instant};
 
 use homeward_common::occupancy::OccupancyEvent;
-use homeward_common::wire::Phase;
 use homeward_tests::swarm::{Recorder, Swarm, SwarmSpec};
 use homeward_tests::{status, wait_until, Observer, DEADLINE};
 
@@ -35,22 +34,9 @@ async fn a_killed_agent_leaves_and_rejoins_without_a_violation() {
     // Kill r2 just after a charge, out on its mission (full: standing still while its agent is
     // down costs it only a little charge; not inside: its last estimate would leave it "inside"
     // for any observer).
-    let cycles = recorder.with(|m| m.cycles("r2"));
-    wait_until(
-        Duration::from_secs(60),
-        "r2 leaves the station after a charge",
-        || {
-            recorder
-                .with(|m| {
-                    m.cycles("r2") > cycles
-                        && m.latest
-                            .get("r2")
-                            .is_some_and(|(_, p)| *p == Phase::Mission)
-                })
-                .then_some(())
-        },
-    )
-    .await;
+    recorder
+        .wait_left_after_charge("r2", Duration::from_secs(60))
+        .await;
     let old_incarnation = observer
         .wait_status("r1", "r2's incarnation known", |s| {
             status::peer(s, "r2").is_some_and(|e| e["incarnation"].is_u64())

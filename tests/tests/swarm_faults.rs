@@ -189,18 +189,9 @@ async fn a_frozen_agent_past_its_lease_drags_no_one_down() {
         .wait_cycles(&mut swarm, &robots, 1, CYCLES_WAIT)
         .await;
     // Freeze r2 just after a charge, out on its mission.
-    let cycles = recorder.with(|m| m.cycles("r2"));
-    wait_until(Duration::from_secs(60), "r2 leaves after a charge", || {
-        recorder
-            .with(|m| {
-                m.cycles("r2") > cycles
-                    && m.latest
-                        .get("r2")
-                        .is_some_and(|(_, p)| *p == Phase::Mission)
-            })
-            .then_some(())
-    })
-    .await;
+    recorder
+        .wait_left_after_charge("r2", Duration::from_secs(60))
+        .await;
     swarm.agent("r2").signal("STOP");
     for peer in ["r1", "r3"] {
         observer.forget_status();
@@ -353,9 +344,24 @@ async fn a_robot_short_of_energy_far_away_goes_straight_home() {
             "start=[2.5, 2.5]".to_owned(),
         ],
     );
-    let (recorder, observer) = started(&mut swarm).await;
-    // The fallback lasts the ≈ 10 s of fleet time home (a quarter of a wall second): its
-    // counters and the ERROR line outlast it.
+    // Its robot starts once the recorder listens: the return home lasts ≈ 10 s of fleet time,
+    // a quarter of a wall second, and every sample of it is the point.
+    swarm.start_station();
+    for k in 0..SPEC.robots {
+        swarm.start_agent(k);
+        if k != 1 {
+            swarm.start_robot(k);
+        }
+    }
+    let recorder = Recorder::connect(&swarm).await;
+    let observer = Observer::connect(&swarm.fleet, &swarm.seed()).await;
+    for r in ["r1", "r3"] {
+        observer
+            .wait_status(r, "stepping", |s| counter(s, "control", "steps") > 0)
+            .await;
+    }
+    swarm.start_robot(1);
+    // The counters and the ERROR line outlast the fallback.
     let s = observer
         .wait_status("r2", "the fallback counted", |s| {
             counter(s, "control", "short_of_energy") > 0
@@ -385,7 +391,15 @@ async fn a_robot_short_of_energy_far_away_goes_straight_home() {
             .unwrap_or_else(|| panic!("`{name}` in the fallback line: {line}"))
     };
     let (voltage, predicted) = (field("voltage"), field("arrival_voltage"));
+    assert!(
+        field("arrival_voltage_at_v_r") < predicted,
+        "faster keeps more charge: {line}"
+    );
     assert!(voltage < V_LB && field("shortfall") > 0.0, "{line}");
+    assert!(
+        r2 < 0.0,
+        "the recorder saw r2 below V_lb, where it started: {r2} V"
+    );
     // The fastest straight return delivers what the model predicted when it started (the
     // entry is seen up to one telemetry period late: k_e k_b T_c of discharge).
     let slack = SPEC.k_e * 1.1911 * SPEC.control_period();

@@ -137,9 +137,9 @@ pub trait DaemonConfig: Serialize {
     fn zenoh(&self) -> &ZenohSettings;
     /// The log settings.
     fn log(&self) -> &LogSettings;
-    /// The configuration as `--print-config` shows it, computed defaults filled in.
-    fn resolved(&self) -> Result<toml::Value, ConfigError> {
-        toml::Value::try_from(self).map_err(|e| ConfigError::Merged(e.to_string()))
+    /// The configuration as `--print-config` shows it (TOML, computed defaults filled in).
+    fn printable(&self) -> Result<String, ConfigError> {
+        toml::to_string_pretty(self).map_err(|e| ConfigError::Merged(e.to_string()))
     }
 }
 
@@ -165,9 +165,7 @@ where
         return Exit::Config;
     }
     if print {
-        return match cfg.resolved().and_then(|v| {
-            toml::to_string_pretty(&v).map_err(|e| ConfigError::Merged(e.to_string()))
-        }) {
+        return match cfg.printable() {
             Ok(s) => {
                 print!("{s}");
                 Exit::Ok

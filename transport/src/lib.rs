@@ -3,7 +3,8 @@
 //! Everything the Homeward daemons (`homeward-agent`, `homeward-station`) share around the
 //! sans-IO core: opening a Zenoh session from typed settings ([`session`]), checking key
 //! expressions at the edge ([`keys`]), the layered configuration machinery ([`config`]), the
-//! shared scaled fleet clock ([`clock`]), logging ([`logging`]), signals and shutdown
+//! shared scaled fleet clock ([`clock`]), publishers and subscribers ([`pubsub`]), the common flags
+//! and the daemon start-up ([`flags`]), logging ([`logging`]), signals and shutdown
 //! ([`shutdown`]), process exit codes ([`exit`]) and liveliness membership ([`liveliness`]).
 //!
 //! A daemon's `main` is expected to look like:
@@ -23,6 +24,7 @@ pub mod flags;
 pub mod keys;
 pub mod liveliness;
 pub mod logging;
+pub mod pubsub;
 pub mod session;
 pub mod shutdown;
 

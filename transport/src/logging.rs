@@ -67,6 +67,17 @@ pub fn init(settings: &LogSettings) -> Result<(), TransportError> {
     res.map_err(|e| TransportError::Logging(e.to_string()))
 }
 
+/// Logging for the command-line tools (`capacity`, `log`, `simulate`, `demo`, …): `RUST_LOG`,
+/// else warnings only, on stderr, so that stdout stays machine-readable.
+pub fn init_tool() {
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
 /// Whether the `n`th occurrence of something a remote sender controls deserves a log line:
 /// the 1st, 10th, 100th, … (the others are only counted). Keeps a flood out of the journal.
 pub fn worth_logging(n: u64) -> bool {

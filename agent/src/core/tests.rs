@@ -212,10 +212,11 @@ fn holding_in_the_station_is_not_a_lost_input() {
 #[test]
 fn a_robot_short_of_energy_is_sent_home_at_full_speed_with_an_alarm() {
     let mut c = core(&[]);
-    // At 2.5 m the return needs Γ ≈ 0.033 V: 7.22 V is short of V_lb + Γ.
+    // At 2.5 m the return at v_r takes 22 s and costs ≈ 8 mV from 7.205 V: it would arrive
+    // below V_lb.
     c.on_nominal(1.0, &nominal(1.0, [0.3, 0.0]));
     let cmd = c
-        .on_telemetry(1.0, &telemetry(1.0, [2.5, 0.0], 7.22))
+        .on_telemetry(1.0, &telemetry(1.0, [2.5, 0.0], 7.205))
         .expect("stepped");
     assert_eq!(cmd.mode, CommandMode::FallbackReturn);
     assert!(

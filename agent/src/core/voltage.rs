@@ -255,16 +255,14 @@ impl VoltageMode {
                 if self.fallback_since.is_none() {
                     self.fallback_since = Some(now);
                     let p = &self.params;
-                    let gamma = p
-                        .battery
-                        .return_voltage(d.distance, p.station.radius, p.v_r);
+                    let at_v_r = p.arrival_voltage(voltage, d.distance, p.v_r);
                     tracing::error!(
                         reason = ?reason,
                         voltage,
                         v_lb = p.v_lb,
                         distance = d.distance,
-                        return_voltage = gamma,
-                        shortfall = p.v_lb - (voltage - gamma),
+                        arrival_voltage_at_v_r = at_v_r,
+                        shortfall = p.v_lb - at_v_r,
                         speed = p.fallback_speed(),
                         arrival_voltage = d.arrival_voltage,
                         x = position.x,

@@ -115,8 +115,8 @@ pub enum FallbackReason {
     RejectedSolution,
     /// The problem data contained a NaN or infinity.
     NonFiniteData,
-    /// FW1: the measured voltage is below what the straight return at `v_r` needs even with
-    /// `V_m` at its floor (`V − Γ(D) < V_lb`): no solve, the fastest straight return.
+    /// FW1: even the straight return at `v_r` would arrive below `V_lb` by the battery model
+    /// (5.6): no solve, the fastest straight return.
     ShortOfEnergy,
 }
 

@@ -463,6 +463,9 @@ impl Plan {
                 ..AgentConfig::default()
             };
             c.control.rate_hz = control_rate;
+            // The expiry is wall time: at the speed-up, 0.1 s lets a robot whose agent stopped
+            // drive 2.5 fleet s (×25) on its last command, not 12.5.
+            c.control.command_ttl_s = 0.1;
             c.gossip.rate_hz = gossip_rate;
             c.status.rate_hz = 2.0;
             c.peers.members = ids.clone();

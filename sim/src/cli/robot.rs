@@ -12,12 +12,11 @@ use homeward_sim::robot::config::{RobotConfig, ENV_PREFIX};
 use homeward_sim::robot::RobotSim;
 use homeward_transport::flags::{self, CommonFlags};
 use homeward_transport::logging;
-use homeward_transport::{keys as tkeys, Exit, FleetClock, Shutdown};
+use homeward_transport::{pubsub, Exit, FleetClock, Shutdown};
 use tokio::time::MissedTickBehavior;
 use zenoh::bytes::Encoding;
-use zenoh::handlers::RingChannel;
 use zenoh::pubsub::Publisher;
-use zenoh::qos::CongestionControl;
+use zenoh::sample::Locality;
 use zenoh::Session;
 
 /// Flags of `homeward-sim robot`; every other field with `--set` (see `--print-config`).
@@ -36,21 +35,6 @@ pub fn run(args: RobotArgs) -> Exit {
         args.common.print_config,
         run_robot,
     )
-}
-
-async fn publisher(
-    session: &Session,
-    key: String,
-    encoding: Encoding,
-) -> anyhow::Result<Publisher<'static>> {
-    let ke = tkeys::concrete(key)?;
-    session
-        .declare_publisher(ke.clone())
-        .encoding(encoding)
-        .congestion_control(CongestionControl::Drop)
-        .express(true)
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring the publisher on `{ke}`: {e}"))
 }
 
 async fn put_json<T: serde::Serialize>(p: &Publisher<'_>, msg: &T) {
@@ -72,29 +56,13 @@ async fn run_robot(
     let clock = FleetClock::new(cfg.clock);
     let mut sim = RobotSim::new(&cfg).context("building the simulated robot")?;
     let (fleet, robot) = (&cfg.fleet, &cfg.robot);
-    let telemetry = publisher(
-        &session,
-        keys::telemetry(fleet, robot),
-        Encoding::APPLICATION_JSON,
-    )
-    .await?;
-    let nominal = publisher(
-        &session,
-        keys::nominal(fleet, robot),
-        Encoding::APPLICATION_JSON,
-    )
-    .await?;
-    let status = publisher(
-        &session,
-        keys::sim_status(fleet, robot),
-        Encoding::APPLICATION_JSON,
-    )
-    .await?;
-    let commands = session
-        .declare_subscriber(tkeys::concrete(keys::command(fleet, robot))?)
-        .with(RingChannel::new(8))
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring the command subscriber: {e}"))?;
+    let json = || Encoding::APPLICATION_JSON;
+    let telemetry =
+        pubsub::publisher(&session, keys::telemetry(fleet, robot), json(), true).await?;
+    let nominal = pubsub::publisher(&session, keys::nominal(fleet, robot), json(), true).await?;
+    let status = pubsub::publisher(&session, keys::sim_status(fleet, robot), json(), false).await?;
+    let commands =
+        pubsub::ring_subscriber(&session, keys::command(fleet, robot), 8, Locality::Any).await?;
     tracing::info!(fleet = %fleet, robot = %robot, plant = ?cfg.plant, rate_hz = cfg.rate_hz, "simulated robot running");
 
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / cfg.rate_hz));

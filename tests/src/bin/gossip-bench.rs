@@ -25,6 +25,7 @@ use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::keys;
 use homeward_common::peers::{PeerTable, PeerTableConfig};
 use homeward_common::wire::{self, Discharge, Estimate, Phase};
+use homeward_tests::bench::{self, summary};
 use homeward_transport::clock::wall_unix_now;
 use homeward_transport::session::{self, ZenohSettings};
 use tokio::io::AsyncBufReadExt;
@@ -70,13 +71,9 @@ fn now_ns() -> u64 {
     (wall_unix_now() * 1e9) as u64
 }
 
-fn stats(mut v: Vec<f64>) -> serde_json::Value {
-    v.sort_by(f64::total_cmp);
-    let q = |q: f64| {
-        v.get(((v.len().saturating_sub(1)) as f64 * q).round() as usize)
-            .copied()
-    };
-    serde_json::json!({"n": v.len(), "p50_us": q(0.5), "p99_us": q(0.99), "max_us": q(1.0)})
+fn stats(v: Vec<f64>) -> serde_json::Value {
+    let (n, p50, p99, max) = summary(v);
+    serde_json::json!({"n": n, "p50_us": p50, "p99_us": p99, "max_us": max})
 }
 
 fn fleet() -> anyhow::Result<(FleetId, RobotId)> {
@@ -286,23 +283,12 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() -> std::process::ExitCode {
-    let args = match parse_args() {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("gossip-bench: {e}");
-            return std::process::ExitCode::from(2);
+    bench::run("gossip-bench", parse_args(), |a: Args| async move {
+        if a.sink {
+            sink(&a).await
+        } else {
+            parent(&a).await
         }
-    };
-    let r = if args.sink {
-        sink(&args).await
-    } else {
-        parent(&args).await
-    };
-    match r {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("gossip-bench: {e:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
+    })
+    .await
 }

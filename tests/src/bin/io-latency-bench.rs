@@ -25,6 +25,8 @@ use anyhow::{anyhow, bail, Context};
 use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::keys;
 use homeward_common::wire::{self, Command, Nominal, Telemetry};
+use homeward_tests::bench::{self, summary};
+use homeward_tests::free_port;
 use homeward_transport::clock::wall_unix_now;
 use homeward_transport::session::{self, ZenohSettings};
 use tokio::sync::mpsc;
@@ -65,22 +67,6 @@ fn parse_args() -> anyhow::Result<Args> {
         }
     }
     Ok(a)
-}
-
-fn free_port() -> anyhow::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
-}
-
-fn stats(mut v: Vec<f64>) -> (usize, f64, f64) {
-    v.sort_by(f64::total_cmp);
-    let q = |q: f64| {
-        v.get(((v.len().saturating_sub(1)) as f64 * q).round() as usize)
-            .copied()
-            .unwrap_or(f64::NAN)
-    };
-    (v.len(), q(0.5), q(0.99))
 }
 
 /// The echo child: every ping back as a pong.
@@ -146,7 +132,7 @@ fn sample(stamp: f64, k: usize) -> Telemetry {
 }
 
 async fn parent(a: &Args) -> anyhow::Result<()> {
-    let (agent_port, echo_port) = (free_port()?, free_port()?);
+    let (agent_port, echo_port) = (free_port(), free_port());
     let epoch = wall_unix_now().floor();
     let fleet = FleetId::new(a.run.clone())?;
     let robot = RobotId::new("b1")?;
@@ -286,8 +272,8 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
     let _ = agent.wait().await;
     s.close().await.map_err(|e| anyhow!("{e}"))?;
 
-    let (nb, b50, b99) = stats(bare);
-    let (ni, i50, i99) = stats(io);
+    let (nb, b50, b99, _) = summary(bare);
+    let (ni, i50, i99, _) = summary(io);
     println!(
         "io-latency-bench: {} pairs, one every {} µs, three processes, TCP loopback, express",
         a.n, a.interval_us
@@ -311,23 +297,12 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() -> std::process::ExitCode {
-    let args = match parse_args() {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("io-latency-bench: {e}");
-            return std::process::ExitCode::from(2);
+    bench::run("io-latency-bench", parse_args(), |a: Args| async move {
+        if a.echo {
+            echo(&a).await
+        } else {
+            parent(&a).await
         }
-    };
-    let r = if args.echo {
-        echo(&args).await
-    } else {
-        parent(&args).await
-    };
-    match r {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("io-latency-bench: {e:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
+    })
+    .await
 }

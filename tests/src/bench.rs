@@ -1,0 +1,45 @@
+//! What the benchmark binaries share: percentiles of a latency sample and the exit path.
+
+use std::future::Future;
+use std::process::ExitCode;
+
+/// The value at quantile `q` (0..=1) of `sorted`, by nearest rank; NaN when empty.
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted
+        .get(((sorted.len().saturating_sub(1)) as f64 * q).round() as usize)
+        .copied()
+        .unwrap_or(f64::NAN)
+}
+
+/// `(n, p50, p99, max)` of a sample.
+pub fn summary(mut v: Vec<f64>) -> (usize, f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (
+        v.len(),
+        quantile(&v, 0.5),
+        quantile(&v, 0.99),
+        quantile(&v, 1.0),
+    )
+}
+
+/// Runs a benchmark's `main` body: exit 2 for bad arguments, 1 for a failed run.
+pub async fn run<A, F, Fut>(name: &str, args: anyhow::Result<A>, body: F) -> ExitCode
+where
+    F: FnOnce(A) -> Fut,
+    Fut: Future<Output = anyhow::Result<()>>,
+{
+    let args = match args {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match body(args).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
