@@ -13,7 +13,7 @@ use homeward_common::homing::{
 };
 use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::path::{PathError, Smoothing};
-use homeward_common::peers::PeerTableConfig;
+use homeward_common::peers::{PeerSite, PeerTableConfig};
 use homeward_common::power::{PowerError, ReturnStability};
 use homeward_common::site::StationSite;
 use homeward_transport::clock::ClockSettings;
@@ -521,6 +521,12 @@ impl AgentConfig {
             min_discharge_ratio: p.min_discharge_ratio,
             overdue_slack: p.overdue_slack_s,
             quarantine: p.quarantine_s,
+            // The fleet shares its station and its speed limit: no peer returns faster.
+            station: self.model.u_max.map(|max_speed| PeerSite {
+                center: self.station.center,
+                radius: self.station.radius,
+                max_speed,
+            }),
         }
     }
 

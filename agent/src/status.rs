@@ -46,7 +46,7 @@ pub struct Status {
     /// reason.
     pub rejected: BTreeMap<String, BTreeMap<String, u64>>,
     /// Plausibility verdicts on peers, by reason (`inconsistent_arrival`, `vm_below_floor`,
-    /// `not_discharging`, `overdue`, `contested`).
+    /// `not_discharging`, `overdue`, `contested`, `unreachable`).
     pub suspicions: BTreeMap<String, u64>,
     /// Robot ids claimed by two processes (including ours).
     pub duplicates: Vec<DuplicateView>,

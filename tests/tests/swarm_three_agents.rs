@@ -1,10 +1,11 @@
-//! Swarm test 1: a station and 3 agents over real Zenoh on loopback, at least 3 charging
-//! cycles each: no `V < V_lb`, never two robots inside, consecutive arrivals at least
-//! `δ_t − tol` apart.
+//! Swarm test 1: a station, 3 agents and their simulated robots over real Zenoh on loopback, at
+//! least 3 charging cycles each: no `V < V_lb`, never two robots inside, consecutive arrivals at
+//! least `δ_t − tol` apart — and no agent suspects an honest peer.
 
 use std::time::Duration;
 
 use homeward_tests::swarm::{Recorder, Swarm, SwarmSpec};
+use homeward_tests::Observer;
 
 /// Table 5.2's battery, 3 robots, `δ_t` 200 s (`δ_t,cr` = (T_a,full + T_ch)/3 ≈ 248 s).
 /// Clock ×40: a cycle (≈ 745 s) takes ≈ 19 s of wall time.
@@ -21,6 +22,7 @@ async fn three_agents_and_a_station_keep_the_guarantees_for_three_cycles() {
     let mut swarm = Swarm::new(SPEC);
     swarm.start_all();
     let recorder = Recorder::connect(&swarm).await;
+    let observer = Observer::connect(&swarm.fleet, &swarm.seed()).await;
     let robots = swarm.robot_ids();
     // 3 cycles ≈ 3 × 745 s fleet ≈ 56 s wall at ×40, plus the first approach and slack for a
     // loaded 2-core machine.
@@ -34,6 +36,23 @@ async fn three_agents_and_a_station_keep_the_guarantees_for_three_cycles() {
         pairs >= 6,
         "at least two full rounds of steady separations, got {pairs}"
     );
+
+    // Honest peers are never quarantined: every plausibility verdict is zero.
+    for r in &robots {
+        let s = observer
+            .wait_status(r, "a status after the cycles", |s| {
+                s["suspicions"].is_object()
+            })
+            .await;
+        let verdicts: u64 = s["suspicions"].as_object().map_or(0, |m| {
+            m.values().filter_map(serde_json::Value::as_u64).sum()
+        });
+        assert_eq!(
+            verdicts, 0,
+            "{r} suspected an honest peer: {}",
+            s["suspicions"]
+        );
+    }
 
     // The station measured the same arrivals, with the same tracker, in its durable log.
     let logged_arrivals = swarm

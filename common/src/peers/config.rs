@@ -4,6 +4,17 @@ use std::collections::BTreeSet;
 
 use crate::ids::RobotId;
 
+/// The fleet's station and top speed, for the reachability check of peers' positions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeerSite {
+    /// m, the station centre.
+    pub center: [f64; 2],
+    /// m, its charging radius `δ`.
+    pub radius: f64,
+    /// m/s, no robot of the fleet drives faster (the speed limit `u_max`).
+    pub max_speed: f64,
+}
+
 /// Settings of the table. Times on the fleet clock, seconds. [`Default`] gives the values
 /// listed on each field; the agent sets them from its own configuration.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,6 +53,8 @@ pub struct PeerTableConfig {
     /// s, the first quarantine of a robot; each further offence doubles it, up to 16 times.
     /// Default 60 s.
     pub quarantine: f64,
+    /// The station and the fleet's top speed; `None` (default): positions are not judged.
+    pub station: Option<PeerSite>,
 }
 
 impl Default for PeerTableConfig {
@@ -58,6 +71,7 @@ impl Default for PeerTableConfig {
             min_discharge_ratio: 0.25,
             overdue_slack: 60.0,
             quarantine: 60.0,
+            station: None,
         }
     }
 }

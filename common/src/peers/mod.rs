@@ -38,7 +38,8 @@
 //!   ([`Suspicion::VmBelowFloor`]); away from the station the voltage must run down at least
 //!   `min_discharge_ratio` of model time per `check_window` of stamps
 //!   ([`Suspicion::NotDischarging`]); a returning stretch may last at most
-//!   `T_a,full + overdue_slack` ([`Suspicion::Overdue`]).
+//!   `T_a,full + overdue_slack` ([`Suspicion::Overdue`]); on its mission, a peer must be able to
+//!   reach the station within its `T_a` at the fleet's top speed ([`Suspicion::Unreachable`]).
 //! * **Quarantine.** A verdict keeps the peer out of the view for
 //!   `quarantine × 2^(offences − 1)` (at most 16 × `quarantine`) from the verdict; a verdict
 //!   during a quarantine extends it without counting a new offence. A quarantined peer's
@@ -53,7 +54,7 @@ mod tests;
 
 use std::collections::{BTreeMap, BTreeSet};
 
-pub use config::PeerTableConfig;
+pub use config::{PeerSite, PeerTableConfig};
 pub use fleet::FleetCapacity;
 pub use plausibility::{Quarantine, Suspicion};
 pub use reject::Reject;

@@ -27,16 +27,20 @@ pub enum Suspicion {
     Overdue,
     /// Two sources speak as one incarnation (same `seq`, other content).
     Contested,
+    /// Out on its mission farther from the station than it could drive, at the fleet's top
+    /// speed, within its own `T_a`: its position and its arrival time contradict each other.
+    Unreachable,
 }
 
 impl Suspicion {
     /// Every reason, in counter order.
-    pub const ALL: [Suspicion; 5] = [
+    pub const ALL: [Suspicion; 6] = [
         Suspicion::InconsistentArrival,
         Suspicion::VmBelowFloor,
         Suspicion::NotDischarging,
         Suspicion::Overdue,
         Suspicion::Contested,
+        Suspicion::Unreachable,
     ];
 
     /// The snake_case counter name.
@@ -47,6 +51,7 @@ impl Suspicion {
             Suspicion::NotDischarging => "not_discharging",
             Suspicion::Overdue => "overdue",
             Suspicion::Contested => "contested",
+            Suspicion::Unreachable => "unreachable",
         }
     }
 
@@ -127,7 +132,26 @@ pub(super) fn judge(
     // The discharge check runs first: a detected recharge also ends a returning stretch.
     let discharging = check_discharging(e, track, cfg);
     let overdue = check_overdue(e, track, cfg);
-    [arrival, floor, discharging, overdue].into_iter().flatten()
+    let unreachable = (!reachable(e, cfg)).then_some(Suspicion::Unreachable);
+    [arrival, floor, discharging, overdue, unreachable]
+        .into_iter()
+        .flatten()
+}
+
+/// An honest peer on its mission keeps `h_s ≥ 0`, so `V − V_m ≥ Γ(D)` and its `T_a` is at least
+/// the time of the straight return at its `v_r` (`Γ` bounds that drop from above); no robot of
+/// the fleet returns faster than `max_speed`, so `T_a ≥ (D − δ)/max_speed`. Returning robots are
+/// exempt (one short of energy races home).
+fn reachable(e: &Estimate, cfg: &PeerTableConfig) -> bool {
+    let Some(site) = &cfg.station else {
+        return true;
+    };
+    if e.phase != Phase::Mission {
+        return true;
+    }
+    let d = (e.position[0] - site.center[0]).hypot(e.position[1] - site.center[1]);
+    let drive = (d - site.radius).max(0.0) / site.max_speed;
+    e.t_a >= drive - cfg.t_a_tolerance
 }
 
 fn arrival_consistent(e: &Estimate, cfg: &PeerTableConfig) -> bool {

@@ -117,7 +117,7 @@ impl Stream {
     }
 
     fn assert_no_verdicts(&self) {
-        assert_eq!(Suspicion::ALL.map(|s| self.t.suspicion_count(s)), [0; 5]);
+        assert_eq!(Suspicion::ALL.map(|s| self.t.suspicion_count(s)), [0; 6]);
         assert!(self.t.get(&id("a")).is_some_and(|e| e.offences() == 0));
     }
 }

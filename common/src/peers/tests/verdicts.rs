@@ -163,5 +163,62 @@ fn leaving_the_returning_phase_ends_the_stretch() {
             feed_clean(&mut t, h.step(1.0, Phase::Charging));
         }
     }
-    assert_eq!(Suspicion::ALL.map(|s| t.suspicion_count(s)), [0; 5]);
+    assert_eq!(Suspicion::ALL.map(|s| t.suspicion_count(s)), [0; 6]);
+}
+
+/// A table that knows the station (at the origin, δ 0.3 m) and the fleet's top speed (0.3 m/s).
+fn sited_table() -> PeerTable {
+    PeerTable::new(
+        id("me"),
+        99,
+        PeerTableConfig {
+            max_age: 1e6,
+            require_liveliness: false,
+            station: Some(PeerSite {
+                center: [0.0, 0.0],
+                radius: 0.3,
+                max_speed: 0.3,
+            }),
+            ..PeerTableConfig::default()
+        },
+    )
+}
+
+/// A mission estimate at `position` whose consistent `t_a` is about `t_a` s.
+fn at(robot: &str, position: [f64; 2], t_a: f64, phase: Phase) -> Estimate {
+    let b = battery(&TABLE_5_1);
+    let voltage = 7.9;
+    let v_m = b.floor() + (voltage - b.floor()) * (-b.k_e() * t_a).exp();
+    Estimate {
+        position,
+        v_m,
+        t_a: consistent_t_a(&TABLE_5_1, voltage, v_m),
+        phase,
+        ..est(robot, 1, 0, 10.0)
+    }
+}
+
+#[test]
+fn a_peer_on_its_mission_must_be_able_to_reach_the_station_within_its_t_a() {
+    let mut t = sited_table();
+    // 3 m out: 2.7 m to the edge, 9 s at the top speed.
+    assert!(t
+        .offer(at("far", [3.0, 0.0], 5.0, Phase::Mission), 10.0)
+        .is_ok());
+    assert_eq!(reason(&t, "far", 10.0), Some(Suspicion::Unreachable));
+    // Honest: 9.5 s is enough; a returning robot (maybe racing home short of energy) is exempt.
+    assert!(t
+        .offer(at("near", [3.0, 0.0], 9.5, Phase::Mission), 10.0)
+        .is_ok());
+    assert!(t
+        .offer(at("home", [3.0, 0.0], 5.0, Phase::Returning), 10.0)
+        .is_ok());
+    assert_eq!(reason(&t, "near", 10.0), None);
+    assert_eq!(reason(&t, "home", 10.0), None);
+    // Without a site, positions are not judged.
+    let mut plain = patient_table();
+    assert!(plain
+        .offer(at("far", [3.0, 0.0], 5.0, Phase::Mission), 10.0)
+        .is_ok());
+    assert_eq!(reason(&plain, "far", 10.0), None);
 }
