@@ -354,6 +354,12 @@ fn v_m_bar_violation(
             .map(|id| format!(" of robot `{id}`"))
             .unwrap_or_default();
         let v_m_bar = exponential_v_m_bar(battery, v_lb, robots, delta_t);
+        // Far above V0 the number means nothing (it grows exponentially with N δ_t).
+        let v_m_bar = if v_m_bar.is_finite() && v_m_bar <= 2.0 * battery.v0() {
+            format!("{} V", n(v_m_bar))
+        } else {
+            "far above V0".to_owned()
+        };
         Violation {
             limit: Limit::VMBarBelowV0,
             robot: robot.cloned(),
@@ -361,12 +367,12 @@ fn v_m_bar_violation(
             bound: t_a_full,
             excess: spread - t_a_full,
             message: format!(
-                "(N-1) delta_t = {} s reaches T_a,full {} s{who} (by {} s): V_m,bar = {} V \
+                "(N-1) delta_t = {} s reaches T_a,full {} s{who} (by {} s): V_m,bar = {} \
                  would not be below V0 = {} V (5.37)",
                 n(spread),
                 n(t_a_full),
                 n(spread - t_a_full),
-                n(v_m_bar),
+                v_m_bar,
                 n(battery.v0())
             ),
         }

@@ -617,7 +617,7 @@ impl Fleet {
         let target = self.scenario.cycles;
         while self.time < cap - 1e-9 && self.cycles() < target {
             self.step()?;
-            if self.steps % every == 0 {
+            if self.steps.is_multiple_of(every) {
                 if period > 0.0 {
                     if let Some(w) = csv.as_deref_mut() {
                         self.csv_row(w)?;
@@ -627,7 +627,7 @@ impl Fleet {
                     self.sample(s);
                 }
             }
-            if self.steps % progress_every == 0 {
+            if self.steps.is_multiple_of(progress_every) {
                 progress(self.time, self.cycles());
             }
         }

@@ -3,8 +3,16 @@
 //! Reads the log without modifying it (a running station may be appending), verifies every
 //! line's checksum, and prints the good records: a table by default, `--json` the records as
 //! JSON lines (without the checksum), `--csv` a CSV file with a header row
-//! ([`CSV_HEADER`](crate::eventlog::CSV_HEADER)). Dropped lines are reported on stderr.
-//! Exit codes: 0, 1 if output failed, 2 if the file does not exist or cannot be read.
+//! ([`CSV_HEADER`](crate::eventlog::CSV_HEADER)). What is wrong with the file is reported on
+//! stderr.
+//!
+//! `--check` verifies instead of printing: every line's checksum, the order of `seq`, gaps,
+//! repeats and a bad tail ([`Finding`]), and lists the quarantine file's entries. It prints one
+//! line per finding (`--json`: one JSON object per finding) and a summary, and exits 1 if it
+//! found anything.
+//!
+//! Exit codes: 0, 1 if output failed or `--check` found a problem, 2 if the file does not
+//! exist or cannot be read.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -13,7 +21,10 @@ use std::process::ExitCode;
 use clap::Args;
 use homeward_common::occupancy::OccupancyEvent;
 
-use crate::eventlog::{csv_row, read_log, LogRecord, CSV_HEADER};
+use crate::eventlog::{
+    csv_row, quarantine_path, read_log, read_quarantine, Finding, LogRecord, Quarantined,
+    Recovered, CSV_HEADER,
+};
 use crate::service::config::default_log_name;
 use crate::{EXIT_FAILURE, EXIT_USAGE};
 
@@ -32,9 +43,12 @@ pub struct LogArgs {
     /// Export as CSV (header row, one row per event).
     #[arg(long, conflicts_with = "json")]
     pub csv: bool,
-    /// Print the records as JSON lines.
+    /// Print the records (with `--check`: the findings) as JSON lines.
     #[arg(long)]
     pub json: bool,
+    /// Verify the log (checksums, order, gaps, repeats, tail) and exit 1 on any finding.
+    #[arg(long, conflicts_with = "csv")]
+    pub check: bool,
 }
 
 fn describe(r: &LogRecord) -> (f64, &'static str, &str, String) {
@@ -105,18 +119,19 @@ pub fn run(args: &LogArgs) -> ExitCode {
         eprintln!("homeward-station log: `{}` does not exist", path.display());
         return ExitCode::from(EXIT_USAGE);
     }
-    let recovered = match read_log(&path) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("homeward-station log: {e}");
-            return ExitCode::from(EXIT_USAGE);
-        }
-    };
-    if recovered.corrupt_lines > 0 || recovered.torn_tail_bytes > 0 {
-        eprintln!(
-            "homeward-station log: skipped {} corrupt line(s) and {} byte(s) of torn tail",
-            recovered.corrupt_lines, recovered.torn_tail_bytes
-        );
+    let (recovered, quarantined) =
+        match read_log(&path).and_then(|r| Ok((r, read_quarantine(&path)?))) {
+            Ok(r) => r,
+            Err(e) => {
+                eprintln!("homeward-station log: {e}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+        };
+    if args.check {
+        return check(&path, &recovered, &quarantined, args.json);
+    }
+    for f in &recovered.findings {
+        eprintln!("homeward-station log: {f}");
     }
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
@@ -154,6 +169,84 @@ pub fn run(args: &LogArgs) -> ExitCode {
     match write() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("homeward-station log: writing output: {e}");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
+
+/// `--check`: one line per finding and per quarantine entry, a summary, exit 1 on a finding.
+fn check(
+    path: &std::path::Path,
+    recovered: &Recovered,
+    quarantined: &Quarantined,
+    json: bool,
+) -> ExitCode {
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut findings: Vec<Finding> = recovered.findings.clone();
+    // Records quarantined after the last one the log holds are lost too.
+    let high = recovered
+        .high_water
+        .max(recovered.records.last().map_or(0, |r| r.seq));
+    if quarantined.high_water() > high {
+        findings.push(Finding::Gap {
+            from: high + 1,
+            to: quarantined.high_water(),
+        });
+    }
+    let lost: u64 = findings.iter().map(Finding::lost_records).sum();
+    let mut write = || -> std::io::Result<()> {
+        for f in &findings {
+            if json {
+                writeln!(
+                    out,
+                    "{}",
+                    serde_json::to_string(f).map_err(std::io::Error::other)?
+                )?;
+            } else {
+                writeln!(out, "{}: {f}", path.display())?;
+            }
+        }
+        if !json {
+            for q in &quarantined.entries {
+                writeln!(
+                    out,
+                    "{}: quarantined at wall {:.3}: {} record(s) after seq {} (offset {})",
+                    quarantine_path(path).display(),
+                    q.wall,
+                    q.records,
+                    q.after_seq,
+                    q.offset
+                )?;
+            }
+            let last = recovered.records.last().map_or(0, |r| r.seq);
+            writeln!(
+                out,
+                "{}: {} record(s) good, last seq {last}; {} finding(s): {} lost record(s), {} \
+                 corrupt line(s), {} refused record(s), {} byte(s) of bad tail; {} quarantine \
+                 entr{}",
+                path.display(),
+                recovered.records.len(),
+                findings.len(),
+                lost,
+                recovered.corrupt_lines(),
+                recovered.refused_records(),
+                recovered.torn_tail_bytes(),
+                quarantined.entries.len(),
+                if quarantined.entries.len() == 1 {
+                    "y"
+                } else {
+                    "ies"
+                },
+            )?;
+        }
+        out.flush()
+    };
+    match write() {
+        Ok(()) if findings.is_empty() && quarantined.unreadable_lines == 0 => ExitCode::SUCCESS,
+        Ok(()) => ExitCode::from(EXIT_FAILURE),
         Err(e) => {
             eprintln!("homeward-station log: writing output: {e}");
             ExitCode::from(EXIT_FAILURE)

@@ -53,6 +53,20 @@ pub struct RunArgs {
     /// Silence after which a robot is not counted (and departs as lost), fleet s (default 10).
     #[arg(long = "stale-after", allow_negative_numbers = true)]
     pub stale_after: Option<f64>,
+    /// A robot id of the fleet (repeatable; replaces `members`): other ids are refused.
+    #[arg(long = "member", value_name = "ROBOT")]
+    pub members: Vec<String>,
+    /// How far ahead an estimate may be stamped, fleet s (config `max_future_s`, default one
+    /// wall second).
+    #[arg(long = "max-future", allow_negative_numbers = true)]
+    pub max_future: Option<f64>,
+    /// The agents' gossip rate, wall Hz (config `gossip_rate_hz`, default 5).
+    #[arg(long = "gossip-rate", allow_negative_numbers = true)]
+    pub gossip_rate: Option<f64>,
+    /// No lost departure this long after a start, fleet s (config `reconnect_window_s`,
+    /// default speedup × (lease + 2 gossip periods)).
+    #[arg(long = "reconnect-window", allow_negative_numbers = true)]
+    pub reconnect_window: Option<f64>,
     /// Status publication rate, Hz (config `status_rate_hz`, default 1).
     #[arg(long = "status-rate", allow_negative_numbers = true)]
     pub status_rate: Option<f64>,
@@ -135,6 +149,13 @@ impl RunArgs {
             };
             o.push(Override::flag("--mode", "zenoh.mode", m));
         }
+        if !self.members.is_empty() {
+            o.push(Override::flag(
+                "--member",
+                "members",
+                strings(&self.members),
+            ));
+        }
         if !self.zenoh_cfg.is_empty() {
             o.push(Override::flag(
                 "--zenoh-cfg",
@@ -149,6 +170,13 @@ impl RunArgs {
             ("--queue-ring", "queue_ring", self.queue_ring),
             ("--stale-after", "stale_after", self.stale_after),
             ("--status-rate", "status_rate_hz", self.status_rate),
+            ("--max-future", "max_future_s", self.max_future),
+            ("--gossip-rate", "gossip_rate_hz", self.gossip_rate),
+            (
+                "--reconnect-window",
+                "reconnect_window_s",
+                self.reconnect_window,
+            ),
             ("--speedup", "clock.speedup", self.speedup),
             ("--epoch", "clock.epoch", self.epoch),
         ];

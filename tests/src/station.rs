@@ -7,6 +7,7 @@ use std::future::Future;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use homeward_common::battery::ExponentialBattery;
 use homeward_common::ids::{FleetId, RobotId, StationId};
 use homeward_common::keys;
 use homeward_common::wire::{self, Discharge, Estimate, Phase};
@@ -304,6 +305,8 @@ pub struct FakeAgent {
     pub incarnation: u64,
     pub discharge: Discharge,
     token: Option<LivelinessToken>,
+    /// s, the stamp of the first estimate: the battery runs down from 8.0 V since then.
+    first_stamp: Option<f64>,
 }
 
 impl FakeAgent {
@@ -331,6 +334,7 @@ impl FakeAgent {
             incarnation: 1,
             discharge: discharge(k_e),
             token: None,
+            first_stamp: None,
         }
     }
 
@@ -351,18 +355,24 @@ impl FakeAgent {
         }
     }
 
-    /// Publishes an estimate measured at `stamp` (fleet s) at `position`.
+    /// Publishes an estimate measured at `stamp` (fleet s) at `position`, as an honest agent
+    /// would: the voltage runs down its own model from 8.0 V since the first stamp, and `T_a`
+    /// is the arrival time (5.20) of that voltage and `V_m = 7.3 V`.
     pub async fn at(&mut self, stamp: f64, position: [f64; 2]) {
         self.seq += 1;
+        let d = self.discharge;
+        let battery = ExponentialBattery::new(d.v0, d.k_b, d.k_e).expect("battery");
+        let since = stamp - *self.first_stamp.get_or_insert(stamp);
+        let voltage = battery.discharge(8.0, since.max(0.0));
         let e = Estimate {
             robot: self.robot.clone(),
             seq: self.seq,
             incarnation: self.incarnation,
             stamp,
             position,
-            voltage: 8.0,
+            voltage,
             v_m: 7.3,
-            t_a: 100.0,
+            t_a: battery.arrival_time(voltage, 7.3),
             phase: Phase::Mission,
             discharge: self.discharge,
         };

@@ -181,6 +181,8 @@ impl Swarm {
             "4",
             "--stale-after",
             &(10.0 * s.gossip_period()).max(10.0).to_string(),
+            "--gossip-rate",
+            &s.gossip_rate_hz.to_string(),
             "--log-path",
             &self.log_path.to_string_lossy(),
         ]

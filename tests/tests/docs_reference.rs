@@ -120,3 +120,59 @@ fn the_simulated_robot_documents_every_field() {
         "docs/simulator.md misses the robot's fields {undocumented:?}"
     );
 }
+
+/// Every setting of the station, every field of its `log` status and every finding of
+/// `log --check` is named in docs/station.md.
+#[test]
+fn the_station_page_documents_every_setting_log_field_and_finding() {
+    use homeward_station::eventlog::Finding;
+    use homeward_station::service::config::StationConfig;
+    use homeward_station::service::status::LogStatus;
+    let text = page("station.md");
+    let keys = |v: serde_json::Value| -> Vec<String> {
+        v.as_object()
+            .map(|o| o.keys().cloned().collect())
+            .unwrap_or_default()
+    };
+    let settings = keys(serde_json::to_value(StationConfig::default()).expect("json"));
+    let log = keys(serde_json::to_value(LogStatus::default()).expect("json"));
+    let findings: Vec<String> = [
+        Finding::CorruptLine {
+            line: 1,
+            offset: 0,
+            bytes: 1,
+            problem: String::new(),
+        },
+        Finding::DuplicateSeq { line: 1, seq: 1 },
+        Finding::OutOfOrder {
+            line: 1,
+            seq: 1,
+            after: 2,
+        },
+        Finding::Gap { from: 1, to: 1 },
+        Finding::BadTail {
+            offset: 0,
+            bytes: 1,
+            records: 1,
+        },
+    ]
+    .iter()
+    .map(|f| {
+        serde_json::to_value(f).expect("json")["kind"]
+            .as_str()
+            .expect("kind")
+            .to_owned()
+    })
+    .collect();
+    for (what, names) in [
+        ("settings", settings),
+        ("log fields", log),
+        ("findings", findings),
+    ] {
+        let absent = missing(&text, names.iter().map(String::as_str));
+        assert!(
+            absent.is_empty(),
+            "docs/station.md misses {what} {absent:?}"
+        );
+    }
+}

@@ -30,7 +30,9 @@ fn spec<'a>(dir: &'a std::path::Path, fleet: &'a str, station: &'a str) -> Stati
         radius: 0.5,
         delta_t: 100.0,
         t_ch: 25.0,
-        extra: &[],
+        // The scripts stamp an hour in the past (`script_base`): estimates that old are fresh
+        // for these stations.
+        extra: &["--stale-after", "7200"],
     }
 }
 
@@ -278,7 +280,18 @@ async fn station_capacity_answers_equal_the_capacity_module() {
         .await
         .expect("what-if");
     assert_eq!(w["what_if"], true);
-    assert_eq!(w["report"], homogeneous(0.00195, 8, 25.0, 120.0));
+    // V̄_m would be 8.41 V, above V0 = 8.1 V: withheld as not physical, and named.
+    let mut want8 = homogeneous(0.00195, 8, 25.0, 120.0);
+    assert!(want8["v_m_bar"].as_f64() > Some(8.1), "{want8}");
+    want8["v_m_bar"] = Value::Null;
+    assert_eq!(w["report"], want8);
+    assert_eq!(w["v_m_bar"], Value::Null);
+    assert!(
+        w["problems"][0]
+            .as_str()
+            .is_some_and(|p| p.contains("V_m,bar")),
+        "{w}"
+    );
     assert_eq!(w["report"]["feasible"], false, "8 × 120 s is beyond δ_t,cr");
     let w = st
         .capacity(&session, "robots=3;t_ch=65;k_e=0.00195")
@@ -363,7 +376,8 @@ async fn station_log_survives_sigkill_and_restart() {
     let s = s.last().expect("status");
     assert_eq!(s["separations_total"], 1, "history restored");
     assert_eq!(s["occupancy"], 1, "b still inside");
-    assert_eq!(s["counters"]["log_next_seq"], 4);
+    assert_eq!(s["log"]["next_seq"], 4);
+    assert_eq!(s["log"]["lost_records"], 0);
 
     // The agents' publishers re-match the new station; b is still inside (no new arrival),
     // then leaves; a comes back: its second cycle, separated from b's pre-crash arrival.
@@ -456,8 +470,8 @@ async fn station_ignores_and_counts_malformed_input() {
     e.robot = RobotId::new("y").expect("id");
     x.raw(wire::encode(&e)).await; // y's estimate on x's key
     e.robot = RobotId::new("x").expect("id");
-    e.seq = 1;
-    x.raw(wire::encode(&e)).await; // replayed sequence number
+    e.seq = 0;
+    x.raw(wire::encode(&e)).await; // a sequence number below the last one
     let mut long = wire::encode(&e);
     long.push(0); // trailing byte
     x.raw(long).await;
@@ -470,8 +484,8 @@ async fn station_ignores_and_counts_malformed_input() {
         ("malformed", 1),
         ("version", 2),
         ("non_finite", 1),
-        ("invalid_value", 1),
-        ("robot_mismatch", 1),
+        ("invalid", 1),
+        ("key_mismatch", 1),
         ("out_of_order", 1),
         ("trailing_bytes", 1),
     ] {

@@ -142,3 +142,88 @@ async fn the_fleet_outlives_a_station_crash_and_the_log_loses_nothing() {
         }
     }
 }
+
+/// Robots inside the station according to its log: arrived and not departed since.
+fn inside_per_log(records: &[serde_json::Value]) -> Vec<String> {
+    let mut inside: Vec<String> = Vec::new();
+    for r in records {
+        let robot = r["event"]["robot"].as_str().unwrap_or_default().to_owned();
+        match r["event"]["kind"].as_str() {
+            Some("arrival") => inside.push(robot),
+            Some("departure") => inside.retain(|x| *x != robot),
+            _ => {}
+        }
+    }
+    inside
+}
+
+/// Killed and restarted at ×40 while a robot charges: the robots need the lease and a gossip
+/// period or two to reach the new process, far longer than `stale_after` (20 fleet s = 0.5 s
+/// of wall time here), and the station must not log them as lost meanwhile. The charging
+/// robot's departure is logged as a real one, and the log checks clean.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_station_restarted_while_a_robot_charges_logs_no_false_departure() {
+    let mut swarm = Swarm::new(SPEC);
+    swarm.start_all();
+    let recorder = Recorder::connect(&swarm).await;
+    let deadline = Instant::now() + Duration::from_secs(90);
+    let charging = loop {
+        swarm.assert_running();
+        if let Some(r) = inside_per_log(&swarm.log_records()).pop() {
+            break r;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no robot arrived:\n{}",
+            swarm.logs()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    if let Some(station) = swarm.station.as_mut() {
+        station.kill();
+    }
+    drop(swarm.station.take());
+    let before = swarm.log_records().len();
+    swarm.start_station();
+
+    // Wait for the charging robot's departure, logged by the new process.
+    let deadline = Instant::now() + CYCLE_WAIT;
+    let departure = loop {
+        swarm.assert_running();
+        let records = swarm.log_records();
+        let found = records[before..]
+            .iter()
+            .find(|r| r["event"]["kind"] == "departure" && r["event"]["robot"] == charging.as_str())
+            .cloned();
+        if let Some(d) = found {
+            break d;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no departure of {charging} after the restart:\n{}",
+            swarm.logs()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert_eq!(
+        departure["event"]["lost"], false,
+        "{charging} left for real, it was not lost: {departure}"
+    );
+    let lost: Vec<_> = swarm
+        .log_records()
+        .into_iter()
+        .filter(|r| r["event"]["lost"] == true)
+        .collect();
+    assert!(lost.is_empty(), "false lost departures: {lost:#?}");
+    recorder.assert_guarantees(&SPEC, |_| false);
+    let check = std::process::Command::new(homeward_tests::station_bin())
+        .args(["log", "--check", "--path"])
+        .arg(&swarm.log_path)
+        .output()
+        .expect("run log --check");
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stdout)
+    );
+}

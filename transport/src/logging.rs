@@ -82,7 +82,7 @@ pub fn init_tool() {
 /// the 1st, 10th, 100th, … (the others are only counted). Keeps a flood out of the journal.
 pub fn worth_logging(n: u64) -> bool {
     let mut k = n;
-    while k >= 10 && k % 10 == 0 {
+    while k >= 10 && k.is_multiple_of(10) {
         k /= 10;
     }
     k == 1

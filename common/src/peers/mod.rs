@@ -172,8 +172,8 @@ impl PeerEntry {
 /// The table. See the [module docs](self).
 #[derive(Debug, Clone)]
 pub struct PeerTable {
-    own: RobotId,
-    own_incarnation: u64,
+    /// Our robot and incarnation; `None` for an observer (the station).
+    own: Option<(RobotId, u64)>,
     cfg: PeerTableConfig,
     peers: BTreeMap<RobotId, PeerEntry>,
     alive: BTreeMap<RobotId, bool>,
@@ -200,9 +200,18 @@ pub struct PeerSummary<'a> {
 impl PeerTable {
     /// An empty table for robot `own` running as `own_incarnation`.
     pub fn new(own: RobotId, own_incarnation: u64, cfg: PeerTableConfig) -> Self {
+        Self::with_owner(Some((own, own_incarnation)), cfg)
+    }
+
+    /// An empty table for an observer that is no robot (the station): every robot is a peer,
+    /// under the same rules.
+    pub fn observer(cfg: PeerTableConfig) -> Self {
+        Self::with_owner(None, cfg)
+    }
+
+    fn with_owner(own: Option<(RobotId, u64)>, cfg: PeerTableConfig) -> Self {
         Self {
             own,
-            own_incarnation,
             cfg,
             peers: BTreeMap::new(),
             alive: BTreeMap::new(),
@@ -320,10 +329,12 @@ impl PeerTable {
     }
 
     fn check(&mut self, e: &Estimate, now: f64) -> Result<Accepted, Reject> {
-        if e.robot == self.own {
-            let accepted = self.own_incarnation;
-            self.report_duplicate(&e.robot, accepted, e.incarnation, now);
-            return Err(Reject::OwnRobotId);
+        if let Some((own, own_incarnation)) = &self.own {
+            if &e.robot == own {
+                let accepted = *own_incarnation;
+                self.report_duplicate(&e.robot, accepted, e.incarnation, now);
+                return Err(Reject::OwnRobotId);
+            }
         }
         if let Some(members) = &self.cfg.members {
             if !members.contains(&e.robot) {
@@ -408,7 +419,7 @@ impl PeerTable {
 
     /// A liveliness change of `robot` (token up or down).
     pub fn liveliness(&mut self, robot: &RobotId, up: bool) {
-        if robot == &self.own {
+        if self.own.as_ref().is_some_and(|(own, _)| own == robot) {
             return;
         }
         self.alive.insert(robot.clone(), up);

@@ -1497,7 +1497,7 @@ async fn supervise(
                 let now = fleet_now(plan);
                 mon.record(now);
                 let every = if ui.live && ui.tty { TABLE_TICKS } else { PLAIN_TABLE_TICKS };
-                if ticks % every == 0 {
+                if ticks.is_multiple_of(every) {
                     ui.show(&mon.table(plan, now, wall.as_secs_f64()));
                 }
                 if mon.min_charges() >= u64::from(plan.cycles) {

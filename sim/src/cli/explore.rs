@@ -166,7 +166,7 @@ pub fn run(args: &ExploreArgs) -> ExitCode {
     let progress = |p: &MazeProgress| {
         let r = p.run;
         if quiet {
-            if p.done % 50 == 0 || p.done == p.total {
+            if p.done.is_multiple_of(50) || p.done == p.total {
                 eprintln!("[{}/{}]", p.done, p.total);
             }
             return;

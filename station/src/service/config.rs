@@ -2,10 +2,12 @@
 //! (`HOMEWARD_<FIELD>`, `HOMEWARD_<SECTION>__<FIELD>`) → flags, merged by
 //! [`homeward_transport::Loader`]; unknown fields are refused everywhere.
 
+use std::collections::BTreeSet;
 use std::path::PathBuf;
 
-use homeward_common::ids::{FleetId, StationId};
+use homeward_common::ids::{FleetId, RobotId, StationId};
 use homeward_common::occupancy::OccupancyConfig;
+use homeward_common::peers::PeerTableConfig;
 use homeward_common::wire::{Discharge, Validate as _};
 use homeward_transport::config::Validate;
 use homeward_transport::logging::LogSettings;
@@ -13,6 +15,11 @@ use homeward_transport::{ClockSettings, ConfigError, ZenohSettings};
 use serde::{Deserialize, Serialize};
 
 use super::core::CoreConfig;
+
+/// Estimates a robot's `seq` may jump at once, and per fleet second after that: far above any
+/// gossip rate (the station does not know the agents'), far below a forged `seq` near 2⁶⁴.
+const SEQ_SLACK: u64 = 1024;
+const MAX_SEQ_RATE: f64 = 1000.0;
 
 /// The environment prefix of the station's variables.
 pub const ENV_PREFIX: &str = "HOMEWARD_";
@@ -43,6 +50,20 @@ pub struct StationConfig {
     /// s, a robot silent this long is no longer counted for capacity and, if inside, departs
     /// as lost; > 0. Default 10. Flag `--stale-after`.
     pub stale_after: f64,
+    /// Robot ids of the fleet: estimates of any other id are refused (`unknown_robot`). Empty
+    /// (default): any valid id. Flag `--member` (repeatable).
+    pub members: Vec<String>,
+    /// s (fleet clock), how far ahead of the station's clock an estimate may be stamped; ≥ 0.
+    /// Unset (default): one wall second, `clock.speedup`. Flag `--max-future`.
+    pub max_future_s: Option<f64>,
+    /// Hz (wall clock), the agents' gossip rate (`gossip.rate_hz` of their config); > 0.
+    /// Default 5 (the agents' default). Sets the reconnect window.
+    pub gossip_rate_hz: f64,
+    /// s (fleet clock): after the station starts, no robot departs as lost for silence before
+    /// this long has passed (robots need the Zenoh lease and a gossip period or two to be
+    /// heard again); ≥ 0. Unset (default): `clock.speedup × (lease + 2 / gossip_rate_hz)`
+    /// with the lease of `zenoh.lease_ms` (Zenoh's 10 s when unset).
+    pub reconnect_window_s: Option<f64>,
     /// Hz (wall clock), status publication rate; in (0, 100]. Default 1. Flag `--status-rate`.
     pub status_rate_hz: f64,
     /// How many recent steady separation errors the status's `errors.live` covers; ≥ 1.
@@ -78,6 +99,10 @@ impl Default for StationConfig {
             queue_ring: 0.3,
             queue_dwell: 5.0,
             stale_after: 10.0,
+            members: Vec::new(),
+            max_future_s: None,
+            gossip_rate_hz: 5.0,
+            reconnect_window_s: None,
             status_rate_hz: 1.0,
             stats_window: 20,
             status_separations: 10,
@@ -154,6 +179,32 @@ impl Validate for StationConfig {
             "must be finite and > 0 s",
             self.stale_after,
         )?;
+        for (i, m) in self.members.iter().enumerate() {
+            RobotId::new(m.as_str())
+                .map_err(|e| ConfigError::invalid(format!("members[{i}]"), e.to_string()))?;
+        }
+        if let Some(f) = self.max_future_s {
+            check(
+                "max_future_s",
+                f.is_finite() && f >= 0.0,
+                "must be finite and >= 0 s",
+                f,
+            )?;
+        }
+        check(
+            "gossip_rate_hz",
+            self.gossip_rate_hz.is_finite() && self.gossip_rate_hz > 0.0,
+            "must be finite and > 0 Hz",
+            self.gossip_rate_hz,
+        )?;
+        if let Some(w) = self.reconnect_window_s {
+            check(
+                "reconnect_window_s",
+                w.is_finite() && w >= 0.0,
+                "must be finite and >= 0 s",
+                w,
+            )?;
+        }
         check(
             "status_rate_hz",
             self.status_rate_hz.is_finite()
@@ -208,6 +259,35 @@ impl StationConfig {
             stats_window: self.stats_window,
             status_separations: self.status_separations,
             fallback_discharge: self.capacity_discharge,
+            peers: self.peer_rules(),
+        })
+    }
+
+    /// The admission rules for estimates: the agents' peer-table rules, with the station's
+    /// staleness and members, and sequence bounds for any gossip rate.
+    pub fn peer_rules(&self) -> PeerTableConfig {
+        PeerTableConfig {
+            max_age: self.stale_after,
+            max_future: self.max_future_s.unwrap_or(self.clock.speedup),
+            // Liveliness only removes (a robot without a token is still heard).
+            require_liveliness: false,
+            members: (!self.members.is_empty()).then(|| {
+                self.members
+                    .iter()
+                    .filter_map(|m| RobotId::new(m.as_str()).ok())
+                    .collect::<BTreeSet<_>>()
+            }),
+            seq_slack: SEQ_SLACK,
+            max_seq_rate: MAX_SEQ_RATE,
+            ..PeerTableConfig::default()
+        }
+    }
+
+    /// s (fleet clock), the reconnect window after a start.
+    pub fn reconnect_window(&self) -> f64 {
+        self.reconnect_window_s.unwrap_or_else(|| {
+            let lease = self.zenoh.lease_ms.map_or(10.0, |ms| ms as f64 / 1000.0);
+            self.clock.speedup * (lease + 2.0 / self.gossip_rate_hz)
         })
     }
 }

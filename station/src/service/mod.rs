@@ -4,10 +4,13 @@
 //! channel: latest samples win under overload), liveliness changes (FIFO), and capacity
 //! queries (FIFO) to it, and a timer drives the status feed. Every occupancy event is appended
 //! to the log and fsync'ed *before* it is published on the events feed; an event that cannot
-//! be logged is not published (and is counted in `counters.log_errors`).
+//! be logged yet (a full disk) is held, in order, and retried every status tick
+//! ([`journal::Journal`]): published late, never unlogged.
 
+pub mod capacity;
 pub mod config;
 pub mod core;
+pub mod journal;
 pub mod selector;
 pub mod status;
 
@@ -25,7 +28,8 @@ use zenoh::Session;
 
 use self::config::StationConfig;
 use self::core::{FeasibilityChange, StationCore};
-use crate::eventlog::EventLog;
+use self::journal::Journal;
+use crate::eventlog::{quarantine_path, EventLog, Opened};
 
 /// Capacity of the estimate ring channel (samples).
 const ESTIMATE_RING: usize = 1024;
@@ -38,35 +42,18 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
     let mut core = StationCore::new(core_cfg);
 
     let log_path = cfg.log_file();
-    let (mut log, recovered) =
+    let (log, opened) =
         EventLog::open(&log_path, station.as_str()).context("opening the durable event log")?;
-    if recovered.torn_tail_bytes > 0 || recovered.corrupt_lines > 0 {
-        tracing::warn!(
-            path = %log_path.display(),
-            torn_tail_bytes = recovered.torn_tail_bytes,
-            corrupt_lines = recovered.corrupt_lines,
-            "event log had a torn tail or corrupt lines; they were dropped"
-        );
-    }
-    let mismatches = core.restore(clock.now(), &recovered.records);
+    report_opened(&log_path, &opened);
+    let mismatches = core.restore(clock.now(), &opened.recovered.records);
     if mismatches > 0 {
         tracing::warn!(
             mismatches,
             "replaying the event log did not reproduce every event (configuration changed?)"
         );
     }
-    {
-        let c = core.counters_mut();
-        c.log_corrupt_lines = recovered.corrupt_lines;
-        c.log_torn_tail_bytes = recovered.torn_tail_bytes;
-        c.log_next_seq = log.next_seq();
-    }
-    tracing::info!(
-        path = %log_path.display(),
-        restored = recovered.records.len(),
-        next_seq = log.next_seq(),
-        "event log open"
-    );
+    let mut journal = Journal::new(log, &opened);
+    drop(opened);
 
     let session = session::open(&cfg.zenoh).await?;
     let status_key = keys::station_status(&fleet, &station);
@@ -98,10 +85,14 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
         .await
         .map_err(|e| declare("capacity queryable", &capacity_key, e))?;
     let _token = liveliness::declare_token(&session, keys::alive_station(&fleet, &station)).await?;
+    // Robots need the lease and a gossip period or two to be heard again.
+    let window = cfg.reconnect_window();
+    core.hold_departures_until(clock.now() + window);
     tracing::info!(
         fleet = fleet.as_str(),
         station = station.as_str(),
         status = %status_key,
+        reconnect_window_s = window,
         "station up"
     );
 
@@ -136,9 +127,8 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
             _ = tick.tick() => {
                 let now = clock.now();
                 core.tick(now, &mut events);
-                publish_events(&mut core, &mut log, &events_pub, &events).await;
-                events.clear();
-                let (st, change) = core.status(now);
+                publish_events(&mut core, &mut journal, &events_pub, &mut events).await;
+                let (st, change) = core.status(now, journal.status());
                 match change {
                     Some(FeasibilityChange::BecameInfeasible(alarms)) => tracing::warn!(
                         alarms = ?alarms,
@@ -160,37 +150,53 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
                 }
             }
         }
-        publish_events(&mut core, &mut log, &events_pub, &events).await;
+        if !events.is_empty() {
+            publish_events(&mut core, &mut journal, &events_pub, &mut events).await;
+        }
     };
     tracing::info!("station shutting down");
     close(session).await;
     result
 }
 
-/// Logs (fsync) then publishes each event, in order.
+/// Says what opening the log found (WARN for anything lost or refused).
+fn report_opened(path: &std::path::Path, opened: &Opened) {
+    let r = &opened.recovered;
+    for finding in &r.findings {
+        tracing::warn!(path = %path.display(), "event log: {finding}");
+    }
+    if let Some(m) = &opened.moved {
+        tracing::warn!(
+            quarantine = %quarantine_path(path).display(),
+            records = m.records,
+            after_seq = m.after_seq,
+            "event log: bad tail moved to the quarantine file; its sequence numbers are spent"
+        );
+    }
+    tracing::info!(
+        path = %path.display(),
+        restored = r.records.len(),
+        lost_records = r.lost_records(),
+        "event log open"
+    );
+}
+
+/// Queues `events` (drained) behind any held ones, then logs (fsync) and publishes, in order,
+/// every event the disk takes.
 async fn publish_events(
     core: &mut StationCore,
-    log: &mut EventLog,
+    journal: &mut Journal,
     publisher: &zenoh::pubsub::Publisher<'_>,
-    events: &[OccupancyEvent],
+    events: &mut Vec<OccupancyEvent>,
 ) {
-    for event in events {
-        match log.append(event.clone()) {
-            Ok((record, line)) => {
-                core.counters_mut().events_logged += 1;
-                core.counters_mut().log_next_seq = log.next_seq();
-                tracing::info!(seq = record.seq, event = ?record.event, "station event");
-                match publisher.put(line.trim_end().to_owned()).await {
-                    Ok(()) => core.counters_mut().events_published += 1,
-                    Err(e) => {
-                        core.counters_mut().publish_errors += 1;
-                        tracing::warn!(seq = record.seq, "event put failed: {e}");
-                    }
-                }
-            }
+    journal.push(events.drain(..));
+    for (record, line) in journal.flush() {
+        tracing::info!(seq = record.seq, event = ?record.event, "station event");
+        match publisher.put(line.trim_end().to_owned()).await {
+            Ok(()) => core.counters_mut().events_published += 1,
             Err(e) => {
-                core.counters_mut().log_errors += 1;
-                tracing::error!(event = ?event, "event NOT published, it could not be logged: {e}");
+                core.counters_mut().publish_errors += 1;
+                tracing::warn!(seq = record.seq, "event put failed: {e}");
             }
         }
     }

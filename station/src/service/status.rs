@@ -11,7 +11,7 @@ use homeward_common::wire::{Discharge, Phase};
 use serde::{Deserialize, Serialize};
 
 /// The `schema` field of the status and capacity payloads.
-pub const STATUS_SCHEMA: u32 = 1;
+pub const STATUS_SCHEMA: u32 = 2;
 
 /// The status feed, published ~1 Hz.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,6 +47,11 @@ pub struct StationStatus {
     /// Robots that waited in the ring while another was inside, whole history.
     pub queueing: u64,
     pub capacity: CapacityStatus,
+    /// Robot ids claimed by two processes (or two sources in one incarnation): the estimates
+    /// of the incarnation the station follows move the occupancy, the rival's are refused.
+    pub duplicates: Vec<DuplicateStatus>,
+    /// The durable event log.
+    pub log: LogStatus,
     pub counters: Counters,
 }
 
@@ -89,6 +94,35 @@ pub struct RobotStatus {
     pub phase: Option<Phase>,
     /// Its advertised discharge model.
     pub discharge: Option<Discharge>,
+    /// The incarnation the station follows.
+    pub incarnation: Option<u64>,
+    /// A plausibility verdict in force: the robot is not counted for capacity.
+    pub quarantine: Option<QuarantineStatus>,
+}
+
+/// A plausibility verdict in force on a robot (the agents' rules).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QuarantineStatus {
+    /// The verdict, e.g. `inconsistent_arrival`.
+    pub reason: String,
+    /// s, since and until when.
+    pub since: f64,
+    pub until: f64,
+    /// Verdicts so far.
+    pub offences: u32,
+}
+
+/// A robot id claimed twice.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DuplicateStatus {
+    pub robot: String,
+    /// The incarnation followed, and the other one seen last.
+    pub accepted_incarnation: u64,
+    pub rival_incarnation: u64,
+    /// Rival estimates refused.
+    pub rejected: u64,
+    /// s, when the rival was last heard.
+    pub last_seen: f64,
 }
 
 /// Separation-error statistics, s (error = separation − `δ_t`).
@@ -147,8 +181,12 @@ pub struct CapacityReply {
     pub robots_seen: Vec<String>,
     /// V, `V̄_m` of the report (copied for convenience).
     pub v_m_bar: Option<f64>,
-    /// Exactly `homeward_common::capacity::capacity_report` of the inputs.
+    /// `homeward_common::capacity::capacity_report` of the inputs, every figure physical: a
+    /// `V̄_m` outside `[V_lb, V0]` is `null` and named in `problems` (the report then says
+    /// infeasible).
     pub report: CapacityReport,
+    /// Figures withheld as not physical.
+    pub problems: Vec<String>,
 }
 
 /// Counters since the process started (except `restored_events`).
@@ -158,20 +196,20 @@ pub struct Counters {
     pub estimates_received: u64,
     pub estimates_accepted: u64,
     pub rejected_total: u64,
-    /// Rejections by reason: `bad_key`, `version`, `trailing_bytes`, `malformed`,
-    /// `non_finite`, `invalid_value`, `bad_id`, `robot_mismatch`, `out_of_order`, `duplicate`.
+    /// Rejections by reason: `bad_key`, or a peer-table reason (`malformed`, `version`,
+    /// `trailing_bytes`, `non_finite`, `invalid`, `bad_id`, `key_mismatch`, `unknown_robot`,
+    /// `duplicate_seq`, `out_of_order`, `seq_jump`, `seq_conflict`, `incarnation_conflict`,
+    /// `from_future`, `too_old`).
     pub rejected: BTreeMap<String, u64>,
     /// Liveliness tokens appeared / vanished.
     pub liveliness_up: u64,
     pub liveliness_down: u64,
-    /// Inside robots forgotten for silence (`stale_after`).
+    /// Inside robots forgotten for silence (`stale_after`, never inside the reconnect window).
     pub forgotten_stale: u64,
-    /// Events appended (and fsync'ed) to the log this run.
-    pub events_logged: u64,
-    /// Events published on the events feed this run.
+    /// Plausibility verdicts on robots (each opens or extends a quarantine).
+    pub verdicts: BTreeMap<String, u64>,
+    /// Events published on the events feed this run (each logged first, see [`LogStatus`]).
     pub events_published: u64,
-    /// Events that could not be logged (and so were not published).
-    pub log_errors: u64,
     /// Puts that failed.
     pub publish_errors: u64,
     /// Capacity queries answered / refused (bad selector or no answer).
@@ -179,9 +217,36 @@ pub struct Counters {
     pub query_errors: u64,
     /// Records read back from the log at start.
     pub restored_events: u64,
-    /// Corrupt lines skipped and torn-tail bytes dropped when the log was opened.
-    pub log_corrupt_lines: u64,
-    pub log_torn_tail_bytes: u64,
-    /// The next sequence number of the log.
-    pub log_next_seq: u64,
+}
+
+/// The durable event log's health (`log` in the status).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct LogStatus {
+    /// The log file.
+    pub path: String,
+    /// The sequence number the next event gets.
+    pub next_seq: u64,
+    /// The last append succeeded (false while the disk refuses writes: events are held).
+    pub writable: bool,
+    /// Events waiting for the disk, in order; published once logged.
+    pub pending: usize,
+    /// Events dropped because more than `MAX_PENDING` were waiting.
+    pub dropped: u64,
+    /// Events appended and fsync'ed this run.
+    pub logged: u64,
+    /// Appends that failed this run (each retried).
+    pub write_errors: u64,
+    /// The last append error, while not writable.
+    pub last_error: Option<String>,
+    /// Found when the log was opened: records read back, corrupt lines left in place, good
+    /// records refused for a repeated or backward `seq`, records lost (gaps in `seq` and a
+    /// bad tail), records of the tail moved to the quarantine file, bytes of that tail, and
+    /// the quarantine file's entries (this run's included).
+    pub restored: u64,
+    pub corrupt_lines: u64,
+    pub refused_records: u64,
+    pub lost_records: u64,
+    pub quarantined_now: u64,
+    pub torn_tail_bytes: u64,
+    pub quarantine_entries: u64,
 }
