@@ -5,6 +5,7 @@
 
 use std::collections::BTreeSet;
 
+use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::agent::{AgentParams, Gains};
 pub use homeward_common::battery::BatterySettings;
 use homeward_common::battery::ExponentialBattery;
@@ -57,6 +58,10 @@ pub struct AgentConfig {
     pub path: PathSettings,
     /// Zenoh.
     pub zenoh: ZenohSettings,
+    /// The fleet's members by role (`[access]`: `robots`, `stations`, `dashboards`,
+    /// `routers`): with it, only their certificates may speak, each for itself (needs
+    /// `[zenoh.tls]`). Default none.
+    pub access: Option<AccessSettings>,
     /// Logging.
     pub log: LogSettings,
 }
@@ -76,6 +81,7 @@ impl Default for AgentConfig {
             station: StationSettings::default(),
             path: PathSettings::default(),
             zenoh: ZenohSettings::default(),
+            access: None,
             log: LogSettings::default(),
         }
     }
@@ -562,6 +568,13 @@ impl DaemonConfig for AgentConfig {
     fn zenoh(&self) -> &ZenohSettings {
         &self.zenoh
     }
+    fn session_settings(&self) -> Result<ZenohSettings, ConfigError> {
+        let mut z = self.zenoh.clone();
+        z.access_control = rules_for(self.access.as_ref(), &self.fleet).map_err(|e| {
+            ConfigError::invalid(format!("access.{}", e.field), e.source.to_string())
+        })?;
+        Ok(z)
+    }
     fn log(&self) -> &LogSettings {
         &self.log
     }
@@ -622,7 +635,7 @@ impl Validate for AgentConfig {
                 ),
             ));
         }
-        self.zenoh.validate("zenoh")?;
+        self.session_settings()?.validate("zenoh")?;
         Ok(())
     }
 }

@@ -7,6 +7,7 @@
 //! Equation numbers such as (5.31) are those of H. Fouad's thesis *Control Barrier Functions
 //! for Energy Sufficiency in Mobile Robot Systems*.
 
+pub mod access;
 pub mod agent;
 pub mod battery;
 pub mod capacity;

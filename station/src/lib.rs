@@ -12,6 +12,7 @@
 pub mod capacity_cli;
 pub mod eventlog;
 pub mod log_cli;
+pub mod router_cli;
 pub mod run_cli;
 pub mod service;
 

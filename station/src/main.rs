@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use homeward_station::{capacity_cli, log_cli, run_cli, EXIT_USAGE};
+use homeward_station::{capacity_cli, log_cli, router_cli, run_cli, EXIT_USAGE};
 
 /// Homeward charging-station service and operator tools.
 #[derive(Debug, Parser)]
@@ -21,8 +21,11 @@ enum Command {
     /// Run the charging-station service: occupancy, arrival statistics, durable event log,
     /// status/events feeds, capacity queryable (SIGINT/SIGTERM to stop).
     Run(Box<run_cli::RunArgs>),
-    /// Print or export (--csv) the station's durable event log.
+    /// Print or export (--csv) the station's durable event log, or verify it (--check).
     Log(log_cli::LogArgs),
+    /// Run a Zenoh router for a large fleet (robots and stations connect as clients); with
+    /// [zenoh.tls] and [access] it enforces who may say what.
+    Router(Box<router_cli::RouterArgs>),
 }
 
 fn main() -> ExitCode {
@@ -38,10 +41,14 @@ fn main() -> ExitCode {
     if let Command::Run(args) = &cli.command {
         return run_cli::run(args);
     }
+    if let Command::Router(args) = &cli.command {
+        return router_cli::run(args);
+    }
     homeward_transport::logging::init_tool();
     match cli.command {
         Command::Capacity(args) => capacity_cli::run(&args),
         Command::Run(args) => run_cli::run(&args),
         Command::Log(args) => log_cli::run(&args),
+        Command::Router(args) => router_cli::run(&args),
     }
 }

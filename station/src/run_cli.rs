@@ -146,6 +146,7 @@ impl RunArgs {
             let m = match m {
                 ZenohMode::Peer => "peer",
                 ZenohMode::Client => "client",
+                ZenohMode::Router => "router",
             };
             o.push(Override::flag("--mode", "zenoh.mode", m));
         }

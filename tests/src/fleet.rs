@@ -12,17 +12,20 @@ use homeward_common::ids::FleetId;
 use crate::{agent_bin, free_port, sim_bin, unique, Child};
 
 /// The command line of `homeward-sim robot` for `robot`, stepping `rate_hz` times per wall
-/// second on the shared clock: a peer that joins the mesh through its agent's port (so that its
-/// ground truth stays observable while its agent is down).
+/// second on the shared clock: a peer that joins the mesh through `connect` (its agent's
+/// endpoint, so that its ground truth stays observable while its agent is down), listening on
+/// a free loopback port of the same protocol.
 pub fn robot_args(
     fleet: &FleetId,
     robot: &str,
     speedup: f64,
     epoch: f64,
-    agent_port: u16,
+    connect: &str,
     rate_hz: f64,
     extra: &[String],
 ) -> Vec<String> {
+    let scheme = connect.split('/').next().unwrap_or("tcp");
+    let listen = format!("{scheme}/127.0.0.1:0");
     let mut a: Vec<String> = [
         "robot",
         "--fleet",
@@ -34,9 +37,9 @@ pub fn robot_args(
         "--epoch",
         &epoch.to_string(),
         "--listen",
-        "tcp/127.0.0.1:0",
+        &listen,
         "--connect",
-        &format!("tcp/127.0.0.1:{agent_port}"),
+        connect,
         "--set",
         &format!("rate_hz={rate_hz}"),
         "--set",
@@ -156,7 +159,7 @@ impl Fleet {
             robot,
             self.speedup,
             self.epoch,
-            port,
+            &format!("tcp/127.0.0.1:{port}"),
             self.robot_rate_hz,
             &self.robot_extra,
         );

@@ -23,6 +23,7 @@
 pub mod bench;
 pub mod fleet;
 pub mod observer;
+pub mod pki;
 pub mod robot_io;
 pub mod station;
 pub mod swarm;
@@ -118,6 +119,29 @@ fn workspace_bin(name: &str, env_override: &str) -> PathBuf {
         }
         if let Some(target) = dir.parent() {
             cmd.env("CARGO_TARGET_DIR", target);
+        }
+        // What cargo sets for this test process only: a build script that watches one of these
+        // (ring watches CARGO_MANIFEST_DIR) would otherwise rebuild on every alternation
+        // between this build and the developer's own.
+        for (k, _) in std::env::vars_os() {
+            let k = k.to_string_lossy().into_owned();
+            let test_only = [
+                "CARGO_MANIFEST_",
+                "CARGO_PKG_",
+                "CARGO_BIN_",
+                "CARGO_CRATE_",
+            ]
+            .iter()
+            .any(|p| k.starts_with(p))
+                || [
+                    "CARGO_PRIMARY_PACKAGE",
+                    "CARGO_TARGET_TMPDIR",
+                    "CARGO_RUSTC_CURRENT_DIR",
+                ]
+                .contains(&k.as_str());
+            if test_only {
+                cmd.env_remove(&k);
+            }
         }
         let status = cmd
             .current_dir(env!("CARGO_MANIFEST_DIR"))

@@ -45,10 +45,16 @@ impl Observer {
             connect: vec![seed.to_owned()],
             ..ZenohSettings::default()
         };
+        Self::connect_with(fleet, &settings).await
+    }
+
+    /// As [`Observer::connect`], with the session settings given (e.g. a dashboard's
+    /// certificate in a secure swarm).
+    pub async fn connect_with(fleet: &FleetId, settings: &ZenohSettings) -> Self {
         let session = within(
             DEADLINE,
             "observer session",
-            homeward_transport::session::open(&settings),
+            homeward_transport::session::open(settings),
         )
         .await
         .expect("observer session");

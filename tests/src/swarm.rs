@@ -6,6 +6,8 @@
 //! Topology: every agent and the station are peers listening on their own per-test ports,
 //! multicast off, gossip scouting on, connected to the station's port as their seed; each
 //! simulated robot is a peer that joins through its agent's port (kept across restarts).
+//! [`Swarm::secure`] runs the same fleet over mutual TLS with the access rules on every node,
+//! as a peer mesh or behind a `homeward-station router` (every process its client).
 //!
 //! Measurements: separations, overlaps and cycles with
 //! [`ArrivalTracker`](homeward_common::occupancy::ArrivalTracker) — the very tracker the station
@@ -18,12 +20,15 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use homeward_common::access::AccessSettings;
 use homeward_common::ids::FleetId;
 use homeward_common::keys;
 use homeward_common::occupancy::{ArrivalTracker, OccupancyConfig, OccupancyEvent, Separation};
 use homeward_common::wire::{self, Phase};
+use homeward_transport::{ZenohMode, ZenohSettings};
 use zenoh::Session;
 
+use crate::pki::Pki;
 use crate::{free_port, robot_args, sim_bin, unique, within, Child, DEADLINE};
 
 pub use crate::station_bin;
@@ -116,8 +121,26 @@ pub struct Swarm {
     pub agent_extra: BTreeMap<String, Vec<String>>,
     /// Extra `--set` assignments of one simulated robot, by robot id.
     pub robot_extra: BTreeMap<String, Vec<String>>,
+    /// Mutual TLS and access rules on every link ([`Swarm::secure`]).
+    pub security: Option<Security>,
+    /// The router of the router topology.
+    pub router: Option<Child>,
+    pub router_port: u16,
     dir: PathBuf,
 }
+
+/// How a secure swarm runs.
+#[derive(Debug, Clone)]
+pub struct Security {
+    /// The fleet CA and every node's certificate.
+    pub pki: Pki,
+    /// Behind a router (every process its client) rather than a peer mesh.
+    pub router: bool,
+}
+
+/// The dashboards a secure swarm has certificates for: the recorder, an observer, and one the
+/// test may use as it likes.
+pub const DASHBOARDS: [&str; 3] = ["recorder", "observer", "test"];
 
 impl Swarm {
     /// A swarm with a fresh fleet id, ports and folder; nothing started yet.
@@ -140,13 +163,138 @@ impl Swarm {
             agent_ports,
             agent_extra: BTreeMap::new(),
             robot_extra: BTreeMap::new(),
+            security: None,
+            router: None,
+            router_port: free_port(),
             dir,
         }
     }
 
-    /// The station's endpoint (every process's seed).
+    /// A swarm over mutual TLS with the access rules, a peer mesh or (`router`) behind a
+    /// router; certificates for every node and for [`DASHBOARDS`].
+    pub fn secure(spec: SwarmSpec, router: bool) -> Self {
+        let mut swarm = Self::new(spec);
+        let mut names: Vec<String> = Vec::new();
+        for r in swarm.robot_ids() {
+            names.push(format!("agent.{r}"));
+            names.push(format!("robot.{r}"));
+        }
+        names.push("station.dock".into());
+        names.push("router.core".into());
+        names.extend(DASHBOARDS.iter().map(|d| format!("dashboard.{d}")));
+        let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+        let pki = Pki::new(&swarm.dir.join("pki"), &refs);
+        swarm.security = Some(Security { pki, router });
+        swarm
+    }
+
+    fn behind_router(&self) -> bool {
+        self.security.as_ref().is_some_and(|s| s.router)
+    }
+
+    /// `tls` for a secure swarm, else `tcp`.
+    pub fn scheme(&self) -> &'static str {
+        if self.security.is_some() {
+            "tls"
+        } else {
+            "tcp"
+        }
+    }
+
+    /// Every process's seed: the station's endpoint, or the router's.
     pub fn seed(&self) -> String {
-        format!("tcp/127.0.0.1:{}", self.station_port)
+        let port = if self.behind_router() {
+            self.router_port
+        } else {
+            self.station_port
+        };
+        format!("{}/127.0.0.1:{port}", self.scheme())
+    }
+
+    /// The fleet's members, as every secure node's `[access]` names them.
+    pub fn access(&self) -> AccessSettings {
+        AccessSettings {
+            robots: self.robot_ids(),
+            stations: vec!["dock".into()],
+            dashboards: DASHBOARDS.iter().map(|d| (*d).to_owned()).collect(),
+            routers: if self.behind_router() {
+                vec!["core".into()]
+            } else {
+                Vec::new()
+            },
+        }
+    }
+
+    /// `--set` assignments of a secure node with certificate `cn`: its certificate, the access
+    /// rules, and (behind a router) client mode without listening.
+    fn security_sets(&self, cn: &str) -> Vec<String> {
+        let Some(sec) = &self.security else {
+            return Vec::new();
+        };
+        let list = |v: &[String]| {
+            v.iter()
+                .map(|x| format!("\"{x}\""))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        let a = self.access();
+        let mut sets = sec.pki.sets(cn);
+        sets.extend([
+            format!("access.robots=[{}]", list(&a.robots)),
+            format!("access.stations=[{}]", list(&a.stations)),
+            format!("access.dashboards=[{}]", list(&a.dashboards)),
+            format!("access.routers=[{}]", list(&a.routers)),
+        ]);
+        if sec.router && !cn.starts_with("router.") {
+            sets.push("zenoh.mode=\"client\"".into());
+            sets.push("zenoh.listen=[]".into());
+            // A client gives up at once if its router is not listening yet.
+            sets.push(
+                "zenoh.overrides=[\"listen/exit_on_failure:false\",\"connect/timeout_ms:15000\"]"
+                    .into(),
+            );
+        }
+        sets
+    }
+
+    /// Settings for a session of the test process as dashboard `name` (one of [`DASHBOARDS`]
+    /// for a secure swarm): the seed, and for a secure swarm its certificate and the rules.
+    pub fn session_settings(&self, name: &str) -> ZenohSettings {
+        let mut z = ZenohSettings {
+            listen: vec![format!("{}/127.0.0.1:{}", self.scheme(), free_port())],
+            connect: vec![self.seed()],
+            overrides: vec!["listen/exit_on_failure:false".to_owned()],
+            ..ZenohSettings::default()
+        };
+        if let Some(sec) = &self.security {
+            z.tls = Some(sec.pki.tls(&format!("dashboard.{name}")));
+            z.access_control = Some(
+                self.access()
+                    .access_control(&self.fleet)
+                    .expect("valid access settings"),
+            );
+            if sec.router {
+                z.mode = ZenohMode::Client;
+                z.listen.clear();
+                z.overrides.push("connect/timeout_ms:15000".into());
+            }
+        }
+        z
+    }
+
+    /// Starts the router of the router topology on its port.
+    pub fn start_router(&mut self) {
+        let mut args: Vec<String> = vec![
+            "router".into(),
+            "--fleet".into(),
+            self.fleet.as_str().into(),
+            "--listen".into(),
+            self.seed(),
+        ];
+        for set in self.security_sets("router.core") {
+            args.extend(["--set".to_owned(), set]);
+        }
+        self.router = Some(Child::spawn("router", &station_bin(), &args, &[]));
     }
 
     /// Robot ids `r1..rN`.
@@ -164,7 +312,7 @@ impl Swarm {
             "--station",
             "dock",
             "--listen",
-            &self.seed(),
+            &format!("{}/127.0.0.1:{}", self.scheme(), self.station_port),
             "--zenoh-cfg",
             "listen/exit_on_failure:false",
             "--radius",
@@ -189,6 +337,13 @@ impl Swarm {
         .iter()
         .map(|a| (*a).to_owned())
         .collect();
+        let mut args = args;
+        if self.behind_router() {
+            args.extend(["--connect".to_owned(), self.seed()]);
+        }
+        for set in self.security_sets("station.dock") {
+            args.extend(["--set".to_owned(), set]);
+        }
         self.station = Some(Child::spawn("station", &station_bin(), &args, &[]));
     }
 
@@ -219,6 +374,7 @@ impl Swarm {
             "control.command_ttl_s=0.1".to_owned(),
             members,
         ];
+        sets.extend(self.security_sets(&format!("agent.{robot}")));
         sets.extend(self.agent_extra.get(&robot).cloned().unwrap_or_default());
         let port = self.agent_ports[&robot];
         let mut args: Vec<String> = [
@@ -231,7 +387,7 @@ impl Swarm {
             "--epoch",
             &self.epoch.to_string(),
             "--listen",
-            &format!("tcp/127.0.0.1:{port}"),
+            &format!("{}/127.0.0.1:{port}", self.scheme()),
             "--connect",
             &self.seed(),
             "--zenoh-cfg",
@@ -257,13 +413,19 @@ impl Swarm {
             format!("station.t_ch={}", s.t_ch),
             format!("seed={k}"),
         ];
+        sets.extend(self.security_sets(&format!("robot.{robot}")));
         sets.extend(self.robot_extra.get(&robot).cloned().unwrap_or_default());
+        let connect = if self.behind_router() {
+            self.seed()
+        } else {
+            format!("{}/127.0.0.1:{}", self.scheme(), self.agent_ports[&robot])
+        };
         let args = robot_args(
             &self.fleet,
             &robot,
             s.speedup,
             self.epoch,
-            self.agent_ports[&robot],
+            &connect,
             s.control_rate_hz,
             &sets,
         );
@@ -273,6 +435,9 @@ impl Swarm {
 
     /// Starts the station, every agent and every simulated robot.
     pub fn start_all(&mut self) {
+        if self.behind_router() {
+            self.start_router();
+        }
         self.start_station();
         for k in 0..self.spec.robots {
             self.start_agent(k);
@@ -299,8 +464,9 @@ impl Swarm {
 
     /// Every child's log tail, for failure messages.
     pub fn logs(&self) -> String {
-        self.station
+        self.router
             .iter()
+            .chain(self.station.iter())
             .chain(self.agents.values())
             .chain(self.robots.values())
             .map(|c| format!("--- {} ---\n{}", c.name(), c.log_tail(20)))
@@ -312,8 +478,9 @@ impl Swarm {
     pub fn assert_running(&mut self) {
         let mut dead = Vec::new();
         for c in self
-            .station
+            .router
             .iter_mut()
+            .chain(self.station.iter_mut())
             .chain(self.agents.values_mut())
             .chain(self.robots.values_mut())
         {
@@ -404,12 +571,7 @@ impl Recorder {
     /// forgeries of real robot ids: the instrument must not be fooled by them).
     pub async fn connect_ignoring(swarm: &Swarm, ignore: &[u64]) -> Self {
         let ignore = ignore.to_vec();
-        let settings = homeward_transport::ZenohSettings {
-            listen: vec![format!("tcp/127.0.0.1:{}", free_port())],
-            connect: vec![swarm.seed()],
-            overrides: vec!["listen/exit_on_failure:false".to_owned()],
-            ..homeward_transport::ZenohSettings::default()
-        };
+        let settings = swarm.session_settings("recorder");
         let session = within(
             DEADLINE,
             "recorder session",

@@ -80,7 +80,7 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
     let mut sim = Child::spawn(
         "path-r1.robot",
         &sim_bin(),
-        &robot_args(&fleet, "r1", 2.0, epoch, port, 20.0, &robot_sets),
+        &robot_args(&fleet, "r1", 2.0, epoch, &seed, 20.0, &robot_sets),
         &[],
     );
 

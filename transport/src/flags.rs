@@ -137,6 +137,11 @@ pub trait DaemonConfig: Serialize {
     fn zenoh(&self) -> &ZenohSettings;
     /// The log settings.
     fn log(&self) -> &LogSettings;
+    /// The Zenoh settings the session opens with: [`DaemonConfig::zenoh`] with the daemon's
+    /// access rules filled in.
+    fn session_settings(&self) -> Result<ZenohSettings, ConfigError> {
+        Ok(self.zenoh().clone())
+    }
     /// The configuration as `--print-config` shows it (TOML, computed defaults filled in).
     fn printable(&self) -> Result<String, ConfigError> {
         toml::to_string_pretty(self).map_err(|e| ConfigError::Merged(e.to_string()))
@@ -159,8 +164,16 @@ where
             return Exit::Config;
         }
     };
-    // Zenoh's own checks of the session settings (file, KEY:VALUE) are configuration errors.
-    if let Err(e) = cfg.zenoh().to_config() {
+    // Zenoh's own checks of the session settings (file, KEY:VALUE) and what this build cannot
+    // enforce are configuration errors.
+    let settings = match cfg.session_settings() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{name}: configuration error: {e}");
+            return Exit::Config;
+        }
+    };
+    if let Err(e) = settings.to_config() {
         eprintln!("{name}: configuration error: {e}");
         return Exit::Config;
     }
@@ -193,7 +206,7 @@ where
     };
     let result: anyhow::Result<()> = runtime.block_on(async move {
         let shutdown = shutdown::install()?;
-        let session = session::open(cfg.zenoh())
+        let session = session::open(&settings)
             .await
             .context("opening the zenoh session")?;
         daemon(cfg, session, shutdown).await

@@ -25,12 +25,14 @@ pub mod keys;
 pub mod liveliness;
 pub mod logging;
 pub mod pubsub;
+pub mod security;
 pub mod session;
 pub mod shutdown;
 
 pub use clock::{ClockSettings, FleetClock};
 pub use config::{ConfigError, Loader, Override};
 pub use exit::Exit;
+pub use security::TlsSettings;
 pub use session::{ZenohMode, ZenohSettings};
 pub use shutdown::Shutdown;
 
@@ -61,6 +63,9 @@ pub enum TransportError {
         /// Zenoh's message.
         reason: String,
     },
+    /// A setting asks for what this build cannot enforce.
+    #[error(transparent)]
+    Unenforceable(#[from] crate::security::Unenforceable),
     /// Opening the session failed (bad endpoint, port in use, unreachable client seed, ...).
     #[error("opening the zenoh session failed: {0}")]
     Open(String),

@@ -10,6 +10,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
+use crate::security::{self, TlsSettings};
 use crate::TransportError;
 
 /// Zenoh session mode.
@@ -20,6 +21,8 @@ pub enum ZenohMode {
     Peer,
     /// A client of a router (or peer): the scalable layout for large fleets.
     Client,
+    /// A router (`homeward-station router`): forwards for its clients.
+    Router,
 }
 
 impl ZenohMode {
@@ -27,6 +30,7 @@ impl ZenohMode {
         match self {
             ZenohMode::Peer => "peer",
             ZenohMode::Client => "client",
+            ZenohMode::Router => "router",
         }
     }
 }
@@ -35,7 +39,7 @@ impl ZenohMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ZenohSettings {
-    /// `"peer"` or `"client"`. Default `"peer"`. Env `HOMEWARD_ZENOH__MODE`.
+    /// `"peer"`, `"client"` or `"router"` (the router subcommand only). Default `"peer"`. Env `HOMEWARD_ZENOH__MODE`.
     pub mode: ZenohMode,
     /// Endpoints to listen on, e.g. `["tcp/127.0.0.1:7450"]`. Empty (the default): the
     /// file's, or `tcp/127.0.0.1:0` (any free loopback port) without a file — use a named
@@ -57,7 +61,23 @@ pub struct ZenohSettings {
     /// `KEY:VALUE` overrides applied last, VALUE in JSON5, e.g.
     /// `transport/link/tx/lease:2000`. Default empty. Flag `--zenoh-cfg` (repeatable, appends).
     pub overrides: Vec<String>,
+    /// Mutual TLS with the fleet CA (`[zenoh.tls]`: `ca`, `cert`, `key`, `verify_name`).
+    /// Default none (plain TCP, for a closed lab network). With it every endpoint must be
+    /// `tls/`.
+    pub tls: Option<TlsSettings>,
+    /// bytes, the largest message this node reassembles
+    /// (`transport/link/rx/max_message_size`); ≥ 65 536. Default 1 MiB: an estimate is about
+    /// 100 bytes, robot I/O a few KB, a path a few tens of KB.
+    pub max_message_bytes: u64,
+    /// Zenoh's `access_control` section (deny by default, rules on certificate names), built
+    /// by the daemon from its `[access]` settings; needs [`ZenohSettings::tls`]. Not a
+    /// configuration field of its own.
+    #[serde(skip)]
+    pub access_control: Option<serde_json::Value>,
 }
+
+/// The default of [`ZenohSettings::max_message_bytes`].
+pub const DEFAULT_MAX_MESSAGE_BYTES: u64 = 1 << 20;
 
 impl Default for ZenohSettings {
     fn default() -> Self {
@@ -70,12 +90,17 @@ impl Default for ZenohSettings {
             lease_ms: None,
             config_file: None,
             overrides: Vec::new(),
+            tls: None,
+            max_message_bytes: DEFAULT_MAX_MESSAGE_BYTES,
+            access_control: None,
         }
     }
 }
 
 /// The default listen endpoint when neither the settings nor a file give one.
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:0";
+/// The same with `[zenoh.tls]`.
+pub const DEFAULT_LISTEN_TLS: &str = "tls/127.0.0.1:0";
 
 impl ZenohSettings {
     /// Syntactic checks that need no Zenoh: endpoints look like `proto/address`, overrides
@@ -106,7 +131,22 @@ impl ZenohSettings {
                 "must be > 0",
             ));
         }
-        Ok(())
+        if self.max_message_bytes < 65_536 {
+            return Err(ConfigError::invalid(
+                format!("{prefix}.max_message_bytes"),
+                format!("must be >= 65536, got {}", self.max_message_bytes),
+            ));
+        }
+        if let Some(tls) = &self.tls {
+            security::check_files(tls).map_err(|e| ConfigError::invalid(e.field, e.reason))?;
+        }
+        // The whole configuration, as the session would get it: what this build cannot
+        // enforce is refused here, at start-up, naming the setting.
+        match self.to_config() {
+            Ok(_) => Ok(()),
+            Err(TransportError::Unenforceable(e)) => Err(ConfigError::invalid(e.field, e.reason)),
+            Err(e) => Err(ConfigError::invalid(prefix, e.to_string())),
+        }
     }
 
     /// The Zenoh configuration these settings describe.
@@ -131,7 +171,31 @@ impl ZenohSettings {
         if !self.listen.is_empty() {
             set("listen/endpoints", json(&self.listen))?;
         } else if self.config_file.is_none() {
-            set("listen/endpoints", json([DEFAULT_LISTEN]))?;
+            let default = if self.tls.is_some() {
+                DEFAULT_LISTEN_TLS
+            } else {
+                DEFAULT_LISTEN
+            };
+            set("listen/endpoints", json([default]))?;
+        }
+        set(
+            "transport/link/rx/max_message_size",
+            json(self.max_message_bytes),
+        )?;
+        if let Some(tls) = &self.tls {
+            for (key, value) in security::tls_config(tls) {
+                set(key, value)?;
+            }
+        }
+        if let Some(acl) = &self.access_control {
+            if self.tls.is_none() {
+                return Err(security::Unenforceable {
+                    field: "access".into(),
+                    reason: "access rules name certificates: they need [zenoh.tls]".into(),
+                }
+                .into());
+            }
+            set("access_control", acl.to_string())?;
         }
         if !self.connect.is_empty() {
             set("connect/endpoints", json(&self.connect))?;
@@ -150,6 +214,12 @@ impl ZenohSettings {
             };
             set(key, value.to_owned())?;
         }
+        let tls = self.tls.is_some();
+        for which in ["listen", "connect"] {
+            let eps = security::endpoints(&cfg, &format!("{which}/endpoints"));
+            security::check_endpoints(which, &eps, tls)?;
+        }
+        security::check_unsupported(&cfg)?;
         Ok(cfg)
     }
 }

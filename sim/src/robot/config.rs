@@ -2,6 +2,7 @@
 //! by the transport's loader from defaults → TOML file (`--config`) → environment
 //! (`HOMEWARD_SIM_<SECTION>__<FIELD>`) → flags, like the daemons'.
 
+use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::battery::BatterySettings;
 use homeward_common::homing::RobotModel;
 use homeward_common::ids::{FleetId, RobotId};
@@ -76,6 +77,10 @@ pub struct RobotConfig {
     pub power: RobotModel,
     /// Zenoh.
     pub zenoh: ZenohSettings,
+    /// The fleet's members by role (`[access]`: `robots`, `stations`, `dashboards`,
+    /// `routers`): with it, only their certificates may speak, each for itself (needs
+    /// `[zenoh.tls]`). Default none.
+    pub access: Option<AccessSettings>,
     /// Logging.
     pub log: LogSettings,
 }
@@ -108,6 +113,7 @@ impl Default for RobotConfig {
             station: StationSite::default(),
             power: RobotModel::default(),
             zenoh: ZenohSettings::default(),
+            access: None,
             log: LogSettings::default(),
         }
     }
@@ -211,7 +217,7 @@ impl Validate for RobotConfig {
             power.map_err(|e| ConfigError::invalid("power.power", e.to_string()))?;
             reserve.map_err(|e| ConfigError::invalid("power.reserve", e.to_string()))?;
         }
-        self.zenoh.validate("zenoh")?;
+        self.session_settings()?.validate("zenoh")?;
         Ok(())
     }
 }
@@ -219,6 +225,13 @@ impl Validate for RobotConfig {
 impl DaemonConfig for RobotConfig {
     fn zenoh(&self) -> &ZenohSettings {
         &self.zenoh
+    }
+    fn session_settings(&self) -> Result<ZenohSettings, ConfigError> {
+        let mut z = self.zenoh.clone();
+        z.access_control = rules_for(self.access.as_ref(), &self.fleet).map_err(|e| {
+            ConfigError::invalid(format!("access.{}", e.field), e.source.to_string())
+        })?;
+        Ok(z)
     }
     fn log(&self) -> &LogSettings {
         &self.log

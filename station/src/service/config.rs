@@ -5,6 +5,7 @@
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
+use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::ids::{FleetId, RobotId, StationId};
 use homeward_common::occupancy::OccupancyConfig;
 use homeward_common::peers::PeerTableConfig;
@@ -81,6 +82,10 @@ pub struct StationConfig {
     pub capacity_discharge: Option<Discharge>,
     /// Zenoh session (`[zenoh]`).
     pub zenoh: ZenohSettings,
+    /// The fleet's members by role (`[access]`: `robots`, `stations`, `dashboards`,
+    /// `routers`): with it, only their certificates may speak, each for itself (needs
+    /// `[zenoh.tls]`). Default none.
+    pub access: Option<AccessSettings>,
     /// Fleet clock (`[clock]`): `--speedup`, `--epoch`.
     pub clock: ClockSettings,
     /// Logging (`[log]`).
@@ -110,6 +115,7 @@ impl Default for StationConfig {
             state_dir: None,
             capacity_discharge: None,
             zenoh: ZenohSettings::default(),
+            access: None,
             clock: ClockSettings::default(),
             log: LogSettings::default(),
         }
@@ -223,8 +229,8 @@ impl Validate for StationConfig {
             d.validate()
                 .map_err(|e| ConfigError::invalid("capacity_discharge", e.to_string()))?;
         }
-        self.zenoh.validate("zenoh")?;
         self.clock.validate("clock")?;
+        self.session_settings()?.validate("zenoh")?;
         Ok(())
     }
 }
@@ -261,6 +267,17 @@ impl StationConfig {
             fallback_discharge: self.capacity_discharge,
             peers: self.peer_rules(),
         })
+    }
+
+    /// The Zenoh settings the session opens with: `[zenoh]` with the `[access]` rules.
+    pub fn session_settings(&self) -> Result<ZenohSettings, ConfigError> {
+        let fleet = FleetId::new(self.fleet.as_str())
+            .map_err(|e| ConfigError::invalid("fleet", e.to_string()))?;
+        let mut z = self.zenoh.clone();
+        z.access_control = rules_for(self.access.as_ref(), &fleet).map_err(|e| {
+            ConfigError::invalid(format!("access.{}", e.field), e.source.to_string())
+        })?;
+        Ok(z)
     }
 
     /// The admission rules for estimates: the agents' peer-table rules, with the station's

@@ -55,7 +55,7 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
     let mut journal = Journal::new(log, &opened);
     drop(opened);
 
-    let session = session::open(&cfg.zenoh).await?;
+    let session = session::open(&cfg.session_settings()?).await?;
     let status_key = keys::station_status(&fleet, &station);
     let events_key = keys::station_events(&fleet, &station);
     let capacity_key = keys::station_capacity(&fleet, &station);
