@@ -278,9 +278,13 @@ pub struct PeerSettings {
     pub max_future_s: Option<f64>,
     /// Peers count only while their liveliness token `alive/agent/<robot>` is up. Default true.
     pub require_liveliness: bool,
-    /// The fleet's robots; estimates of others are refused (`unknown_robot`). Empty
-    /// (default): any robot.
+    /// The fleet's robots; estimates of others are refused (`unknown_robot`) and their
+    /// liveliness tokens ignored. Empty (default): the `[access]` robots if `[access]` is set,
+    /// else any robot (a warning at start-up).
     pub members: Vec<RobotId>,
+    /// The most robots the peer table holds (a flood of invented ids stops there, see
+    /// `table_full`). ≥ 1. Default 256.
+    pub max_robots: usize,
     /// s (fleet clock), how far a peer's `t_a` may be from the arrival time (5.20) of its own
     /// voltage, `V_m` and model. Default 0.5.
     pub t_a_tolerance_s: f64,
@@ -305,6 +309,7 @@ impl Default for PeerSettings {
             max_future_s: None,
             require_liveliness: true,
             members: Vec::new(),
+            max_robots: homeward_common::peers::DEFAULT_MAX_ROBOTS,
             t_a_tolerance_s: 0.5,
             check_window_s: 60.0,
             min_discharge_ratio: 0.25,
@@ -511,14 +516,28 @@ impl AgentConfig {
     }
 
     /// The peer table's settings.
+    /// The fleet's members: `peers.members`, else the `[access]` robots, else none (any).
+    pub fn members(&self) -> Option<BTreeSet<RobotId>> {
+        if !self.peers.members.is_empty() {
+            return Some(self.peers.members.iter().cloned().collect());
+        }
+        let robots = &self.access.as_ref()?.robots;
+        Some(
+            robots
+                .iter()
+                .filter_map(|r| RobotId::new(r.as_str()).ok())
+                .collect(),
+        )
+    }
+
     pub fn peer_table(&self) -> PeerTableConfig {
         let p = &self.peers;
         PeerTableConfig {
             max_age: self.max_age(),
             max_future: self.max_future(),
             require_liveliness: p.require_liveliness,
-            members: (!p.members.is_empty())
-                .then(|| p.members.iter().cloned().collect::<BTreeSet<_>>()),
+            members: self.members(),
+            max_robots: p.max_robots,
             seq_slack: p.seq_slack,
             // A peer on the same settings sends gossip.rate_hz per wall second; allow four times.
             max_seq_rate: 4.0 * self.gossip.rate_hz / self.clock.speedup,
@@ -569,11 +588,8 @@ impl DaemonConfig for AgentConfig {
         &self.zenoh
     }
     fn session_settings(&self) -> Result<ZenohSettings, ConfigError> {
-        let mut z = self.zenoh.clone();
-        z.access_control = rules_for(self.access.as_ref(), &self.fleet).map_err(|e| {
-            ConfigError::invalid(format!("access.{}", e.field), e.source.to_string())
-        })?;
-        Ok(z)
+        self.zenoh
+            .with_access_control(rules_for(self.access.as_ref(), self.fleet.as_str()))
     }
     fn log(&self) -> &LogSettings {
         &self.log
@@ -669,6 +685,12 @@ impl AgentConfig {
         }
         non_negative("peers.overdue_slack_s", p.overdue_slack_s)?;
         positive("peers.quarantine_s", p.quarantine_s)?;
+        if p.max_robots == 0 {
+            return Err(ConfigError::invalid(
+                "peers.max_robots",
+                "must be at least 1",
+            ));
+        }
         Ok(())
     }
 }

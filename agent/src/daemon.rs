@@ -7,14 +7,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
 use homeward_common::keys;
+use homeward_common::limits::PayloadClass;
 use homeward_common::wire::{self, Command, Estimate};
 use homeward_transport::clock::{Clock, FleetClock};
 use homeward_transport::liveliness::{self, Watch};
-use homeward_transport::{keys as tkeys, pubsub, Shutdown};
+use homeward_transport::{keys as tkeys, pubsub, Inbox, InboxStats, Shutdown};
 use tokio::time::MissedTickBehavior;
 use zenoh::bytes::Encoding;
-use zenoh::handlers::RingChannelHandler;
-use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::pubsub::Publisher;
 use zenoh::sample::{Locality, Sample};
 use zenoh::Session;
 
@@ -52,6 +52,10 @@ pub trait Port {
     async fn estimate(&mut self, e: &Estimate) -> anyhow::Result<()>;
     /// Publishes the status on `agent/<robot>/status`.
     async fn status(&mut self, s: &Status);
+    /// What each input's inbox received, refused for size and dropped when full.
+    fn inputs(&self) -> Vec<(&'static str, InboxStats)> {
+        Vec::new()
+    }
 }
 
 fn interval(period: Duration) -> tokio::time::Interval {
@@ -111,6 +115,9 @@ pub async fn run_loop<P: Port, C: Clock>(
                 }
             }
             _ = status.tick() => {
+                for (input, stats) in port.inputs() {
+                    core.note_inputs(input, stats);
+                }
                 port.status(&core.status(clock.now(), started.elapsed().as_secs_f64())).await;
             }
             _ = prune.tick() => core.prune(clock.now()),
@@ -123,10 +130,10 @@ struct ZenohPort {
     estimate_pub: Publisher<'static>,
     status_pub: Publisher<'static>,
     command_pub: Publisher<'static>,
-    estimates: Subscriber<RingChannelHandler<Sample>>,
-    telemetry: Subscriber<RingChannelHandler<Sample>>,
-    nominal: Subscriber<RingChannelHandler<Sample>>,
-    path: Option<Subscriber<RingChannelHandler<Sample>>>,
+    estimates: Inbox,
+    telemetry: Inbox,
+    nominal: Inbox,
+    path: Option<Inbox>,
     watch: Watch,
     buf: Vec<u8>,
 }
@@ -144,14 +151,15 @@ async fn subscriber(
     session: &Session,
     key: String,
     ring: usize,
-) -> anyhow::Result<Subscriber<RingChannelHandler<Sample>>> {
-    Ok(pubsub::ring_subscriber(session, key, ring, Locality::Remote).await?)
+    class: PayloadClass,
+) -> anyhow::Result<Inbox> {
+    Ok(Inbox::declare(session, key, ring, class.max_bytes(), Locality::Remote).await?)
 }
 
-/// `recv_async` on an optional subscriber; pending forever when absent.
-async fn recv_opt(sub: Option<&Subscriber<RingChannelHandler<Sample>>>) -> zenoh::Result<Sample> {
-    match sub {
-        Some(s) => s.recv_async().await,
+/// `recv` on an optional inbox; pending forever when absent.
+async fn recv_opt(inbox: Option<&mut Inbox>) -> Option<Sample> {
+    match inbox {
+        Some(i) => i.recv().await,
         None => std::future::pending().await,
     }
 }
@@ -180,11 +188,37 @@ impl ZenohPort {
             )
             .await?,
             command_pub: publisher(session, keys::command(fleet, robot), json, true).await?,
-            estimates: subscriber(session, keys::estimates_all(fleet), ESTIMATE_RING).await?,
-            telemetry: subscriber(session, keys::telemetry(fleet, robot), IO_RING).await?,
-            nominal: subscriber(session, keys::nominal(fleet, robot), IO_RING).await?,
+            estimates: subscriber(
+                session,
+                keys::estimates_all(fleet),
+                ESTIMATE_RING,
+                PayloadClass::Estimate,
+            )
+            .await?,
+            telemetry: subscriber(
+                session,
+                keys::telemetry(fleet, robot),
+                IO_RING,
+                PayloadClass::RobotIo,
+            )
+            .await?,
+            nominal: subscriber(
+                session,
+                keys::nominal(fleet, robot),
+                IO_RING,
+                PayloadClass::RobotIo,
+            )
+            .await?,
             path: if cfg.mode == Mode::Path {
-                Some(subscriber(session, keys::path(fleet, robot), IO_RING).await?)
+                Some(
+                    subscriber(
+                        session,
+                        keys::path(fleet, robot),
+                        IO_RING,
+                        PayloadClass::Path,
+                    )
+                    .await?,
+                )
             } else {
                 None
             },
@@ -200,24 +234,44 @@ impl Port for ZenohPort {
         // step its telemetry triggers uses the freshest one.
         tokio::select! {
             biased;
-            s = self.nominal.recv_async() => {
-                Ok(Event::Nominal(bytes(&s.map_err(|e| anyhow!("nominal subscriber closed: {e}"))?)))
+            s = self.nominal.recv() => {
+                Ok(Event::Nominal(bytes(&s.ok_or_else(|| anyhow!("nominal subscriber closed"))?)))
             }
-            s = self.telemetry.recv_async() => {
-                Ok(Event::Telemetry(bytes(&s.map_err(|e| anyhow!("telemetry subscriber closed: {e}"))?)))
+            s = self.telemetry.recv() => {
+                Ok(Event::Telemetry(bytes(&s.ok_or_else(|| anyhow!("telemetry subscriber closed"))?)))
             }
-            s = self.estimates.recv_async() => {
-                let s = s.map_err(|e| anyhow!("estimate subscriber closed: {e}"))?;
+            s = self.estimates.recv() => {
+                let s = s.ok_or_else(|| anyhow!("estimate subscriber closed"))?;
                 Ok(Event::Estimate { key: s.key_expr().as_str().to_owned(), bytes: bytes(&s) })
             }
             ev = self.watch.recv() => {
                 let ev = ev.ok_or_else(|| anyhow!("liveliness watch closed"))?;
                 Ok(Event::Liveliness { key: ev.key, up: ev.up })
             }
-            s = recv_opt(self.path.as_ref()) => {
-                Ok(Event::Path(bytes(&s.map_err(|e| anyhow!("path subscriber closed: {e}"))?)))
+            s = recv_opt(self.path.as_mut()) => {
+                Ok(Event::Path(bytes(&s.ok_or_else(|| anyhow!("path subscriber closed"))?)))
             }
         }
+    }
+
+    fn inputs(&self) -> Vec<(&'static str, InboxStats)> {
+        let mut v = vec![
+            ("estimate", self.estimates.stats()),
+            ("telemetry", self.telemetry.stats()),
+            ("nominal", self.nominal.stats()),
+        ];
+        if let Some(p) = &self.path {
+            v.push(("path", p.stats()));
+        }
+        // Token changes the watch could not queue (a flood of tokens).
+        v.push((
+            "liveliness",
+            InboxStats {
+                dropped_full: self.watch.dropped(),
+                ..InboxStats::default()
+            },
+        ));
+        v
     }
 
     async fn command(&mut self, c: &Command) -> anyhow::Result<()> {
@@ -302,6 +356,9 @@ pub async fn run(cfg: AgentConfig, session: Session, mut shutdown: Shutdown) -> 
         speedup = resolved.clock.speedup, v_m = resolved.model.initial_v_m,
         "agent running: waiting for robot/{}/telemetry", resolved.robot
     );
+    if cfg.members().is_none() {
+        tracing::warn!("no fleet members configured (peers.members or [access]): estimates of any robot id are accepted, up to peers.max_robots");
+    }
     let clock = FleetClock::new(cfg.clock);
     let result = run_loop(&mut core, &mut port, &clock, &mut shutdown).await;
 

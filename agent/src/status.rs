@@ -8,6 +8,7 @@ use homeward_common::agent::Diagnostics;
 use homeward_common::homing::{Admission, HomingCounters, HomingStep, ReturnPolicy};
 use homeward_common::power::ReturnStability;
 use homeward_common::wire::{CommandMode, Phase};
+use homeward_transport::InboxStats;
 use serde::{Deserialize, Serialize};
 
 /// The status schema version.
@@ -42,6 +43,10 @@ pub struct Status {
     pub gossip: GossipCounters,
     /// The peer table.
     pub peers: PeersView,
+    /// The inboxes by input (`estimate`, `telemetry`, `nominal`, `path`): samples received,
+    /// refused undecoded for their size, and pushed out of a full ring before being read.
+    #[serde(default)]
+    pub inputs: BTreeMap<String, InboxStats>,
     /// Refused messages by input (`estimate`, `telemetry`, `nominal`, `path`, `liveliness`) and
     /// reason.
     pub rejected: BTreeMap<String, BTreeMap<String, u64>>,

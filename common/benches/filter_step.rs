@@ -1,5 +1,6 @@
-//! The agent's filter step (FW1) and the homing step (FW2) against a bare Clarabel solve and
-//! the exact solver, same QPs, same run. Prints medians, p99s and ratios.
+//! The agent's filter step (FW1) and the homing step (FW2) — rows, the exact solver (the
+//! default path), acceptance checks — against a bare exact solve and a bare Clarabel solve of
+//! the same QPs, same run. Prints medians, p99s and ratios.
 //!
 //! `cargo bench -p homeward-common --bench filter_step`
 
@@ -27,6 +28,14 @@ struct Case {
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// The exact solver on the rows of stage 0 (the same solve the filter makes first).
+fn bare_exact(exact: &ExactQp, objective: &Objective, rows: &[Row]) -> f64 {
+    let stage0: Vec<Row> = rows.iter().filter(|r| r.in_stage(0)).copied().collect();
+    let start = Instant::now();
+    black_box(exact.solve(black_box(objective), &stage0));
+    start.elapsed().as_secs_f64()
 }
 
 /// Clarabel on exactly the rows of stage 0, built the plain way (dense-to-CSC, default settings).
@@ -152,12 +161,7 @@ fn run(label: &str, u_max: Option<f64>) {
         t_step.push(start.elapsed().as_secs_f64());
         let (objective, rows) = agent.last_problem().expect("filtered");
         t_bare.push(bare_clarabel(&objective, rows));
-        if objective.speed_limit.is_none() {
-            let stage0: Vec<Row> = rows.iter().filter(|r| r.in_stage(0)).copied().collect();
-            let start = Instant::now();
-            black_box(exact.solve(&objective, &stage0));
-            t_exact.push(start.elapsed().as_secs_f64());
-        }
+        t_exact.push(bare_exact(&exact, &objective, rows));
     }
     let us = 1e6;
     println!(
@@ -165,7 +169,7 @@ fn run(label: &str, u_max: Option<f64>) {
         cases.len()
     );
     let (s50, s99) = report(
-        "agent step (rows + Clarabel + checks):",
+        "agent step (rows + exact + checks):",
         &mut t_step,
         &mut t_bare,
     );
@@ -175,7 +179,7 @@ fn run(label: &str, u_max: Option<f64>) {
             percentile(&mut t_exact, 0.99),
         );
         println!(
-            "  exact enumeration solver, same QP:     median {:8.1} µs  p99 {:8.1} µs",
+            "  bare exact solve, same QP:             median {:8.1} µs  p99 {:8.1} µs",
             e50 * us,
             e99 * us
         );
@@ -228,7 +232,8 @@ fn run_homing() {
     let mut base = Homing::new(params, ReturnPolicy::EsCbf, waypoints[0]).expect("valid");
     base.offer(&waypoints, waypoints[0], 0.0, 40.0);
     let length = base.path().expect("a path").length();
-    let (mut t_step, mut t_bare) = (Vec::new(), Vec::new());
+    let (mut t_step, mut t_bare, mut t_exact) = (Vec::new(), Vec::new(), Vec::new());
+    let exact = ExactQp::new();
     let mut tries = 0;
     while t_step.len() < 3000 && tries < 200_000 {
         tries += 1;
@@ -252,15 +257,30 @@ fn run_homing() {
         t_step.push(elapsed);
         let (objective, rows) = homing.last_problem().expect("a QP");
         t_bare.push(bare_clarabel(&objective, rows));
+        t_exact.push(bare_exact(&exact, &objective, rows));
     }
     println!(
         "FW2 homing step (unicycle model, 6-waypoint path, cone): {} active QPs",
         t_step.len()
     );
-    report(
-        "homing step (path + rows + Clarabel):",
+    let (s50, s99) = report(
+        "homing step (path + rows + exact):",
         &mut t_step,
         &mut t_bare,
+    );
+    let (e50, e99) = (
+        percentile(&mut t_exact, 0.5),
+        percentile(&mut t_exact, 0.99),
+    );
+    println!(
+        "  bare exact solve, same QP:             median {:8.1} µs  p99 {:8.1} µs",
+        e50 * 1e6,
+        e99 * 1e6
+    );
+    println!(
+        "  ratio step / exact:                    median {:8.2}     p99 {:8.2}",
+        s50 / e50,
+        s99 / e99
     );
 }
 

@@ -203,12 +203,20 @@ impl AccessSettings {
     }
 }
 
-/// The rules of `access`, if any, for `fleet` (what a daemon puts in its session settings).
+/// The rules of `access`, if any, for the fleet named `fleet` (what a daemon puts in its
+/// session settings); an error is `(field, reason)`, the field as the config spells it.
 pub fn rules_for(
     access: Option<&AccessSettings>,
-    fleet: &FleetId,
-) -> Result<Option<Value>, AccessError> {
-    access.map(|a| a.access_control(fleet)).transpose()
+    fleet: &str,
+) -> Result<Option<Value>, (String, String)> {
+    let Some(access) = access else {
+        return Ok(None);
+    };
+    let fleet = FleetId::new(fleet).map_err(|e| ("fleet".to_string(), e.to_string()))?;
+    access
+        .access_control(&fleet)
+        .map(Some)
+        .map_err(|e| (format!("access.{}", e.field), e.source.to_string()))
 }
 
 #[cfg(test)]

@@ -16,6 +16,7 @@ pub mod filter;
 pub mod homing;
 pub mod ids;
 pub mod keys;
+pub mod limits;
 pub mod occupancy;
 pub mod path;
 pub mod peers;

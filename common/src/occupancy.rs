@@ -262,6 +262,24 @@ impl ArrivalTracker {
         }
     }
 
+    /// Forgets robots that never arrived and are not inside or waiting, unless `keep` them:
+    /// bounds what silent or invented robots leave behind (arrived robots keep their count).
+    pub fn forget_idle(&mut self, keep: impl Fn(&str) -> bool) {
+        self.robots.retain(|id, p| {
+            p.cycles > 0 || p.inside_since.is_some() || p.ring_since.is_some() || keep(id)
+        });
+    }
+
+    /// How many robots the tracker holds.
+    pub fn len(&self) -> usize {
+        self.robots.len()
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.robots.is_empty()
+    }
+
     /// Robots inside now, with the time they entered.
     pub fn inside(&self) -> impl Iterator<Item = (&str, f64)> {
         self.robots

@@ -1,6 +1,6 @@
 //! Simulator throughput: robot-steps per second of one run.
 //!
-//! `cargo run --release -p homeward-common --example sim_throughput -- [SCENARIO] [CYCLES] [SEED]`
+//! `cargo run --release -p homeward-sim --example sim_throughput -- [SCENARIO] [CYCLES] [SEED]`
 //! (defaults: coverage, 1, 0). No files are written.
 
 use homeward_sim::fleet::Fleet;

@@ -5,7 +5,11 @@
 //! nominal velocity `u_nom` only; nothing here knows about batteries — the safety layer filters
 //! `u_nom`, and [`super::planner::HomingPlanner`] plans home over the same [`Knowledge`].
 
+use std::cell::RefCell;
+use std::rc::Rc;
+
 use super::maze::{walk_cells, Cell, Grid};
+use super::passable::PassableCache;
 use super::planner::{astar_cells, distances, nearest_passable, path_length, shorten};
 use homeward_common::Vec2;
 use rand::{Rng, SeedableRng};
@@ -23,7 +27,7 @@ pub enum CellKnowledge {
 }
 
 /// The robot's map: one [`CellKnowledge`] per cell, over the same geometry as the maze's grid.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Knowledge {
     pub cols: usize,
     pub rows: usize,
@@ -32,6 +36,25 @@ pub struct Knowledge {
     /// m, lower-left corner.
     pub origin: Vec2,
     cells: Vec<CellKnowledge>,
+    /// The passable grids asked for so far, one per clearance, updated on every change.
+    passable: RefCell<Vec<PassableCache>>,
+}
+
+/// Clearances whose passable grids a map keeps current.
+const MAX_PASSABLE_CACHES: usize = 4;
+
+/// Two maps are equal when they know the same (the passable grids follow from that).
+impl PartialEq for Knowledge {
+    fn eq(&self, other: &Self) -> bool {
+        (self.cols, self.rows, self.cell, self.origin, &self.cells)
+            == (
+                other.cols,
+                other.rows,
+                other.cell,
+                other.origin,
+                &other.cells,
+            )
+    }
 }
 
 impl Knowledge {
@@ -43,6 +66,7 @@ impl Knowledge {
             cell: like.cell,
             origin: like.origin,
             cells: vec![CellKnowledge::Unknown; like.cols * like.rows],
+            passable: RefCell::new(Vec::new()),
         }
     }
 
@@ -76,8 +100,14 @@ impl Knowledge {
         let Some(i) = self.index(c) else {
             return false;
         };
-        let fresh = self.cells[i] == CellKnowledge::Unknown && state != CellKnowledge::Unknown;
-        self.cells[i] = state;
+        let old = self.cells[i];
+        let fresh = old == CellKnowledge::Unknown && state != CellKnowledge::Unknown;
+        if old != state {
+            self.cells[i] = state;
+            for cache in self.passable.get_mut().iter_mut() {
+                cache.changed(&self.cells, i, old);
+            }
+        }
         fresh
     }
 
@@ -120,21 +150,24 @@ impl Knowledge {
 
     /// The grid planners search: a cell is passable when it is known free and its centre is at
     /// least `clearance` m from every known-occupied cell. Unknown cells are impassable but not
-    /// inflated: frontiers, which border the unknown, must stay reachable.
-    pub fn passable_grid(&self, clearance: f64) -> Grid {
-        let mut walls = Grid::new(self.cols, self.rows, self.cell, self.origin);
-        for (i, &k) in self.cells.iter().enumerate() {
-            if k == CellKnowledge::Occupied {
-                walls.set((i % self.cols, i / self.cols), true);
+    /// inflated: frontiers, which border the unknown, must stay reachable. The grid is the
+    /// map's own, shared (a step reads it without a copy); it is copied only when the map
+    /// changes while a caller still holds it.
+    pub fn passable_grid(&self, clearance: f64) -> Rc<Grid> {
+        let mut caches = self.passable.borrow_mut();
+        // Bit-equal clearances share a grid; a few distinct ones are kept.
+        let found = caches
+            .iter()
+            .position(|c| c.clearance().to_bits() == clearance.to_bits());
+        let i = found.unwrap_or_else(|| {
+            if caches.len() >= MAX_PASSABLE_CACHES {
+                caches.remove(0);
             }
-        }
-        let mut out = walls.inflate(clearance);
-        for (i, &k) in self.cells.iter().enumerate() {
-            if k != CellKnowledge::Free {
-                out.set((i % self.cols, i / self.cols), true);
-            }
-        }
-        out
+            let geometry = Grid::new(self.cols, self.rows, self.cell, self.origin);
+            caches.push(PassableCache::build(geometry, &self.cells, clearance));
+            caches.len() - 1
+        });
+        Rc::clone(caches[i].grid())
     }
 
     /// Whether `c` is known free with an unknown 4-neighbour: where exploring can go on.
@@ -538,6 +571,60 @@ mod tests {
         // Rays off the grid's edge stop there: nothing is recorded off the grid.
         let mut small = Knowledge::new(&g);
         assert!(lidar.scan(&g, Vec2::new(-1.0, 5.0), 0.0, &mut small) == 0);
+    }
+
+    /// The definition the kept grid must match: inflate the known walls, block what is not
+    /// known free.
+    fn passable_from_scratch(k: &Knowledge, clearance: f64) -> Grid {
+        let mut walls = Grid::new(k.cols, k.rows, k.cell, k.origin);
+        for y in 0..k.rows {
+            for x in 0..k.cols {
+                if k.get((x, y)) == CellKnowledge::Occupied {
+                    walls.set((x, y), true);
+                }
+            }
+        }
+        let mut out = walls.inflate(clearance);
+        for y in 0..k.rows {
+            for x in 0..k.cols {
+                if !k.is_free((x, y)) {
+                    out.set((x, y), true);
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_kept_passable_grid_matches_a_rebuild_after_every_change() {
+        let like = Grid::new(23, 17, 0.25, Vec2::new(-1.0, 2.0));
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for round in 0..40 {
+            let mut k = Knowledge::new(&like);
+            // Asked for before any change and in the middle: both kinds of cache start.
+            let _ = k.passable_grid(0.35);
+            for step in 0..400 {
+                let c = (rng.gen_range(0..like.cols), rng.gen_range(0..like.rows));
+                let state = match rng.gen_range(0..3) {
+                    0 => CellKnowledge::Unknown,
+                    1 => CellKnowledge::Free,
+                    _ => CellKnowledge::Occupied,
+                };
+                k.set(c, state);
+                if step == 150 {
+                    let _ = k.passable_grid(0.6);
+                }
+                if step % 37 == 0 || step == 399 {
+                    for clearance in [0.35, 0.6, 0.0] {
+                        assert_eq!(
+                            *k.passable_grid(clearance),
+                            passable_from_scratch(&k, clearance),
+                            "round {round}, step {step}, clearance {clearance}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -29,6 +29,7 @@ pub mod gossip;
 pub mod maze;
 pub mod maze_campaign;
 pub mod mission;
+mod passable;
 pub mod planner;
 pub mod plant;
 pub mod plots;

@@ -16,6 +16,27 @@ use std::collections::VecDeque;
 /// A grid cell as `(col, row)`; col grows with x, row with y.
 pub type Cell = (usize, usize);
 
+/// The 8-neighbour steps, straight ones first.
+const STEPS: [(i64, i64); 8] = [
+    (1, 0),
+    (0, 1),
+    (-1, 0),
+    (0, -1),
+    (1, 1),
+    (-1, 1),
+    (-1, -1),
+    (1, -1),
+];
+
+/// Cells, length of the step `(dx, dy)` of [`STEPS`].
+fn step_length(dx: i64, dy: i64) -> f64 {
+    if dx != 0 && dy != 0 {
+        std::f64::consts::SQRT_2
+    } else {
+        1.0
+    }
+}
+
 /// An occupancy grid: `cols × rows` square cells of side `cell` m from `origin` (lower-left).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Grid {
@@ -162,6 +183,25 @@ impl Grid {
         if radius.is_nan() || radius <= 0.0 {
             return out;
         }
+        let offsets = self.inflation_offsets(radius);
+        for (i, &occ) in self.occupied.iter().enumerate() {
+            if !occ {
+                // Off the grid counts as occupied, so the edge blocks like a wall.
+                if self.near_edge(i, radius) {
+                    out.occupied[i] = true;
+                }
+                continue;
+            }
+            for j in self.covered_by(i, &offsets) {
+                out.occupied[j] = true;
+            }
+        }
+        out
+    }
+
+    /// The cell offsets `(dx, dy)` whose centres are closer than `radius` m to a cell's square:
+    /// what an occupied cell blocks in [`Grid::inflate`].
+    pub fn inflation_offsets(&self, radius: f64) -> Vec<(i64, i64)> {
         let k = (radius / self.cell).ceil() as i64 + 1;
         let mut offsets = Vec::new();
         for dy in -k..=k {
@@ -173,28 +213,32 @@ impl Grid {
                 }
             }
         }
-        for (i, &occ) in self.occupied.iter().enumerate() {
-            let (c, r) = self.cell_at(i);
-            if !occ {
-                // Off the grid counts as occupied, so the edge blocks like a wall.
-                let to_edge = [c, r, self.cols - 1 - c, self.rows - 1 - r]
-                    .into_iter()
-                    .min()
-                    .unwrap_or(0) as f64
-                    + 0.5;
-                if to_edge * self.cell < radius {
-                    out.occupied[i] = true;
-                }
-                continue;
-            }
-            for &(dx, dy) in &offsets {
-                let (x, y) = (c as i64 + dx, r as i64 + dy);
-                if x >= 0 && y >= 0 {
-                    out.set((x as usize, y as usize), true);
-                }
-            }
-        }
-        out
+        offsets
+    }
+
+    /// The cells (indices) an occupied cell `index` blocks with `offsets`, on the grid.
+    pub fn covered_by<'a>(
+        &'a self,
+        index: usize,
+        offsets: &'a [(i64, i64)],
+    ) -> impl Iterator<Item = usize> + 'a {
+        let (c, r) = self.cell_at(index);
+        offsets.iter().filter_map(move |&(dx, dy)| {
+            let (x, y) = (c as i64 + dx, r as i64 + dy);
+            let on = x >= 0 && y >= 0 && (x as usize) < self.cols && (y as usize) < self.rows;
+            on.then(|| y as usize * self.cols + x as usize)
+        })
+    }
+
+    /// Whether the centre of cell `index` is closer than `radius` m to the grid's edge.
+    pub fn near_edge(&self, index: usize, radius: f64) -> bool {
+        let (c, r) = self.cell_at(index);
+        let to_edge = [c, r, self.cols - 1 - c, self.rows - 1 - r]
+            .into_iter()
+            .min()
+            .unwrap_or(0) as f64
+            + 0.5;
+        to_edge * self.cell < radius
     }
 
     /// Whether no cell the segment `a`–`b` touches is occupied (exact traversal; a segment through
@@ -223,38 +267,33 @@ impl Grid {
 
     /// The 8 neighbours of `c` on the grid, in a fixed order, with their step length in cells.
     pub(crate) fn neighbours8(&self, c: Cell) -> impl Iterator<Item = (Cell, f64)> + '_ {
-        const STEPS: [(i64, i64); 8] = [
-            (1, 0),
-            (0, 1),
-            (-1, 0),
-            (0, -1),
-            (1, 1),
-            (-1, 1),
-            (-1, -1),
-            (1, -1),
-        ];
         STEPS.iter().filter_map(move |&(dx, dy)| {
             let (x, y) = (c.0 as i64 + dx, c.1 as i64 + dy);
             let n = (x as usize, y as usize);
-            (x >= 0 && y >= 0 && self.contains(n)).then(|| {
-                let len = if dx != 0 && dy != 0 {
-                    std::f64::consts::SQRT_2
-                } else {
-                    1.0
-                };
-                (n, len)
-            })
+            (x >= 0 && y >= 0 && self.contains(n)).then(|| (n, step_length(dx, dy)))
         })
     }
 
-    /// The free 8-neighbours reachable without cutting the corner of an occupied cell.
-    pub(crate) fn passable_moves(&self, c: Cell) -> impl Iterator<Item = (Cell, f64)> + '_ {
-        self.neighbours8(c).filter(move |&(n, _)| {
-            !self.is_occupied(n)
-                && (n.0 == c.0
-                    || n.1 == c.1
-                    || (!self.is_occupied((n.0, c.1)) && !self.is_occupied((c.0, n.1))))
-        })
+    /// The free 8-neighbours reachable without cutting the corner of an occupied cell, in the
+    /// order of [`Grid::neighbours8`]. Collected in place: the planners' searches call this for
+    /// every cell they settle.
+    pub(crate) fn passable_moves(&self, c: Cell) -> impl Iterator<Item = (Cell, f64)> {
+        let (cols, rows) = (self.cols as i64, self.rows as i64);
+        let blocked = |x: i64, y: i64| {
+            x < 0 || y < 0 || x >= cols || y >= rows || self.occupied[(y * cols + x) as usize]
+        };
+        let (cx, cy) = (c.0 as i64, c.1 as i64);
+        let mut moves = [((0, 0), 0.0); 8];
+        let mut n = 0;
+        for &(dx, dy) in &STEPS {
+            let (x, y) = (cx + dx, cy + dy);
+            let corner_cut = dx != 0 && dy != 0 && (blocked(x, cy) || blocked(cx, y));
+            if !blocked(x, y) && !corner_cut {
+                moves[n] = ((x as usize, y as usize), step_length(dx, dy));
+                n += 1;
+            }
+        }
+        moves.into_iter().take(n)
     }
 
     /// m, distance from `p` to the nearest occupied cell (or the grid's edge), capped at `max`.

@@ -347,6 +347,8 @@ pub struct Mission {
     /// Cached coverage centroids, recomputed once per time step.
     centroids: Vec<Vec2>,
     centroid_time: f64,
+    /// The circles (centre, radius) a random walker's sensors may see this step.
+    near: Vec<(Vec2, f64)>,
 }
 
 impl Mission {
@@ -402,6 +404,7 @@ impl Mission {
             stats: MissionStats::default(),
             centroids: Vec::new(),
             centroid_time: f64::NAN,
+            near: Vec::new(),
         })
     }
 
@@ -478,19 +481,40 @@ impl Mission {
         }
         // Proximity sensors: sum of vectors towards each triggered sensor, weighted by how far
         // inside the range the echo is (closer = heavier; the thesis weights by the reading).
+        // Only an echo inside the range counts, and no ray meets a circle or a wall nearer than
+        // its distance: what is farther than the range is left out of the casts, and with
+        // nothing near, no sensor fires (the same readings as casting every ray at all).
+        let reach = w.sense_range + 1e-9;
+        let walls_near = x.x - arena.min[0] < reach
+            || arena.max[0] - x.x < reach
+            || x.y - arena.min[1] < reach
+            || arena.max[1] - x.y < reach;
+        self.near.clear();
+        let circles = world
+            .obstacles
+            .iter()
+            .map(|o| (o.center(), o.radius))
+            .chain(world.positions.iter().enumerate().filter_map(|(j, p)| {
+                let other = j != robot && !world.charging.get(j).copied().unwrap_or(false);
+                other.then_some((*p, 0.07))
+            }));
+        self.near
+            .extend(circles.filter(|(c, r)| (x - c).norm() - r < reach));
         let mut resultant = Vec2::zeros();
         let mut triggered = false;
         for s in 0..w.sensors {
+            if !walls_near && self.near.is_empty() {
+                break;
+            }
             let local = TAU * s as f64 / w.sensors as f64;
             let dir = Vec2::new((theta + local).cos(), (theta + local).sin());
-            let mut reading = ray_to_walls(&arena, x, dir);
-            for o in world.obstacles {
-                reading = reading.min(ray_to_circle(x, dir, o.center(), o.radius));
-            }
-            for (j, p) in world.positions.iter().enumerate() {
-                if j != robot && !world.charging.get(j).copied().unwrap_or(false) {
-                    reading = reading.min(ray_to_circle(x, dir, *p, 0.07));
-                }
+            let mut reading = if walls_near {
+                ray_to_walls(&arena, x, dir)
+            } else {
+                f64::INFINITY
+            };
+            for (c, r) in &self.near {
+                reading = reading.min(ray_to_circle(x, dir, *c, *r));
             }
             if reading < w.sense_range {
                 triggered = true;
@@ -660,25 +684,68 @@ pub fn voronoi_centroids(
     let ny = (arena.height() / cell).ceil().max(1.0) as usize;
     let hx = arena.width() / nx as f64;
     let hy = arena.height() / ny as f64;
-    for iy in 0..ny {
-        let qy = arena.min[1] + (iy as f64 + 0.5) * hy;
-        for ix in 0..nx {
-            let qx = arena.min[0] + (ix as f64 + 0.5) * hx;
-            let mut best = usize::MAX;
-            let mut best_d = f64::INFINITY;
-            for (k, p) in positions.iter().enumerate() {
-                if excluded.get(k).copied().unwrap_or(false) {
-                    continue;
-                }
-                let d = (p.x - qx).powi(2) + (p.y - qy).powi(2);
-                if d < best_d {
-                    best_d = d;
-                    best = k;
+    let x_at = |ix: usize| arena.min[0] + (ix as f64 + 0.5) * hx;
+    let active: Vec<usize> = (0..n)
+        .filter(|k| !excluded.get(*k).copied().unwrap_or(false))
+        .collect();
+    if !active.is_empty() {
+        // Along a row at `qy` the squared distance to robot k is qx² − 2 p_x,k qx + c_k with
+        // c_k = p_x,k² + (qy − p_y,k)²: the qx² term is common, so the nearest robot is the
+        // lowest of the lines c_k − 2 p_x,k qx, and it owns a run of grid points until a line
+        // with a larger p_x crosses below its own. Each run's first point is decided by the
+        // distances themselves (first minimum, as a scan of every robot would).
+        // Where robot j's line crosses below robot o's is linear in the row:
+        // qx = (c_j − c_o) / (2 (p_x,j − p_x,o)) = α + β qy, one pair table per call.
+        // Per owner, (α, β, j) of every robot j to its right, contiguous.
+        let mut lines: Vec<(f64, f64, usize)> = Vec::with_capacity(n * n);
+        let mut span = vec![(0usize, 0usize); n];
+        for &o in &active {
+            let po = positions[o];
+            let start = lines.len();
+            for &j in &active {
+                let pj = positions[j];
+                if pj.x > po.x {
+                    let inv = 1.0 / (2.0 * (pj.x - po.x));
+                    let alpha = (pj.x * pj.x - po.x * po.x + pj.y * pj.y - po.y * po.y) * inv;
+                    lines.push((alpha, 2.0 * (po.y - pj.y) * inv, j));
                 }
             }
-            if best != usize::MAX {
-                sum[best] += Vec2::new(qx, qy);
-                count[best] += 1;
+            span[o] = (start, lines.len());
+        }
+        for iy in 0..ny {
+            let qy = arena.min[1] + (iy as f64 + 0.5) * hy;
+            let mut ix = 0;
+            let mut owner = nearest(positions, &active, x_at(0), qy);
+            while ix < nx {
+                let qx = x_at(ix);
+                // The line crossing first takes over where it crosses (the lower envelope).
+                let (a, b) = span[owner];
+                let (cross, next) =
+                    lines[a..b]
+                        .iter()
+                        .fold((f64::INFINITY, owner), |(m, k), &(alpha, beta, j)| {
+                            let x = alpha + beta * qy;
+                            if x < m {
+                                (x, j)
+                            } else {
+                                (m, k)
+                            }
+                        });
+                if cross < qx {
+                    // A cell narrower than the grid: it holds no point of this row.
+                    owner = next;
+                    continue;
+                }
+                // The first grid point strictly beyond the crossing starts the next run (at
+                // least the next point: `cross ≥ qx`; the cast saturates for no crossing).
+                let beyond = (cross - arena.min[0]) / hx - 0.5;
+                let end = ((beyond as usize).saturating_add(1)).clamp(ix + 1, nx);
+                // Σ qx over the run: its length times the mean of its first and last points.
+                let len = (end - ix) as f64;
+                sum[owner] += Vec2::new(len * 0.5 * (qx + x_at(end - 1)), len * qy);
+                count[owner] += (end - ix) as u32;
+                ix = end;
+                owner = next;
             }
         }
     }
@@ -691,6 +758,21 @@ pub fn voronoi_centroids(
             }
         })
         .collect()
+}
+
+/// The robot of `active` nearest to `(qx, qy)`; the first of equals.
+fn nearest(positions: &[Vec2], active: &[usize], qx: f64, qy: f64) -> usize {
+    let mut best = active[0];
+    let mut best_d = f64::INFINITY;
+    for &k in active {
+        let p = positions[k];
+        let d = (p.x - qx).powi(2) + (p.y - qy).powi(2);
+        if d < best_d {
+            best_d = d;
+            best = k;
+        }
+    }
+    best
 }
 
 #[cfg(test)]
@@ -709,6 +791,82 @@ mod tests {
             headings,
             charging,
             obstacles: &[],
+        }
+    }
+
+    /// Every grid point against every robot: the definition the fast scan must match.
+    fn brute_force_centroids(
+        arena: &Arena,
+        cell: f64,
+        positions: &[Vec2],
+        excluded: &[bool],
+    ) -> Vec<Vec2> {
+        let n = positions.len();
+        let mut sum = vec![Vec2::zeros(); n];
+        let mut count = vec![0u32; n];
+        let nx = (arena.width() / cell).ceil().max(1.0) as usize;
+        let ny = (arena.height() / cell).ceil().max(1.0) as usize;
+        let (hx, hy) = (arena.width() / nx as f64, arena.height() / ny as f64);
+        for iy in 0..ny {
+            let qy = arena.min[1] + (iy as f64 + 0.5) * hy;
+            for ix in 0..nx {
+                let qx = arena.min[0] + (ix as f64 + 0.5) * hx;
+                let best = (0..n)
+                    .filter(|k| !excluded[*k])
+                    .map(|k| {
+                        (
+                            k,
+                            (positions[k].x - qx).powi(2) + (positions[k].y - qy).powi(2),
+                        )
+                    })
+                    .fold(None, |b: Option<(usize, f64)>, (k, d)| match b {
+                        Some((_, bd)) if bd <= d => b,
+                        _ => Some((k, d)),
+                    });
+                if let Some((k, _)) = best {
+                    sum[k] += Vec2::new(qx, qy);
+                    count[k] += 1;
+                }
+            }
+        }
+        (0..n)
+            .map(|k| match count[k] {
+                0 => positions[k],
+                c => sum[k] / f64::from(c),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_row_scan_matches_every_point_against_every_robot() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let arena = Arena::default();
+        for case in 0..3000 {
+            let n = 1 + case % 12;
+            let mut positions: Vec<Vec2> = (0..n)
+                .map(|_| {
+                    Vec2::new(
+                        rng.gen_range(arena.min[0]..arena.max[0]),
+                        rng.gen_range(arena.min[1]..arena.max[1]),
+                    )
+                })
+                .collect();
+            if case % 7 == 0 && n > 1 {
+                // Shared coordinates: parallel lines and exact ties.
+                positions[1].x = positions[0].x;
+            }
+            if case % 11 == 0 && n > 2 {
+                positions[2] = positions[0];
+            }
+            let excluded: Vec<bool> = (0..n).map(|_| rng.gen_bool(0.2)).collect();
+            let cell = [0.05, 0.2, 0.37][case % 3];
+            let fast = voronoi_centroids(&arena, cell, &positions, &excluded);
+            let slow = brute_force_centroids(&arena, cell, &positions, &excluded);
+            for (a, b) in fast.iter().zip(&slow) {
+                // Equal assignments; the run sums round differently from point-by-point sums.
+                assert!((a - b).norm() < 1e-12, "case {case}: {a:?} vs {b:?}");
+            }
         }
     }
 

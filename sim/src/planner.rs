@@ -8,7 +8,7 @@
 use super::explore::Knowledge;
 use super::maze::{Cell, Grid};
 use homeward_common::Vec2;
-use std::cmp::Ordering;
+use std::cmp::{Ordering, Reverse};
 use std::collections::{BinaryHeap, VecDeque};
 
 /// An f64 with a total order, for the priority queue (costs are finite and non-negative).
@@ -135,13 +135,13 @@ pub fn distances(grid: &Grid, start: Cell) -> Vec<f64> {
     }
     let s = grid.index(start);
     dist[s] = 0.0;
-    let mut open = BinaryHeap::from([Open {
-        f: Cost(0.0),
-        g: Cost(0.0),
-        index: s,
-    }]);
-    while let Some(Open { f, index, .. }) = open.pop() {
-        if f.0 > dist[index] {
+    // Keyed by the cost's bits: costs are sums of positive steps from +0, and the bits of
+    // non-negative floats order as their values. Each cell's cost is the least of its settled
+    // neighbours' costs plus the step, whatever order equal keys leave the queue in.
+    let mut open = BinaryHeap::with_capacity(n / 4);
+    open.push(Reverse((0u64, s)));
+    while let Some(Reverse((bits, index))) = open.pop() {
+        if f64::from_bits(bits) > dist[index] {
             continue;
         }
         for (m, len) in grid.passable_moves(grid.cell_at(index)) {
@@ -149,11 +149,7 @@ pub fn distances(grid: &Grid, start: Cell) -> Vec<f64> {
             let d = dist[index] + len * grid.cell;
             if d < dist[j] {
                 dist[j] = d;
-                open.push(Open {
-                    f: Cost(d),
-                    g: Cost(d),
-                    index: j,
-                });
+                open.push(Reverse((d.to_bits(), j)));
             }
         }
     }

@@ -6,7 +6,6 @@ use std::process::ExitCode;
 
 use clap::Args;
 use homeward_common::access::{rules_for, AccessSettings};
-use homeward_common::ids::FleetId;
 use homeward_transport::config::{ConfigError, Validate};
 use homeward_transport::flags::{CommonFlags, DaemonConfig};
 use homeward_transport::logging::LogSettings;
@@ -71,13 +70,8 @@ impl DaemonConfig for RouterConfig {
         &self.log
     }
     fn session_settings(&self) -> Result<ZenohSettings, ConfigError> {
-        let fleet = FleetId::new(self.fleet.as_str())
-            .map_err(|e| ConfigError::invalid("fleet", e.to_string()))?;
-        let mut z = self.zenoh.clone();
-        z.access_control = rules_for(self.access.as_ref(), &fleet).map_err(|e| {
-            ConfigError::invalid(format!("access.{}", e.field), e.source.to_string())
-        })?;
-        Ok(z)
+        self.zenoh
+            .with_access_control(rules_for(self.access.as_ref(), &self.fleet))
     }
 }
 

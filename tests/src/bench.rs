@@ -1,4 +1,5 @@
-//! What the benchmark binaries share: percentiles of a latency sample and the exit path.
+//! What the benchmark binaries share: percentiles of a latency sample, a process's memory
+//! figures, and the exit path.
 
 use std::future::Future;
 use std::process::ExitCode;
@@ -20,6 +21,16 @@ pub fn summary(mut v: Vec<f64>) -> (usize, f64, f64, f64) {
         quantile(&v, 0.99),
         quantile(&v, 1.0),
     )
+}
+
+/// kB, the `/proc/<pid>/status` field `field` (e.g. `"VmRSS"`, `"VmHWM"`); `None` when the
+/// process is gone or the field is missing.
+pub fn proc_status_kb(pid: u32, field: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    text.lines()
+        .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
 }
 
 /// Runs a benchmark's `main` body: exit 2 for bad arguments, 1 for a failed run.

@@ -4,11 +4,15 @@
 //!   `homeward-station` and `homeward-sim robot` (the simulated robot, on the same robot I/O keys
 //!   as a robot stack, so every test drives the agent's production path). Binaries of other
 //!   packages are located next to the test executable (`target/<profile>/`, the parent of
-//!   `deps/`) by [`agent_bin`], [`station_bin`] and [`sim_bin`]; cargo does not build other
-//!   packages' binaries for a test, so each runs `cargo build -p <package> --bin <name>` (same
-//!   profile, same target dir) once per test process — a no-op when it is up to date, and the
-//!   guarantee that the binary under test is never a stale one. `HOMEWARD_AGENT_BIN`,
-//!   `HOMEWARD_STATION_BIN` and `HOMEWARD_SIM_BIN` test other builds.
+//!   `deps/`) by [`agent_bin`], [`station_bin`] and [`sim_bin`]. Cargo does not build other
+//!   packages' binaries for a test, so the first call in a test process repeats the build that
+//!   made the caller — `cargo test --workspace --no-run` under a test, `cargo build --workspace
+//!   --bins` under a benchmark binary; same profile, same target dir — a no-op when it is up to
+//!   date, and the guarantee that the binary under test is never a stale one. It must be that
+//!   workspace-wide build: `cargo build -p <package>` resolves other features (tokio's
+//!   `test-util`, a dev-dependency, drops out), which rebuilt Zenoh and everything under it for
+//!   each package. `HOMEWARD_AGENT_BIN`, `HOMEWARD_STATION_BIN` and
+//!   `HOMEWARD_SIM_BIN` test other builds.
 //! * **Children die with the test.** [`Child`] kills (SIGKILL) and reaps its process on drop,
 //!   also while a failing test unwinds; every child's stderr goes to a log file whose tail is
 //!   printed when a wait times out.
@@ -22,6 +26,7 @@
 
 pub mod bench;
 pub mod fleet;
+pub mod forge;
 pub mod observer;
 pub mod pki;
 pub mod robot_io;
@@ -29,9 +34,10 @@ pub mod station;
 pub mod swarm;
 
 pub use fleet::{robot_args, Fleet};
+pub use forge::forged_estimate;
 pub use observer::{robot, status, Observer, Seen};
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::HashSet;
 use std::future::Future;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Stdio};
@@ -98,62 +104,71 @@ pub fn sim_bin() -> PathBuf {
 }
 
 /// The binary `name` of the workspace package of the same name: `$env_override` if set, else
-/// built (once per test process, a no-op when up to date) into `target/<profile>/`, because
-/// cargo does not build other packages' binaries for a test.
+/// `target/<profile>/name`, after the workspace build of the crate docs (once per test process).
 fn workspace_bin(name: &str, env_override: &str) -> PathBuf {
-    static BINS: OnceLock<Mutex<BTreeMap<String, PathBuf>>> = OnceLock::new();
-    let bins = BINS.get_or_init(|| Mutex::new(BTreeMap::new()));
-    let mut bins = bins.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some(bin) = bins.get(name) {
-        return bin.clone();
+    if let Some(p) = std::env::var_os(env_override) {
+        return PathBuf::from(p);
     }
-    let bin = if let Some(p) = std::env::var_os(env_override) {
-        PathBuf::from(p)
-    } else {
-        let dir = profile_dir();
-        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.args(["build", "--quiet", "-p", name, "--bin", name]);
-        if dir.file_name().is_some_and(|n| n == "release") {
-            cmd.arg("--release");
-        }
-        if let Some(target) = dir.parent() {
-            cmd.env("CARGO_TARGET_DIR", target);
-        }
-        // What cargo sets for this test process only: a build script that watches one of these
-        // (ring watches CARGO_MANIFEST_DIR) would otherwise rebuild on every alternation
-        // between this build and the developer's own.
-        for (k, _) in std::env::vars_os() {
-            let k = k.to_string_lossy().into_owned();
-            let test_only = [
-                "CARGO_MANIFEST_",
-                "CARGO_PKG_",
-                "CARGO_BIN_",
-                "CARGO_CRATE_",
-            ]
-            .iter()
-            .any(|p| k.starts_with(p))
-                || [
-                    "CARGO_PRIMARY_PACKAGE",
-                    "CARGO_TARGET_TMPDIR",
-                    "CARGO_RUSTC_CURRENT_DIR",
-                ]
-                .contains(&k.as_str());
-            if test_only {
-                cmd.env_remove(&k);
-            }
-        }
-        let status = cmd
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .status()
-            .unwrap_or_else(|e| panic!("run cargo build for {name}: {e}"));
-        assert!(status.success(), "building {name} failed: {status}");
-        let bin = dir.join(name);
-        assert!(bin.exists(), "{} is missing after the build", bin.display());
-        bin
-    };
-    bins.insert(name.to_string(), bin.clone());
+    static BUILT: OnceLock<PathBuf> = OnceLock::new();
+    let dir = BUILT.get_or_init(build_workspace_bins);
+    let bin = dir.join(name);
+    assert!(bin.exists(), "{} is missing after the build", bin.display());
     bin
+}
+
+/// Builds the workspace's binaries into [`profile_dir`] the way the running build made it.
+fn build_workspace_bins() -> PathBuf {
+    let dir = profile_dir();
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    // A test or bench executable lives in `deps/`: its build was `cargo test` (or bench), with
+    // dev-dependencies; a benchmark binary run by `cargo run` was a plain build.
+    let exe = std::env::current_exe().expect("test executable path");
+    let under_test = exe
+        .parent()
+        .and_then(Path::file_name)
+        .is_some_and(|n| n == "deps");
+    if under_test {
+        cmd.args(["test", "--quiet", "--workspace", "--no-run"]);
+    } else {
+        cmd.args(["build", "--quiet", "--workspace", "--bins"]);
+    }
+    if dir.file_name().is_some_and(|n| n == "release") {
+        cmd.arg("--release");
+    }
+    if let Some(target) = dir.parent() {
+        cmd.env("CARGO_TARGET_DIR", target);
+    }
+    // What cargo sets for this test process only: a build script that watches one of these
+    // (ring watches CARGO_MANIFEST_DIR) would otherwise rebuild on every alternation between
+    // this build and the developer's own.
+    for (k, _) in std::env::vars_os() {
+        let k = k.to_string_lossy().into_owned();
+        let test_only = [
+            "CARGO_MANIFEST_",
+            "CARGO_PKG_",
+            "CARGO_BIN_",
+            "CARGO_CRATE_",
+        ]
+        .iter()
+        .any(|p| k.starts_with(p))
+            || [
+                "CARGO_PRIMARY_PACKAGE",
+                "CARGO_TARGET_TMPDIR",
+                "CARGO_RUSTC_CURRENT_DIR",
+            ]
+            .contains(&k.as_str());
+        if test_only {
+            cmd.env_remove(&k);
+        }
+    }
+    let status = cmd
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::null())
+        .status()
+        .unwrap_or_else(|e| panic!("run {cmd:?}: {e}"));
+    assert!(status.success(), "{cmd:?} failed: {status}");
+    dir
 }
 
 /// A child process, killed and reaped on drop. Its stderr goes to a log file.
@@ -243,6 +258,32 @@ impl Child {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
+    }
+
+    /// Writes every thread's stack of the running child next to its log (with `gdb`, if the
+    /// machine has it) and returns where: what a stalled daemon was waiting for.
+    pub fn dump_stacks(&mut self) -> Option<PathBuf> {
+        if self.try_status().is_some() {
+            return None;
+        }
+        let out = self.log.with_extension("stacks.txt");
+        let pid = self.pid().to_string();
+        let dump = Command::new("timeout")
+            .args([
+                "60",
+                "gdb",
+                "-p",
+                &pid,
+                "-batch",
+                "-ex",
+                "thread apply all bt 40",
+            ])
+            .stdin(Stdio::null())
+            .stdout(std::fs::File::create(&out).ok()?)
+            .stderr(Stdio::null())
+            .status()
+            .ok()?;
+        dump.success().then_some(out)
     }
 
     /// The child's stderr so far.

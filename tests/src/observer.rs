@@ -135,6 +135,20 @@ impl Observer {
         self.with(|s| s.sim.get(robot).cloned())
     }
 
+    /// A feed of station `station`'s status, the last `ring` samples kept.
+    pub async fn station_feed(&self, fleet: &FleetId, station: &str, ring: usize) -> StationFeed {
+        let sub = self
+            .session
+            .declare_subscriber(keys::station_status(
+                fleet,
+                &homeward_common::ids::StationId::new(station).expect("station id"),
+            ))
+            .with(zenoh::handlers::RingChannel::new(ring))
+            .await
+            .expect("station status subscriber");
+        StationFeed { sub }
+    }
+
     /// Clears the recorded statuses (to wait for fresh ones).
     pub fn forget_status(&self) {
         self.seen
@@ -142,6 +156,24 @@ impl Observer {
             .unwrap_or_else(|e| e.into_inner())
             .status
             .clear();
+    }
+}
+
+/// A station's status feed ([`Observer::station_feed`]).
+pub struct StationFeed {
+    sub: zenoh::pubsub::Subscriber<zenoh::handlers::RingChannelHandler<zenoh::sample::Sample>>,
+}
+
+impl StationFeed {
+    /// Every status received since the last call, oldest first (those that parse).
+    pub fn drain(&self) -> Vec<Value> {
+        let mut out = Vec::new();
+        while let Ok(Some(s)) = self.sub.try_recv() {
+            if let Ok(v) = serde_json::from_slice::<Value>(&s.payload().to_bytes()) {
+                out.push(v);
+            }
+        }
+        out
     }
 }
 

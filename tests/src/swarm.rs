@@ -121,6 +121,9 @@ pub struct Swarm {
     pub agent_extra: BTreeMap<String, Vec<String>>,
     /// Extra `--set` assignments of one simulated robot, by robot id.
     pub robot_extra: BTreeMap<String, Vec<String>>,
+    /// Extra Zenoh `KEY:VALUE` overrides of the station, every agent and the test's peer
+    /// sessions (e.g. the gossip strategy of a large peer mesh).
+    pub zenoh_cfg: Vec<String>,
     /// Mutual TLS and access rules on every link ([`Swarm::secure`]).
     pub security: Option<Security>,
     /// The router of the router topology.
@@ -163,6 +166,7 @@ impl Swarm {
             agent_ports,
             agent_extra: BTreeMap::new(),
             robot_extra: BTreeMap::new(),
+            zenoh_cfg: Vec::new(),
             security: None,
             router: None,
             router_port: free_port(),
@@ -263,7 +267,9 @@ impl Swarm {
         let mut z = ZenohSettings {
             listen: vec![format!("{}/127.0.0.1:{}", self.scheme(), free_port())],
             connect: vec![self.seed()],
-            overrides: vec!["listen/exit_on_failure:false".to_owned()],
+            overrides: std::iter::once("listen/exit_on_failure:false".to_owned())
+                .chain(self.zenoh_cfg.iter().cloned())
+                .collect(),
             ..ZenohSettings::default()
         };
         if let Some(sec) = &self.security {
@@ -338,6 +344,9 @@ impl Swarm {
         .map(|a| (*a).to_owned())
         .collect();
         let mut args = args;
+        for o in &self.zenoh_cfg {
+            args.extend(["--zenoh-cfg".to_owned(), o.clone()]);
+        }
         if self.behind_router() {
             args.extend(["--connect".to_owned(), self.seed()]);
         }
@@ -396,6 +405,9 @@ impl Swarm {
         .iter()
         .map(|a| (*a).to_owned())
         .collect();
+        for o in &self.zenoh_cfg {
+            args.extend(["--zenoh-cfg".to_owned(), o.clone()]);
+        }
         for set in sets {
             args.extend(["--set".to_owned(), set]);
         }
@@ -462,6 +474,18 @@ impl Swarm {
         child.kill();
     }
 
+    /// Every running child's thread stacks, written beside its log (see
+    /// [`Child::dump_stacks`]): the files written.
+    pub fn dump_stacks(&mut self) -> Vec<PathBuf> {
+        self.router
+            .iter_mut()
+            .chain(self.station.iter_mut())
+            .chain(self.agents.values_mut())
+            .chain(self.robots.values_mut())
+            .filter_map(Child::dump_stacks)
+            .collect()
+    }
+
     /// Every child's log tail, for failure messages.
     pub fn logs(&self) -> String {
         self.router
@@ -474,8 +498,8 @@ impl Swarm {
             .join("\n")
     }
 
-    /// Panics (with logs) if a child has exited.
-    pub fn assert_running(&mut self) {
+    /// The children that have exited, each as `name: status`.
+    pub fn exited(&mut self) -> Vec<String> {
         let mut dead = Vec::new();
         for c in self
             .router
@@ -488,6 +512,12 @@ impl Swarm {
                 dead.push(format!("{}: {s}", c.name()));
             }
         }
+        dead
+    }
+
+    /// Panics (with logs) if a child has exited.
+    pub fn assert_running(&mut self) {
+        let dead = self.exited();
         assert!(
             dead.is_empty(),
             "children exited: {dead:?}\n{}",
@@ -674,12 +704,14 @@ impl Recorder {
                 return;
             }
             let now = std::time::Instant::now();
-            assert!(
-                now < end,
-                "timed out after {deadline:?} waiting for {cycles} cycles of {robots:?}; cycles so far: {:?}\n{}",
-                self.with(|m| robots.iter().map(|r| (r.clone(), m.cycles(r))).collect::<Vec<_>>()),
-                swarm.logs()
-            );
+            if now >= end {
+                let stacks = swarm.dump_stacks();
+                panic!(
+                    "timed out after {deadline:?} waiting for {cycles} cycles of {robots:?}; cycles so far: {:?}\n{}\nstacks: {stacks:?}",
+                    self.with(|m| robots.iter().map(|r| (r.clone(), m.cycles(r))).collect::<Vec<_>>()),
+                    swarm.logs()
+                );
+            }
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
     }

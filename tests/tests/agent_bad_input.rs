@@ -6,27 +6,17 @@
 use std::time::Duration;
 
 use homeward_common::keys;
-use homeward_common::wire::{self, Discharge, Estimate, Phase, ESTIMATE_SCHEMA_VERSION};
-use homeward_tests::{robot, status, wait_until, within, Fleet, Observer, DEADLINE};
+use homeward_common::wire::{self, Estimate, ESTIMATE_SCHEMA_VERSION};
+use homeward_tests::{
+    forged_estimate, robot, status, wait_until, within, Fleet, Observer, DEADLINE,
+};
 use rand::RngCore;
 
 fn estimate(robot_id: &str, incarnation: u64, seq: u64, stamp: f64) -> Estimate {
     Estimate {
-        robot: robot(robot_id),
-        seq,
-        incarnation,
-        stamp,
         position: [1.0, 1.0],
-        voltage: 8.0,
-        v_m: 7.5,
         t_a: 500.0,
-        phase: Phase::Mission,
-        discharge: Discharge {
-            v0: 8.1,
-            k_b: 1.1911,
-            k_e: 0.0012,
-            v_lb: 7.2,
-        },
+        ..forged_estimate(robot_id, incarnation, seq, stamp, 0.0012)
     }
 }
 

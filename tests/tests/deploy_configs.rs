@@ -133,6 +133,12 @@ fn the_deploy_zenoh_configs_parse() {
 #[test]
 fn the_deploy_station_example_starts_the_service() {
     let example = repo().join("deploy/config/station.example.toml");
+    let text = std::fs::read_to_string(&example).expect("read the example");
+    let table: toml::Table = text.parse().expect("the example is TOML");
+    assert!(
+        table["members"].as_array().is_some_and(|m| !m.is_empty()),
+        "the station example lists the fleet's members"
+    );
     let dir = std::env::temp_dir().join(unique("station-example"));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let port = free_port();

@@ -155,3 +155,34 @@ fn station_unit_is_hardened_and_valid() {
     check_flags(exec, "homeward-station", Some("run"));
     verify_with_systemd("homeward-station@.service", "dock1", "homeward-station");
 }
+
+#[test]
+fn the_ship_script_builds_every_binary_the_units_run() {
+    let script = repo().join("deploy/build-binaries.sh");
+    let text = std::fs::read_to_string(&script).expect("deploy/build-binaries.sh");
+    let syntax = std::process::Command::new("bash")
+        .arg("-n")
+        .arg(&script)
+        .status()
+        .expect("bash");
+    assert!(syntax.success(), "deploy/build-binaries.sh parses");
+    for unit in ["homeward-agent@.service", "homeward-station@.service"] {
+        let u = parse(
+            &std::fs::read_to_string(repo().join("deploy/systemd").join(unit)).expect("unit"),
+        );
+        let exec = get(&u, "Service", "ExecStart");
+        let bin = exec
+            .split_whitespace()
+            .next()
+            .and_then(|p| p.rsplit('/').next())
+            .expect("a program");
+        let stripped = text
+            .lines()
+            .find_map(|l| l.trim().strip_prefix("for bin in "))
+            .is_some_and(|l| l.split([' ', ';']).any(|w| w == bin));
+        assert!(
+            text.contains(&format!("-p {bin}")) && stripped,
+            "deploy/build-binaries.sh builds and strips {bin} (run by {unit})"
+        );
+    }
+}

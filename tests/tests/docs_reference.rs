@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use homeward_agent::config::AgentConfig;
 use homeward_agent::core::input::InputReject;
-use homeward_common::peers::{Reject, Suspicion};
+use homeward_common::peers::{Reject, Suspicion, MAX_RIVALS};
 use homeward_common::wire::CommandMode;
 
 fn page(name: &str) -> String {
@@ -77,13 +77,24 @@ fn the_energy_guarantee_documents_every_verdict_on_peers() {
     );
     let refusals = missing(
         &text,
-        [Reject::SeqJump, Reject::SeqConflict, Reject::OutOfOrder]
-            .iter()
-            .map(|r| r.as_str()),
+        [
+            Reject::SeqJump,
+            Reject::SeqConflict,
+            Reject::OutOfOrder,
+            Reject::IncarnationConflict,
+            Reject::OwnRobotId,
+        ]
+        .iter()
+        .map(|r| r.as_str()),
     );
     assert!(
         refusals.is_empty(),
         "docs/energy-guarantee.md misses {refusals:?}"
+    );
+    let rivals = format!("`MAX_RIVALS` = {} per id", MAX_RIVALS);
+    assert!(
+        text.contains(&rivals),
+        "docs/energy-guarantee.md states {rivals}"
     );
     let p = AgentConfig::default().peers;
     for (field, _) in [
@@ -173,6 +184,26 @@ fn the_station_page_documents_every_setting_log_field_and_finding() {
         assert!(
             absent.is_empty(),
             "docs/station.md misses {what} {absent:?}"
+        );
+    }
+}
+
+#[test]
+fn the_keys_page_states_every_payload_bound() {
+    use homeward_common::limits::PayloadClass;
+    let text = page("keys.md");
+    for class in PayloadClass::ALL {
+        let row = format!("| `{}` |", class.as_str());
+        let line = text
+            .split(&row)
+            .nth(1)
+            .unwrap_or_else(|| panic!("docs/keys.md has no row for `{}`", class.as_str()));
+        let cell = line.split('|').nth(1).unwrap_or("").trim();
+        assert_eq!(
+            cell,
+            format!("{} bytes", class.max_bytes()),
+            "docs/keys.md states the bound of `{}`",
+            class.as_str()
         );
     }
 }

@@ -14,11 +14,12 @@ use std::time::{Duration, Instant};
 
 use homeward_common::ids::RobotId;
 use homeward_common::keys;
-use homeward_common::wire::{self, Discharge, Estimate, Phase};
+use homeward_common::wire::{self, Estimate, Phase};
 use homeward_tests::observer::status;
 use homeward_tests::pki::Pki;
+use homeward_tests::station::wait_for;
 use homeward_tests::swarm::{Recorder, Swarm, SwarmSpec};
-use homeward_tests::{within, Observer, DEADLINE};
+use homeward_tests::{forged_estimate, within, Observer, DEADLINE};
 use homeward_transport::ZenohSettings;
 use zenoh::Session;
 
@@ -39,24 +40,15 @@ async fn open(settings: &ZenohSettings) -> Session {
     .expect("session opens")
 }
 
-fn forged_estimate(robot: &str) -> Vec<u8> {
-    wire::encode(&Estimate {
-        robot: RobotId::new(robot).expect("id"),
-        seq: 1,
-        incarnation: FORGED_INCARNATION,
-        stamp: 0.0,
+/// r1 on its way home, as the insider forges it.
+fn forged(robot: &str) -> Estimate {
+    Estimate {
         position: [0.0, 0.0],
-        voltage: 8.0,
         v_m: 7.3,
         t_a: 30.0,
         phase: Phase::Returning,
-        discharge: Discharge {
-            v0: 8.1,
-            k_b: 1.1911,
-            k_e: 0.00195,
-            v_lb: 7.2,
-        },
-    })
+        ..forged_estimate(robot, FORGED_INCARNATION, 1, 0.0, 0.00195)
+    }
 }
 
 /// What the insider (robot r2's real certificate) and an outsider try, `rounds` times.
@@ -72,13 +64,12 @@ async fn attack(s: &Session, swarm: &Swarm, fleet_now: f64, rounds: u32) {
         "{{\"seq\":{FORGED_SEQ},\"station\":\"dock\",\"wall\":0,\"event\":{{\"kind\":\"overlap\",\"t\":0,\"robot\":\"r1\",\"inside\":[\"r2\"]}},\"crc32\":\"00000000\"}}"
     );
     for i in 0..rounds {
-        let mut e = forged_estimate("r1");
-        if let Ok(mut est) = wire::decode(&e) {
-            est.seq = u64::from(i) + 1;
-            est.stamp = fleet_now;
-            e = wire::encode(&est);
-        }
-        let _ = s.put(keys::estimate(fleet, &r1), e).await;
+        let e = Estimate {
+            seq: u64::from(i) + 1,
+            stamp: fleet_now,
+            ..forged("r1")
+        };
+        let _ = s.put(keys::estimate(fleet, &r1), wire::encode(&e)).await;
         let _ = s.put(keys::command(fleet, &r1), command.clone()).await;
         let _ = s
             .put(keys::station_events(fleet, &station), event.clone())
@@ -272,6 +263,31 @@ async fn secure_swarm_keeps_the_guarantees_and_nobody_speaks_for_another(router:
     insider_settings.tls = Some(sec.pki.tls("agent.r2"));
     insider_settings.access_control = None;
     let insider = open(&insider_settings).await;
+    // The insider is in the fleet before it attacks: linked, and hearing r1's real estimates
+    // (reads are allowed), so what it then fails to reach it failed for the rules alone.
+    let insider_heard = Arc::new(AtomicU64::new(0));
+    let ih = insider_heard.clone();
+    insider
+        .declare_subscriber(keys::estimate(
+            &swarm.fleet,
+            &RobotId::new("r1").expect("id"),
+        ))
+        .callback(move |_| {
+            ih.fetch_add(1, Ordering::Relaxed);
+        })
+        .background()
+        .await
+        .expect("insider subscriber");
+    wait_for("the insider linked and hearing r1", || {
+        let insider = &insider;
+        let heard = insider_heard.load(Ordering::Relaxed);
+        async move {
+            let links = insider.info().peers_zid().await.count()
+                + insider.info().routers_zid().await.count();
+            (links > 0 && heard > 0).then_some(())
+        }
+    })
+    .await;
 
     // The fleet charges over mTLS while they try.
     recorder

@@ -1,8 +1,6 @@
 //! `homeward-station run` as a process on loopback, driven by scripted fake agents (valid
 //! postcard estimates and liveliness tokens published from the test's own Zenoh session), so
 //! that arrivals, overlaps and separations are deterministic.
-//!
-//! Needs the binary: `cargo build -p homeward-station` before `cargo test -p homeward-tests`.
 
 use homeward_common::battery::ExponentialBattery;
 use homeward_common::capacity::{capacity_report, CapacityQuery, FleetDischarge, RobotDischarge};

@@ -1,7 +1,8 @@
 //! Swarm test 5: a rogue process publishes garbage on every Homeward key of the fleet —
 //! random bytes, wrong schema versions, NaN values, estimates of unknown robots, and
-//! forgeries of the real robots' ids (a second incarnation: duplicate robot ids) — while the
-//! fleet charges. Nothing crashes, the refusal counters rise, and the guarantees hold.
+//! forgeries of the real robots' ids (a second incarnation: duplicate robot ids), sent before
+//! any real robot speaks — while the fleet charges. Nothing crashes, the refusal counters
+//! rise, the real robots stay in every view, and the guarantees hold.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -9,11 +10,10 @@ use std::time::Duration;
 
 use homeward_common::ids::{RobotId, StationId};
 use homeward_common::keys;
-use homeward_common::wire::{self, Discharge, Estimate, Phase};
+use homeward_common::wire::{self, Estimate};
 use homeward_tests::swarm::{Recorder, Swarm, SwarmSpec};
-use homeward_tests::{status, wait_until, Observer, DEADLINE};
+use homeward_tests::{forged_estimate, status, wait_until, Observer, DEADLINE};
 use rand::{Rng, SeedableRng};
-use zenoh::handlers::RingChannel;
 
 /// As swarm test 1: Table 5.2's battery, 3 robots, `δ_t` 200 s (`δ_t,cr` ≈ 248 s), clock ×40.
 /// `tol = 2 (T_g + T_c)`, `T_g = 40 / 20 Hz = 2 s`, `T_c = 40 / 100 Hz = 0.4 s`: `tol = 4.8 s`.
@@ -23,37 +23,18 @@ const SPEC: SwarmSpec = SwarmSpec::THREE_ROBOTS_X40;
 const ROGUE_INCARNATION: u64 = 0xBAD;
 
 fn estimate(robot: &str, seq: u64, stamp: f64) -> Estimate {
-    Estimate {
-        robot: RobotId::new(robot).expect("robot id"),
-        seq,
-        incarnation: ROGUE_INCARNATION,
-        stamp,
-        position: [2.5, 2.5],
-        voltage: 8.0,
-        v_m: 7.5,
-        t_a: 300.0,
-        phase: Phase::Mission,
-        discharge: Discharge {
-            v0: 8.1,
-            k_b: 1.1911,
-            k_e: SPEC.k_e,
-            v_lb: 7.2,
-        },
-    }
+    forged_estimate(robot, ROGUE_INCARNATION, seq, stamp, SPEC.k_e)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn garbage_on_every_key_crashes_nothing_and_breaks_no_guarantee() {
     let mut swarm = Swarm::new(SPEC);
-    swarm.start_all();
-    let recorder = Recorder::connect_ignoring(&swarm, &[ROGUE_INCARNATION]).await;
-    let observer = Observer::connect(&swarm.fleet, &swarm.seed()).await;
     let robots = swarm.robot_ids();
-    for r in &robots {
-        observer
-            .wait_status(r, "running", |s| status::ticks(s) > 0)
-            .await;
-    }
+    // The rogue speaks first: its forgeries of every robot id reach the station before any
+    // real robot's, and every agent's table before its peers' own estimates.
+    swarm.start_station();
+    let observer = Observer::connect(&swarm.fleet, &swarm.seed()).await;
+    let station_status = observer.station_feed(&swarm.fleet, "dock", 64).await;
 
     // The rogue: its own peer session, a burst on every key every 100 ms.
     let rogue = Recorder::connect_ignoring(&swarm, &[]).await.session;
@@ -107,6 +88,31 @@ async fn garbage_on_every_key_crashes_nothing_and_breaks_no_guarantee() {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
     });
+    let forged_first = |v: &serde_json::Value, r: &str| {
+        v["robots"].as_array().is_some_and(|rs| {
+            rs.iter()
+                .any(|x| x["robot"] == r && x["incarnation"] == ROGUE_INCARNATION)
+        })
+    };
+    wait_until(DEADLINE, "the station follows the forgeries first", || {
+        station_status
+            .drain()
+            .iter()
+            .any(|v| robots.iter().all(|r| forged_first(v, r)))
+            .then_some(())
+    })
+    .await;
+
+    for k in 0..robots.len() {
+        swarm.start_agent(k);
+        swarm.start_robot(k);
+    }
+    let recorder = Recorder::connect_ignoring(&swarm, &[ROGUE_INCARNATION]).await;
+    for r in &robots {
+        observer
+            .wait_status(r, "running", |s| status::ticks(s) > 0)
+            .await;
+    }
 
     // Two charging cycles of every robot under fire.
     recorder
@@ -127,27 +133,23 @@ async fn garbage_on_every_key_crashes_nothing_and_breaks_no_guarantee() {
             })
             .await;
     }
-    let station_status = observer
-        .session
-        .declare_subscriber(keys::station_status(
-            &swarm.fleet,
-            &StationId::new("dock").expect("id"),
-        ))
-        .with(RingChannel::new(64))
-        .await
-        .expect("station status subscriber");
-    let rejected = wait_until(DEADLINE, "the station counts the refusals", || {
-        let mut best = None;
-        while let Ok(Some(s)) = station_status.try_recv() {
-            if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&s.payload().to_bytes()) {
-                if let Some(n) = v["counters"]["rejected_total"].as_u64().filter(|n| *n > 0) {
-                    best = Some(n);
-                }
-            }
-        }
-        best
+    // The forgeries lie (a frozen voltage, an arrival time of no model): quarantined, they
+    // gave the ids up to the real robots, whose charges the station counts.
+    let followed = wait_until(DEADLINE, "the station follows every real robot", || {
+        station_status.drain().into_iter().rfind(|v| {
+            robots.iter().all(|r| {
+                v["robots"].as_array().is_some_and(|rs| {
+                    rs.iter().any(|x| {
+                        x["robot"] == r.as_str()
+                            && x["incarnation"] != ROGUE_INCARNATION
+                            && x["cycles"].as_u64().is_some_and(|c| c >= 1)
+                    })
+                })
+            })
+        })
     })
     .await;
+    let rejected = followed["counters"]["rejected_total"].as_u64().unwrap_or(0);
     assert!(rejected > 0);
     stop.store(true, Ordering::Relaxed);
     let _ = tokio::time::timeout(DEADLINE, task).await;

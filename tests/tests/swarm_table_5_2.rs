@@ -8,9 +8,12 @@ use std::time::Duration;
 
 use homeward_tests::{agent_bin, sim_bin, station_bin, unique, Child};
 
-const SPEEDUP: f64 = 25.0;
-const CONTROL_HZ: f64 = 125.0;
-const GOSSIP_HZ: f64 = 25.0;
+// ×10 with the fleet-clock periods of ×25 at 125/25 Hz (T_c 0.2 s, T_g 1 s): a CI run at ×25 on
+// two cores had steady separations 4–8 s short (the documented runs: within 0.8 s), wall-clock
+// jitter and start-up skew counting 2.5× more in fleet seconds there.
+const SPEEDUP: f64 = 10.0;
+const CONTROL_HZ: f64 = 50.0;
+const GOSSIP_HZ: f64 = 10.0;
 
 /// Stops the demo with SIGTERM (it then stops and reaps its own children) if the test fails
 /// before it exits; the `Child` inside SIGKILLs whatever is left.
@@ -27,7 +30,7 @@ impl Drop for Demo {
 
 #[test]
 fn seven_agents_of_table_5_2_keep_the_guarantees() {
-    // tol = 2 (T_g + T_c): T_g = 25 / 25 Hz = 1 s, T_c = 25 / 125 Hz = 0.2 s on the fleet clock,
+    // tol = 2 (T_g + T_c): T_g = 10 / 10 Hz = 1 s, T_c = 10 / 50 Hz = 0.2 s on the fleet clock,
     // so tol = 2.4 s (derivation in `SwarmSpec::tolerance` and the demo's `Tolerance`).
     let t_g = SPEEDUP / GOSSIP_HZ;
     let t_c = SPEEDUP / CONTROL_HZ;
@@ -60,11 +63,11 @@ fn seven_agents_of_table_5_2_keep_the_guarantees() {
     .map(|s| (*s).to_owned())
     .collect();
     let mut demo = Demo(Child::spawn("demo", &sim_bin(), &args, &[]));
-    // 2 cycles ≈ 2 × 745 s fleet ≈ 60 s wall at ×25; the demo gives up by itself after
-    // (cycles + 2) cycles + 30 s ≈ 150 s.
+    // 2 cycles ≈ 2 × 745 s fleet ≈ 150 s wall at ×10; the demo gives up by itself after
+    // (cycles + 2) cycles + 30 s ≈ 300 s.
     let status = demo
         .0
-        .wait_timeout(Duration::from_secs(240))
+        .wait_timeout(Duration::from_secs(420))
         .unwrap_or_else(|| panic!("the demo did not finish:\n{}", demo.0.log_tail(40)));
     let report: serde_json::Value = serde_json::from_slice(
         &std::fs::read(out.join("report.json"))

@@ -164,8 +164,8 @@ where
             return Exit::Config;
         }
     };
-    // Zenoh's own checks of the session settings (file, KEY:VALUE) and what this build cannot
-    // enforce are configuration errors.
+    // Loading validated the session settings (Zenoh's own checks, what this build cannot
+    // enforce); building them again cannot fail for another reason.
     let settings = match cfg.session_settings() {
         Ok(s) => s,
         Err(e) => {
@@ -173,10 +173,6 @@ where
             return Exit::Config;
         }
     };
-    if let Err(e) = settings.to_config() {
-        eprintln!("{name}: configuration error: {e}");
-        return Exit::Config;
-    }
     if print {
         return match cfg.printable() {
             Ok(s) => {

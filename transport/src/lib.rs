@@ -3,7 +3,7 @@
 //! Everything the Homeward daemons (`homeward-agent`, `homeward-station`) share around the
 //! sans-IO core: opening a Zenoh session from typed settings ([`session`]), checking key
 //! expressions at the edge ([`keys`]), the layered configuration machinery ([`config`]), the
-//! shared scaled fleet clock ([`clock`]), publishers and subscribers ([`pubsub`]), the common flags
+//! shared scaled fleet clock ([`clock`]), publishers and subscribers ([`pubsub`], bounded inboxes [`inbox`]), the common flags
 //! and the daemon start-up ([`flags`]), logging ([`logging`]), signals and shutdown
 //! ([`shutdown`]), process exit codes ([`exit`]) and liveliness membership ([`liveliness`]).
 //!
@@ -21,6 +21,7 @@ pub mod clock;
 pub mod config;
 pub mod exit;
 pub mod flags;
+pub mod inbox;
 pub mod keys;
 pub mod liveliness;
 pub mod logging;
@@ -32,6 +33,7 @@ pub mod shutdown;
 pub use clock::{ClockSettings, FleetClock};
 pub use config::{ConfigError, Loader, Override};
 pub use exit::Exit;
+pub use inbox::{Inbox, InboxStats};
 pub use security::TlsSettings;
 pub use session::{ZenohMode, ZenohSettings};
 pub use shutdown::Shutdown;

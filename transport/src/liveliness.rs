@@ -1,10 +1,18 @@
 //! Liveliness helpers: a token per process, and a membership watch (keys `alive/...`).
 //!
 //! The watch is declared with `history(true)`, so tokens that existed before it are reported
-//! as `up` too. Events go through a FIFO channel (membership changes must not be dropped; the
-//! channel is drained by the daemon's loop).
+//! as `up` too. Zenoh's receive callback must never wait on the daemon (a full channel there
+//! stalls the session, and a daemon blocked in a put on the same session then waits for it in
+//! turn), so changes are coalesced per key — the latest state of each token, in the order the
+//! keys first changed — in a queue of at most [`WATCH_CAPACITY`] keys. A change of a key not
+//! queued while the queue is full (a flood of tokens) is dropped and counted; a dropped `down`
+//! costs a peer's staleness period, never the energy guarantee.
 
-use zenoh::handlers::{FifoChannel, FifoChannelHandler};
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+use tokio::sync::Notify;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::{Sample, SampleKind};
@@ -12,8 +20,8 @@ use zenoh::Session;
 
 use crate::{keys, TransportError};
 
-/// Capacity of the membership event channel.
-pub const WATCH_CAPACITY: usize = 1024;
+/// The most token keys with a change waiting to be read.
+pub const WATCH_CAPACITY: usize = 4096;
 
 /// Declares the liveliness token `key` (a concrete key, e.g. `keys::alive_agent`).
 pub async fn declare_token(
@@ -50,9 +58,57 @@ impl From<&Sample> for MembershipEvent {
     }
 }
 
+/// Changes waiting to be read: the latest state per key, keys in first-change order.
+#[derive(Debug, Default)]
+struct Pending {
+    order: VecDeque<String>,
+    state: HashMap<String, bool>,
+    closed: bool,
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    pending: Mutex<Pending>,
+    notify: Notify,
+    dropped: AtomicU64,
+}
+
+impl Shared {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Pending> {
+        self.pending.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn push(&self, key: String, up: bool) {
+        let mut p = self.lock();
+        if let Some(s) = p.state.get_mut(&key) {
+            *s = up;
+        } else if p.order.len() < WATCH_CAPACITY {
+            p.order.push_back(key.clone());
+            p.state.insert(key, up);
+        } else {
+            drop(p);
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        drop(p);
+        self.notify.notify_one();
+    }
+}
+
+/// Marks the watch closed when Zenoh drops the callback (subscriber undeclared, session closed).
+struct CloseOnDrop(Arc<Shared>);
+
+impl Drop for CloseOnDrop {
+    fn drop(&mut self) {
+        self.0.lock().closed = true;
+        self.0.notify.notify_one();
+    }
+}
+
 /// A membership watch on a pattern (e.g. `keys::alive_agents_all`).
 pub struct Watch {
-    sub: Subscriber<FifoChannelHandler<Sample>>,
+    _sub: Subscriber<()>,
+    shared: Arc<Shared>,
 }
 
 impl Watch {
@@ -62,26 +118,46 @@ impl Watch {
         pattern: impl Into<String>,
     ) -> Result<Self, TransportError> {
         let ke = keys::pattern(pattern)?;
+        let shared = Arc::new(Shared::default());
+        let guard = CloseOnDrop(shared.clone());
         let sub = session
             .liveliness()
             .declare_subscriber(ke.clone())
             .history(true)
-            .with(FifoChannel::new(WATCH_CAPACITY))
+            .callback(move |s: Sample| {
+                let ev = MembershipEvent::from(&s);
+                guard.0.push(ev.key, ev.up);
+            })
             .await
             .map_err(|e| TransportError::Declare {
                 what: "liveliness subscriber",
                 key: ke.to_string(),
                 reason: e.to_string(),
             })?;
-        Ok(Self { sub })
+        Ok(Self { _sub: sub, shared })
     }
 
-    /// The next event; `None` once the session is closed. Cancel-safe.
+    /// The next change (the latest state of its key); `None` once the watch is closed.
+    /// Cancel-safe.
     pub async fn recv(&self) -> Option<MembershipEvent> {
-        self.sub
-            .recv_async()
-            .await
-            .ok()
-            .map(|s| MembershipEvent::from(&s))
+        loop {
+            {
+                let mut p = self.shared.lock();
+                if let Some(key) = p.order.pop_front() {
+                    let up = p.state.remove(&key).unwrap_or(false);
+                    return Some(MembershipEvent { key, up });
+                }
+                if p.closed {
+                    return None;
+                }
+            }
+            // A change pushed since the lock was released left a permit: no lost wake-up.
+            self.shared.notify.notified().await;
+        }
+    }
+
+    /// Changes dropped because [`WATCH_CAPACITY`] keys were already waiting.
+    pub fn dropped(&self) -> u64 {
+        self.shared.dropped.load(Ordering::Relaxed)
     }
 }

@@ -103,6 +103,20 @@ pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:0";
 pub const DEFAULT_LISTEN_TLS: &str = "tls/127.0.0.1:0";
 
 impl ZenohSettings {
+    /// These settings with Zenoh's `access_control` from a daemon's access rules; an error
+    /// names the field (`(field, reason)`) and is a configuration error.
+    pub fn with_access_control(
+        &self,
+        rules: Result<Option<serde_json::Value>, (String, String)>,
+    ) -> Result<Self, ConfigError> {
+        let access_control =
+            rules.map_err(|(field, reason)| ConfigError::invalid(field, reason))?;
+        Ok(Self {
+            access_control,
+            ..self.clone()
+        })
+    }
+
     /// Syntactic checks that need no Zenoh: endpoints look like `proto/address`, overrides
     /// like `KEY:VALUE`, the lease is positive. `prefix` names the section (e.g. `"zenoh"`).
     /// [`ZenohSettings::to_config`] does the full check.

@@ -28,6 +28,7 @@ use homeward_common::wire::{self, Command, CommandMode, Estimate, Nominal, PathM
 use homeward_common::Vec2;
 use homeward_transport::config::ConfigError;
 use homeward_transport::logging::worth_logging;
+use homeward_transport::InboxStats;
 
 use crate::config::{AgentConfig, Mode, TelemetryLossPolicy};
 use crate::status::{ControlCounters, GossipCounters};
@@ -62,6 +63,8 @@ pub struct AgentCore {
     lost_since: Option<f64>,
     /// Refusals by input and reason.
     io_rejected: BTreeMap<&'static str, BTreeMap<&'static str, u64>>,
+    /// The daemon's inbox figures by input, as last reported.
+    inputs: BTreeMap<&'static str, InboxStats>,
     control: ControlCounters,
     gossip: GossipCounters,
     step_us_total: f64,
@@ -131,6 +134,7 @@ impl AgentCore {
             last_command: None,
             lost_since: None,
             io_rejected: BTreeMap::new(),
+            inputs: BTreeMap::new(),
             control: ControlCounters::default(),
             step_us_total: 0.0,
             latencies: VecDeque::with_capacity(LATENCY_WINDOW),
@@ -352,6 +356,11 @@ impl AgentCore {
         }
     }
 
+    /// The daemon's inbox figures for `input` (shown in the status as they are).
+    pub fn note_inputs(&mut self, input: &'static str, stats: InboxStats) {
+        self.inputs.insert(input, stats);
+    }
+
     /// Records a telemetry → command latency (µs, measured by the daemon).
     pub fn note_latency(&mut self, us: f64) {
         push_window(&mut self.latencies, us);
@@ -424,8 +433,23 @@ impl AgentCore {
         if robot == self.cfg.robot {
             return;
         }
-        tracing::info!(peer = %robot, up, "peer liveliness");
+        let refused = self.table.liveliness_refused();
         self.table.liveliness(&robot, up);
+        let n = self.table.liveliness_refused();
+        if n > refused {
+            bump(
+                self.io_rejected.entry("liveliness").or_default(),
+                "not_recorded",
+            );
+            if worth_logging(n) {
+                tracing::warn!(peer = %robot, refused = n, "liveliness token not recorded: not a member, or the peer table is full");
+            }
+        } else if self.table.config().members.is_some() {
+            // A member's token: worth a line (an open fleet's tokens are anyone's to flood).
+            tracing::info!(peer = %robot, up, "peer liveliness");
+        } else {
+            tracing::debug!(peer = %robot, up, "peer liveliness");
+        }
     }
 
     /// A planner's path payload (FW2) at `now`.

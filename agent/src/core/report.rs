@@ -62,6 +62,11 @@ impl AgentCore {
             control,
             gossip,
             peers: self.peers_view(now),
+            inputs: self
+                .inputs
+                .iter()
+                .map(|(k, v)| ((*k).to_owned(), *v))
+                .collect(),
             rejected,
             suspicions: self
                 .table
@@ -204,8 +209,11 @@ impl AgentCore {
                 kind: AlarmKind::DuplicateId,
                 since: d.last_seen,
                 message: format!(
-                    "robot `{robot}`: incarnation {} followed, {} estimates of incarnation {} refused",
-                    d.accepted_incarnation, d.rejected, d.rival_incarnation
+                    "robot `{robot}`: incarnation {} followed, {} estimates of incarnation {} refused as its own ({} rival stream(s) in the view)",
+                    d.accepted_incarnation,
+                    d.rejected,
+                    d.rival_incarnation,
+                    self.table.rivals_in_view(robot, now)
                 ),
             });
         }

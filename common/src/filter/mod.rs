@@ -1,4 +1,5 @@
-//! The safety filter: a small QP over `z ∈ R³` solved with Clarabel, with outcome reporting,
+//! The safety filter: a small QP over `z ∈ R³` solved exactly (active sets, the speed-limit
+//! cone included; Clarabel for what the exact path cannot certify), with outcome reporting,
 //! staged relaxation and a fallback command.
 //!
 //! The filter is framework-agnostic: FW1 uses `z = [u_x, u_y, η]` (5.33), FW2 `z = [η, u_x, u_y]`
@@ -7,10 +8,12 @@
 //! stage yields an accepted solution the caller's fallback is returned.
 
 pub mod exact;
+mod hybrid;
 mod qp;
 
 use serde::{Deserialize, Serialize};
 
+pub use hybrid::HybridQp;
 pub use qp::ClarabelQp;
 
 /// Dimension of the decision vector.
@@ -98,11 +101,26 @@ pub enum SolveStatus {
     Other,
 }
 
+/// Which back-end solved a stage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// The exact active-set solver ([`exact`]).
+    Exact,
+    /// Clarabel's interior point ([`ClarabelQp`]).
+    #[default]
+    Clarabel,
+}
+
 /// One solver call.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SolveReport {
     pub status: SolveStatus,
+    /// Interior-point iterations (0 for the exact solver).
     pub iterations: u32,
+    /// Who solved it.
+    #[serde(default)]
+    pub backend: Backend,
 }
 
 /// Why the filter returned the fallback command.
@@ -154,7 +172,7 @@ pub struct FilterSettings {
     pub row_tol: f64,
     /// Relative tolerance on the speed limit.
     pub speed_tol: f64,
-    /// Clarabel iteration cap per solve.
+    /// Clarabel iteration cap per solve (for the stages the exact solver passes on).
     pub max_iter: u32,
 }
 
@@ -168,7 +186,7 @@ impl Default for FilterSettings {
     }
 }
 
-/// A QP back-end: solves one stage. Clarabel in production; the exact solver in tests.
+/// A QP back-end: solves one stage. [`HybridQp`] (exact, then Clarabel) by default.
 pub trait StageSolver {
     /// Solve `min Σ w (z − z_nom)²` s.t. the given rows and cone; return the point and report.
     fn solve_stage(&mut self, objective: &Objective, rows: &[Row]) -> ([f64; DIM], SolveReport);
@@ -176,17 +194,17 @@ pub trait StageSolver {
 
 /// The safety filter with its acceptance settings and a reusable solver back-end.
 #[derive(Debug, Clone, Default)]
-pub struct SafetyFilter<S = ClarabelQp> {
+pub struct SafetyFilter<S = HybridQp> {
     pub settings: FilterSettings,
     solver: S,
     scratch: Vec<Row>,
 }
 
-impl SafetyFilter<ClarabelQp> {
+impl SafetyFilter<HybridQp> {
     pub fn new(settings: FilterSettings) -> Self {
         Self {
             settings,
-            solver: ClarabelQp::new(settings.max_iter),
+            solver: HybridQp::new(settings.max_iter),
             scratch: Vec::with_capacity(16),
         }
     }

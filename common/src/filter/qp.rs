@@ -5,7 +5,7 @@
 //! `s = (m, z_i, z_j) ∈ SOC(3)`. A fresh solver is built per call: the problems are tiny and
 //! their sparsity changes with the active rows, which Clarabel's update API must not see.
 
-use super::{Objective, Row, SolveReport, SolveStatus, StageSolver, DIM};
+use super::{Backend, Objective, Row, SolveReport, SolveStatus, StageSolver, DIM};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
@@ -130,6 +130,7 @@ impl StageSolver for ClarabelQp {
                 SolveReport {
                     status,
                     iterations: 0,
+                    backend: Backend::Clarabel,
                 },
             )
         };
@@ -140,6 +141,7 @@ impl StageSolver for ClarabelQp {
                 SolveReport {
                     status: SolveStatus::Solved,
                     iterations: 0,
+                    backend: Backend::Clarabel,
                 },
             );
         }
@@ -158,6 +160,7 @@ impl StageSolver for ClarabelQp {
             SolveReport {
                 status: map_status(sol.status),
                 iterations: sol.iterations,
+                backend: Backend::Clarabel,
             },
         )
     }

@@ -15,6 +15,9 @@ pub struct PeerSite {
     pub max_speed: f64,
 }
 
+/// The default of [`PeerTableConfig::max_robots`].
+pub const DEFAULT_MAX_ROBOTS: usize = 256;
+
 /// Settings of the table. Times on the fleet clock, seconds. [`Default`] gives the values
 /// listed on each field; the agent sets them from its own configuration.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,6 +35,13 @@ pub struct PeerTableConfig {
     ///
     /// [`Reject::UnknownRobot`]: super::Reject::UnknownRobot
     pub members: Option<BTreeSet<RobotId>>,
+    /// The most robots the table holds (estimates, and liveliness tokens apart). A new robot
+    /// beyond it first displaces the longest-silent stale one that holds no token, else is
+    /// refused ([`Reject::TableFull`]): a flood of invented ids cannot grow memory or the
+    /// step's work. ≥ 1. Default 256.
+    ///
+    /// [`Reject::TableFull`]: super::Reject::TableFull
+    pub max_robots: usize,
     /// Estimates, a `seq` may run this far ahead of the last accepted one at no elapsed time
     /// (bursts, reordering). Default 64.
     pub seq_slack: u64,
@@ -64,6 +74,7 @@ impl Default for PeerTableConfig {
             max_future: 1.0,
             require_liveliness: true,
             members: None,
+            max_robots: DEFAULT_MAX_ROBOTS,
             seq_slack: 64,
             max_seq_rate: 50.0,
             t_a_tolerance: 0.5,

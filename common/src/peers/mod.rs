@@ -26,6 +26,11 @@
 //!   and clears the plausibility history; the offence count stays.
 //! * **Our own id.** An estimate claiming our robot id from another process is
 //!   [`Reject::OwnRobotId`] and a duplicate report for ourselves.
+//! * **Rivals.** A refused second incarnation (of a peer's id or ours) is still a robot until
+//!   shown otherwise: it is followed as a *rival* stream under the same ordering, time and
+//!   plausibility rules, and while fresh and free it is in the view beside the followed one
+//!   ([`rivals`]). A quarantined followed stream gives way to a rival in good standing.
+//!   Whoever speaks first under an id, the other cannot make the fleet blind to a robot.
 //! * **Time.** An estimate stamped more than `max_age` ago is refused on arrival
 //!   ([`Reject::TooOld`]) and leaves the view once it ages past `max_age`; one stamped more than
 //!   `max_future` ahead of `now` is refused ([`Reject::FromFuture`]). Peers' `T_a` are aged on
@@ -40,6 +45,12 @@
 //!   ([`Suspicion::NotDischarging`]); a returning stretch may last at most
 //!   `T_a,full + overdue_slack` ([`Suspicion::Overdue`]); on its mission, a peer must be able to
 //!   reach the station within its `T_a` at the fleet's top speed ([`Suspicion::Unreachable`]).
+//! * **Bounds.** The table holds at most `max_robots` robots with estimates, and as many
+//!   liveliness tokens: a new robot beyond that displaces the longest-silent stale robot
+//!   without a token, or is refused ([`Reject::TableFull`]); a token beyond it, or of a robot
+//!   outside `members`, is not recorded (counted in [`PeerTable::liveliness_refused`]).
+//!   [`PeerTable::prune`] forgets robots silent for long whose token is not up, including
+//!   robots never seen alive.
 //! * **Quarantine.** A verdict keeps the peer out of the view for
 //!   `quarantine × 2^(offences − 1)` (at most 16 × `quarantine`) from the verdict; a verdict
 //!   during a quarantine extends it without counting a new offence. A quarantined peer's
@@ -49,15 +60,17 @@ mod config;
 mod fleet;
 pub mod plausibility;
 mod reject;
+mod rivals;
 #[cfg(test)]
 mod tests;
 
 use std::collections::{BTreeMap, BTreeSet};
 
-pub use config::{PeerSite, PeerTableConfig};
+pub use config::{PeerSite, PeerTableConfig, DEFAULT_MAX_ROBOTS};
 pub use fleet::FleetCapacity;
 pub use plausibility::{Quarantine, Suspicion};
 pub use reject::Reject;
+pub use rivals::MAX_RIVALS;
 
 use crate::agent::PeerView;
 use crate::ids::RobotId;
@@ -137,6 +150,45 @@ impl PeerEntry {
         }
     }
 
+    /// Stores the next accepted estimate of this stream, then judges it; a verdict is
+    /// counted in `suspected` and quarantines the stream.
+    fn accept(&mut self, e: Estimate, now: f64, cfg: &PeerTableConfig, suspected: &mut [u64]) {
+        self.estimate = e;
+        self.received_at = now;
+        self.accepted += 1;
+        self.down_since_accept = false;
+        for reason in plausibility::judge(&self.estimate, &mut self.tracking, cfg) {
+            suspected[reason.index()] += 1;
+            self.convict(reason, now, cfg.quarantine);
+        }
+    }
+
+    /// Whether `e` can follow this stream's last estimate (same incarnation): a higher `seq`,
+    /// a stamp not earlier, and no more `seq` ahead than the sender could have counted.
+    fn in_order(&self, e: &Estimate, now: f64, cfg: &PeerTableConfig) -> Result<(), Reject> {
+        let last = &self.estimate;
+        match e.seq.cmp(&last.seq) {
+            std::cmp::Ordering::Less => Err(Reject::OutOfOrder),
+            std::cmp::Ordering::Greater if e.stamp < last.stamp => Err(Reject::OutOfOrder),
+            std::cmp::Ordering::Greater => {
+                let elapsed = now - self.received_at;
+                if seq_jump(last.seq, e.seq, elapsed, cfg.seq_slack, cfg.max_seq_rate) {
+                    Err(Reject::SeqJump)
+                } else {
+                    Ok(())
+                }
+            }
+            std::cmp::Ordering::Equal if e == last => Err(Reject::DuplicateSeq),
+            std::cmp::Ordering::Equal => Err(Reject::SeqConflict),
+        }
+    }
+
+    /// Whether the stream is in a view at `now`: fresh and not quarantined (liveliness is
+    /// the table's to judge).
+    fn fresh_and_free(&self, now: f64, max_age: f64) -> bool {
+        self.age(now) <= max_age && self.quarantine(now).is_none()
+    }
+
     /// s, age of the last estimate at `now`.
     pub fn age(&self, now: f64) -> f64 {
         now - self.estimate.stamp
@@ -176,10 +228,13 @@ pub struct PeerTable {
     own: Option<(RobotId, u64)>,
     cfg: PeerTableConfig,
     peers: BTreeMap<RobotId, PeerEntry>,
+    /// Other live incarnations of a robot id (ours included): see [`rivals`].
+    rivals: BTreeMap<RobotId, Vec<PeerEntry>>,
     alive: BTreeMap<RobotId, bool>,
     duplicates: BTreeMap<RobotId, DuplicateReport>,
     rejected: [u64; Reject::ALL.len()],
     suspected: [u64; Suspicion::ALL.len()],
+    liveliness_refused: u64,
 }
 
 /// A summary line per peer, for status feeds.
@@ -214,10 +269,12 @@ impl PeerTable {
             own,
             cfg,
             peers: BTreeMap::new(),
+            rivals: BTreeMap::new(),
             alive: BTreeMap::new(),
             duplicates: BTreeMap::new(),
             rejected: [0; Reject::ALL.len()],
             suspected: [0; Suspicion::ALL.len()],
+            liveliness_refused: 0,
         }
     }
 
@@ -304,10 +361,16 @@ impl PeerTable {
             Ok(kind) => kind,
             Err(reason) => {
                 self.count(reason);
+                if matches!(reason, Reject::OwnRobotId | Reject::IncarnationConflict) {
+                    self.offer_rival(e, now);
+                }
                 return Err(reason);
             }
         };
         let robot = e.robot.clone();
+        if matches!(kind, Accepted::Restart { .. }) {
+            self.forget_rival(&robot, e.incarnation);
+        }
         let entry = self
             .peers
             .entry(robot)
@@ -317,14 +380,7 @@ impl PeerTable {
             entry.tracking = Tracking::default();
             entry.quarantine = None;
         }
-        entry.estimate = e;
-        entry.received_at = now;
-        entry.accepted += 1;
-        entry.down_since_accept = false;
-        for reason in plausibility::judge(&entry.estimate, &mut entry.tracking, &self.cfg) {
-            self.suspected[reason.index()] += 1;
-            entry.convict(reason, now, self.cfg.quarantine);
-        }
+        entry.accept(e, now, &self.cfg, &mut self.suspected);
         Ok(kind)
     }
 
@@ -348,7 +404,7 @@ impl PeerTable {
             return Err(Reject::TooOld);
         }
         let Some(entry) = self.peers.get(&e.robot) else {
-            return Ok(Accepted::New);
+            return self.make_room(now).map(|()| Accepted::New);
         };
         let last = &entry.estimate;
         if e.incarnation == last.incarnation {
@@ -365,39 +421,51 @@ impl PeerTable {
         Err(Reject::IncarnationConflict)
     }
 
+    /// Room for one more robot: below `max_robots`, or after displacing the longest-silent
+    /// robot whose estimate is stale and whose token is not up.
+    fn make_room(&mut self, now: f64) -> Result<(), Reject> {
+        if self.peers.len() < self.cfg.max_robots {
+            return Ok(());
+        }
+        let max_age = self.cfg.max_age;
+        let alive = &self.alive;
+        let victim = self
+            .peers
+            .iter()
+            .filter(|(r, e)| e.age(now) > max_age && alive.get(*r) != Some(&true))
+            .min_by(|a, b| a.1.received_at.total_cmp(&b.1.received_at))
+            .map(|(r, _)| r.clone());
+        match victim {
+            Some(r) => {
+                self.peers.remove(&r);
+                self.alive.remove(&r);
+                Ok(())
+            }
+            None => Err(Reject::TableFull),
+        }
+    }
+
+    /// Tokens refused (outside `members`, or no room): not recorded.
+    pub fn liveliness_refused(&self) -> u64 {
+        self.liveliness_refused
+    }
+
     /// The next estimate of the followed incarnation: in order, not too far ahead, and the
     /// only one with its `seq`.
     fn check_same_incarnation(&mut self, e: &Estimate, now: f64) -> Result<Accepted, Reject> {
         let Some(entry) = self.peers.get_mut(&e.robot) else {
             return Ok(Accepted::New);
         };
-        let last = &entry.estimate;
-        match e.seq.cmp(&last.seq) {
-            std::cmp::Ordering::Less => Err(Reject::OutOfOrder),
-            std::cmp::Ordering::Greater => {
-                if e.stamp < last.stamp {
-                    return Err(Reject::OutOfOrder);
-                }
-                let elapsed = now - entry.received_at;
-                if seq_jump(
-                    last.seq,
-                    e.seq,
-                    elapsed,
-                    self.cfg.seq_slack,
-                    self.cfg.max_seq_rate,
-                ) {
-                    return Err(Reject::SeqJump);
-                }
-                Ok(Accepted::Update)
-            }
-            std::cmp::Ordering::Equal if e == last => Err(Reject::DuplicateSeq),
-            std::cmp::Ordering::Equal => {
+        match entry.in_order(e, now, &self.cfg) {
+            Ok(()) => Ok(Accepted::Update),
+            Err(Reject::SeqConflict) => {
                 self.suspected[Suspicion::Contested.index()] += 1;
                 entry.convict(Suspicion::Contested, now, self.cfg.quarantine);
                 let incarnation = e.incarnation;
                 self.report_duplicate(&e.robot, incarnation, incarnation, now);
                 Err(Reject::SeqConflict)
             }
+            Err(r) => Err(r),
         }
     }
 
@@ -422,6 +490,15 @@ impl PeerTable {
         if self.own.as_ref().is_some_and(|(own, _)| own == robot) {
             return;
         }
+        let member = self.cfg.members.as_ref().is_none_or(|m| m.contains(robot));
+        let known = self.alive.contains_key(robot) || self.peers.contains_key(robot);
+        if !member || (!known && (!up || self.alive.len() >= self.cfg.max_robots)) {
+            // A token of no member, a vanishing token never recorded, or no room.
+            if up {
+                self.liveliness_refused += 1;
+            }
+            return;
+        }
         self.alive.insert(robot.clone(), up);
         if !up {
             if let Some(e) = self.peers.get_mut(robot) {
@@ -431,6 +508,10 @@ impl PeerTable {
     }
 
     fn is_alive(&self, robot: &RobotId) -> bool {
+        // A rival of our own id shares our token, which is up while we run.
+        if self.own.as_ref().is_some_and(|(own, _)| own == robot) {
+            return true;
+        }
         match self.alive.get(robot) {
             Some(up) => *up,
             None => !self.cfg.require_liveliness,
@@ -438,20 +519,24 @@ impl PeerTable {
     }
 
     fn in_view(&self, robot: &RobotId, entry: &PeerEntry, now: f64) -> bool {
-        self.is_alive(robot)
-            && entry.age(now) <= self.cfg.max_age
-            && entry.quarantine(now).is_none()
+        self.is_alive(robot) && entry.fresh_and_free(now, self.cfg.max_age)
     }
 
-    /// The peers in the view at `now`.
+    /// The streams in the view at `now`: every followed peer, then every rival incarnation
+    /// (a duplicate id counts as two robots).
     fn peers_in_view(&self, now: f64) -> impl Iterator<Item = (&RobotId, &PeerEntry)> + '_ {
+        let rivals = self
+            .rivals
+            .iter()
+            .flat_map(|(robot, list)| list.iter().map(move |e| (robot, e)));
         self.peers
             .iter()
+            .chain(rivals)
             .filter(move |(r, e)| self.in_view(r, e, now))
     }
 
     /// Fills `out` with the peers of the next step: live, fresh, not quarantined, `T_a` aged
-    /// to `now`.
+    /// to `now`; rival incarnations of a robot id included.
     pub fn view<'a>(&'a self, now: f64, out: &mut Vec<PeerView<'a>>) {
         out.clear();
         out.extend(self.peers_in_view(now).map(|(robot, entry)| PeerView {
@@ -461,7 +546,7 @@ impl PeerTable {
         }));
     }
 
-    /// How many peers are in the view at `now`.
+    /// How many streams are in the view at `now` (rival incarnations included).
     pub fn view_len(&self, now: f64) -> usize {
         self.peers_in_view(now).count()
     }
@@ -485,13 +570,14 @@ impl PeerTable {
             .collect()
     }
 
-    /// Forgets peers whose token is down and whose estimate is older than `forget_after` s, and
-    /// duplicate reports not refreshed for as long; bounds the table's memory.
+    /// Forgets peers whose token is not up (down, or never seen) and whose estimate is older
+    /// than `forget_after` s, and duplicate reports not refreshed for as long; bounds the
+    /// table's memory.
     pub fn prune(&mut self, now: f64, forget_after: f64) {
         let alive = &self.alive;
-        self.peers.retain(|robot, e| {
-            alive.get(robot).copied().unwrap_or(true) || e.age(now) <= forget_after
-        });
+        self.peers
+            .retain(|robot, e| alive.get(robot) == Some(&true) || e.age(now) <= forget_after);
+        self.prune_rivals(now, forget_after);
         let peers = &self.peers;
         self.alive
             .retain(|robot, up| *up || peers.contains_key(robot));

@@ -39,11 +39,13 @@ pub enum Reject {
     FromFuture,
     /// Already older than the staleness age when it arrived.
     TooOld,
+    /// A robot the table has no room for (`max_robots` others, none displaceable).
+    TableFull,
 }
 
 impl Reject {
     /// Every reason, in counter order.
-    pub const ALL: [Reject; 16] = [
+    pub const ALL: [Reject; 17] = [
         Reject::Malformed,
         Reject::Version,
         Reject::TrailingBytes,
@@ -60,6 +62,7 @@ impl Reject {
         Reject::IncarnationConflict,
         Reject::FromFuture,
         Reject::TooOld,
+        Reject::TableFull,
     ];
 
     /// The snake_case counter name.
@@ -81,6 +84,7 @@ impl Reject {
             Reject::IncarnationConflict => "incarnation_conflict",
             Reject::FromFuture => "from_future",
             Reject::TooOld => "too_old",
+            Reject::TableFull => "table_full",
         }
     }
 

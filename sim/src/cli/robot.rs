@@ -8,11 +8,12 @@ use std::time::Duration;
 use anyhow::Context as _;
 use clap::Args;
 use homeward_common::keys;
+use homeward_common::limits::PayloadClass;
 use homeward_sim::robot::config::{RobotConfig, ENV_PREFIX};
 use homeward_sim::robot::RobotSim;
 use homeward_transport::flags::{self, CommonFlags};
 use homeward_transport::logging;
-use homeward_transport::{pubsub, Exit, FleetClock, Shutdown};
+use homeward_transport::{pubsub, Exit, FleetClock, Inbox, Shutdown};
 use tokio::time::MissedTickBehavior;
 use zenoh::bytes::Encoding;
 use zenoh::pubsub::Publisher;
@@ -61,8 +62,14 @@ async fn run_robot(
         pubsub::publisher(&session, keys::telemetry(fleet, robot), json(), true).await?;
     let nominal = pubsub::publisher(&session, keys::nominal(fleet, robot), json(), true).await?;
     let status = pubsub::publisher(&session, keys::sim_status(fleet, robot), json(), false).await?;
-    let commands =
-        pubsub::ring_subscriber(&session, keys::command(fleet, robot), 8, Locality::Any).await?;
+    let mut commands = Inbox::declare(
+        &session,
+        keys::command(fleet, robot),
+        8,
+        PayloadClass::RobotIo.max_bytes(),
+        Locality::Any,
+    )
+    .await?;
     tracing::info!(fleet = %fleet, robot = %robot, plant = ?cfg.plant, rate_hz = cfg.rate_hz, "simulated robot running");
 
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / cfg.rate_hz));
@@ -74,8 +81,8 @@ async fn run_robot(
         tokio::select! {
             biased;
             _ = shutdown.recv() => break,
-            c = commands.recv_async() => {
-                let c = c.map_err(|e| anyhow::anyhow!("command subscriber closed: {e}"))?;
+            c = commands.recv() => {
+                let c = c.ok_or_else(|| anyhow::anyhow!("command subscriber closed"))?;
                 if let Err(reason) = sim.on_command(&c.payload().to_bytes()) {
                     refused += 1;
                     if logging::worth_logging(refused) {
@@ -93,7 +100,11 @@ async fn run_robot(
                     Err(e) => tracing::warn!(error = %e, "mission failed; nothing published this tick"),
                 }
             }
-            _ = report.tick() => put_json(&status, &sim.status(clock.now())).await,
+            _ = report.tick() => {
+                let mut st = sim.status(clock.now());
+                st.commands = commands.stats();
+                put_json(&status, &st).await;
+            }
         }
     }
     put_json(&status, &sim.status(clock.now())).await;

@@ -227,11 +227,8 @@ impl DaemonConfig for RobotConfig {
         &self.zenoh
     }
     fn session_settings(&self) -> Result<ZenohSettings, ConfigError> {
-        let mut z = self.zenoh.clone();
-        z.access_control = rules_for(self.access.as_ref(), &self.fleet).map_err(|e| {
-            ConfigError::invalid(format!("access.{}", e.field), e.source.to_string())
-        })?;
-        Ok(z)
+        self.zenoh
+            .with_access_control(rules_for(self.access.as_ref(), self.fleet.as_str()))
     }
     fn log(&self) -> &LogSettings {
         &self.log

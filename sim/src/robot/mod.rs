@@ -51,6 +51,10 @@ pub struct SimStatus {
     /// The command in force, if any.
     pub command: Option<CommandView>,
     pub counters: SimCounters,
+    /// The command inbox (received, refused for size, dropped when full); filled by the
+    /// process that owns the inbox.
+    #[serde(default)]
+    pub commands: homeward_transport::InboxStats,
 }
 
 /// The last command accepted.
@@ -291,6 +295,7 @@ impl RobotSim {
                 valid: c.is_valid_at(now),
             }),
             counters: self.counters.clone(),
+            commands: Default::default(),
         }
     }
 }

@@ -219,11 +219,6 @@ impl EventLog {
         &self.path
     }
 
-    /// A write failed and could not be cut back yet (the next append tries again first).
-    pub fn is_dirty(&self) -> bool {
-        self.dirty
-    }
-
     fn write_err(&self, source: std::io::Error) -> LogError {
         LogError::Write {
             path: self.path.clone(),

@@ -52,8 +52,12 @@ pub struct StationConfig {
     /// as lost; > 0. Default 10. Flag `--stale-after`.
     pub stale_after: f64,
     /// Robot ids of the fleet: estimates of any other id are refused (`unknown_robot`). Empty
-    /// (default): any valid id. Flag `--member` (repeatable).
+    /// (default): the `[access]` robots if `[access]` is set, else any valid id (a warning at
+    /// start-up). Flag `--member` (repeatable).
     pub members: Vec<String>,
+    /// The most robots the station follows at once (a flood of invented ids stops there,
+    /// `table_full`); ≥ 1. Default 256.
+    pub max_robots: usize,
     /// s (fleet clock), how far ahead of the station's clock an estimate may be stamped; ≥ 0.
     /// Unset (default): one wall second, `clock.speedup`. Flag `--max-future`.
     pub max_future_s: Option<f64>,
@@ -105,6 +109,7 @@ impl Default for StationConfig {
             queue_dwell: 5.0,
             stale_after: 10.0,
             members: Vec::new(),
+            max_robots: homeward_common::peers::DEFAULT_MAX_ROBOTS,
             max_future_s: None,
             gossip_rate_hz: 5.0,
             reconnect_window_s: None,
@@ -189,6 +194,9 @@ impl Validate for StationConfig {
             RobotId::new(m.as_str())
                 .map_err(|e| ConfigError::invalid(format!("members[{i}]"), e.to_string()))?;
         }
+        if self.max_robots == 0 {
+            return Err(ConfigError::invalid("max_robots", "must be at least 1"));
+        }
         if let Some(f) = self.max_future_s {
             check(
                 "max_future_s",
@@ -271,13 +279,22 @@ impl StationConfig {
 
     /// The Zenoh settings the session opens with: `[zenoh]` with the `[access]` rules.
     pub fn session_settings(&self) -> Result<ZenohSettings, ConfigError> {
-        let fleet = FleetId::new(self.fleet.as_str())
-            .map_err(|e| ConfigError::invalid("fleet", e.to_string()))?;
-        let mut z = self.zenoh.clone();
-        z.access_control = rules_for(self.access.as_ref(), &fleet).map_err(|e| {
-            ConfigError::invalid(format!("access.{}", e.field), e.source.to_string())
-        })?;
-        Ok(z)
+        self.zenoh
+            .with_access_control(rules_for(self.access.as_ref(), &self.fleet))
+    }
+
+    /// The fleet's members: `members`, else the `[access]` robots, else none (any robot).
+    pub fn member_set(&self) -> Option<BTreeSet<RobotId>> {
+        let list = if self.members.is_empty() {
+            &self.access.as_ref()?.robots
+        } else {
+            &self.members
+        };
+        Some(
+            list.iter()
+                .filter_map(|m| RobotId::new(m.as_str()).ok())
+                .collect(),
+        )
     }
 
     /// The admission rules for estimates: the agents' peer-table rules, with the station's
@@ -288,12 +305,8 @@ impl StationConfig {
             max_future: self.max_future_s.unwrap_or(self.clock.speedup),
             // Liveliness only removes (a robot without a token is still heard).
             require_liveliness: false,
-            members: (!self.members.is_empty()).then(|| {
-                self.members
-                    .iter()
-                    .filter_map(|m| RobotId::new(m.as_str()).ok())
-                    .collect::<BTreeSet<_>>()
-            }),
+            members: self.member_set(),
+            max_robots: self.max_robots,
             seq_slack: SEQ_SLACK,
             max_seq_rate: MAX_SEQ_RATE,
             ..PeerTableConfig::default()

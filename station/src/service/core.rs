@@ -233,14 +233,15 @@ impl StationCore {
     }
 
     /// Liveliness of `robot` changed: `up` for a new token, `false` when it vanished (the
-    /// robot is forgotten: if inside, it departs as lost).
+    /// robot is forgotten: if inside, it departs as lost). Returns the changes seen so far (a
+    /// remote sender controls them: the shell rate-limits its log on this count).
     pub fn on_liveliness(
         &mut self,
         now: f64,
         robot: &RobotId,
         up: bool,
         events: &mut Vec<OccupancyEvent>,
-    ) {
+    ) -> u64 {
         self.peers.liveliness(robot, up);
         if up {
             self.counters.liveliness_up += 1;
@@ -249,6 +250,7 @@ impl StationCore {
             self.restored.remove(robot);
             self.tracker.forget(now, robot.as_str(), events);
         }
+        self.counters.liveliness_up + self.counters.liveliness_down
     }
 
     /// s, fleet time `robot` was last heard (an accepted estimate, or restored from the log).
@@ -284,6 +286,9 @@ impl StationCore {
             }
         }
         self.peers.prune(now, 10.0 * self.cfg.stale_after);
+        let peers = &self.peers;
+        self.tracker
+            .forget_idle(|robot| RobotId::new(robot).is_ok_and(|id| peers.get(&id).is_some()));
     }
 
     /// The robots counted for capacity now, with their advertised discharge: heard within
@@ -428,6 +433,7 @@ impl StationCore {
             })
             .collect();
         let mut counters = self.counters.clone();
+        counters.liveliness_refused = self.peers.liveliness_refused();
         counters.verdicts = self
             .peers
             .suspicions()

@@ -23,6 +23,10 @@ fn core() -> StationCore {
 }
 
 fn core_with(members: Option<&[&str]>) -> StationCore {
+    core_for(members, PeerTableConfig::default().max_robots)
+}
+
+fn core_for(members: Option<&[&str]>, max_robots: usize) -> StationCore {
     StationCore::new(CoreConfig {
         fleet: FleetId::new("f").expect("id"),
         station: StationId::new("s").expect("id"),
@@ -40,6 +44,7 @@ fn core_with(members: Option<&[&str]>) -> StationCore {
             members: members.map(|m| m.iter().map(|r| RobotId::new(*r).expect("id")).collect()),
             seq_slack: 1024,
             max_seq_rate: 1000.0,
+            max_robots,
             ..PeerTableConfig::default()
         },
     })
@@ -392,7 +397,7 @@ fn only_members_are_heard() {
 /// Thousands of ids make `V̄_m` astronomically large: an error state, never the number.
 #[test]
 fn an_unphysical_v_m_bar_is_an_error_state() {
-    let mut c = core();
+    let mut c = core_for(None, 4000);
     for i in 0..3000u64 {
         let (k, p) = est(&format!("f{i}"), 1, 0.0, [9.0, 9.0], 0.0012);
         c.on_estimate(0.0, &k, &p, &mut Vec::new()).expect("ok");
@@ -420,4 +425,45 @@ fn an_unphysical_v_m_bar_is_an_error_state() {
     let reply = c.capacity(1.0, &WhatIf::default()).expect("answer");
     assert_eq!(reply.v_m_bar, None);
     assert!(!reply.problems.is_empty());
+}
+
+#[test]
+fn a_flood_of_invented_ids_stays_bounded_and_ages_out() {
+    let mut c = core();
+    let cap = PeerTableConfig::default().max_robots;
+    let mut ev = Vec::new();
+    for i in 0..10_000u64 {
+        let (k, p) = est(&format!("fake{i}"), 1, 1.0, [50.0, 50.0], 0.0012);
+        let _ = c.on_estimate(1.0, &k, &p, &mut ev);
+        c.on_liveliness(
+            1.0,
+            &RobotId::new(format!("tok{i}")).expect("id"),
+            true,
+            &mut ev,
+        );
+    }
+    let (st, _) = c.status(1.0, &log());
+    assert_eq!(
+        st.robots.len(),
+        2 * cap,
+        "{cap} with estimates, {cap} tokens"
+    );
+    assert_eq!(st.counters.rejected["table_full"], 10_000 - cap as u64);
+    assert_eq!(st.counters.liveliness_refused, 10_000 - cap as u64);
+    assert!(c.tracker().len() <= cap);
+    let bytes = serde_json::to_vec(&st).expect("json").len();
+    // The real robot still gets in once the fakes have gone stale.
+    feed(&mut c, "real", 1, 12.0, [5.0, 1.0]);
+    // Silent fakes (no token) leave the table and the tracker after 10 × stale_after.
+    c.tick(200.0, &mut ev);
+    assert!(ev.is_empty(), "no fake ever arrived: {ev:?}");
+    let (st, _) = c.status(200.0, &log());
+    let with_estimates = st
+        .robots
+        .iter()
+        .filter(|r| r.robot.starts_with("fake"))
+        .count();
+    assert_eq!(with_estimates, 0);
+    assert!(c.tracker().len() <= 1 + cap);
+    eprintln!("status of a flooded station: {bytes} bytes");
 }

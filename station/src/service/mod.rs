@@ -18,12 +18,14 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use homeward_common::keys;
+use homeward_common::limits::PayloadClass;
 use homeward_common::occupancy::OccupancyEvent;
-use homeward_transport::{liveliness, session, FleetClock, Shutdown};
+use homeward_transport::logging::worth_logging;
+use homeward_transport::{liveliness, session, FleetClock, Inbox, Shutdown};
 use zenoh::bytes::Encoding;
-use zenoh::handlers::RingChannel;
 use zenoh::qos::CongestionControl;
 use zenoh::query::Query;
+use zenoh::sample::Locality;
 use zenoh::Session;
 
 use self::config::StationConfig;
@@ -55,6 +57,9 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
     let mut journal = Journal::new(log, &opened);
     drop(opened);
 
+    if cfg.member_set().is_none() {
+        tracing::warn!("no fleet members configured (members or [access]): estimates of any robot id are accepted, up to max_robots");
+    }
     let session = session::open(&cfg.session_settings()?).await?;
     let status_key = keys::station_status(&fleet, &station);
     let events_key = keys::station_events(&fleet, &station);
@@ -74,11 +79,14 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
         .await
         .map_err(|e| declare("events publisher", &events_key, e))?;
     let estimates_key = keys::estimates_all(&fleet);
-    let estimates = session
-        .declare_subscriber(homeward_transport::keys::pattern(estimates_key.clone())?)
-        .with(RingChannel::new(ESTIMATE_RING))
-        .await
-        .map_err(|e| declare("estimate subscriber", &estimates_key, e))?;
+    let mut estimates = Inbox::declare(
+        &session,
+        estimates_key,
+        ESTIMATE_RING,
+        PayloadClass::Estimate.max_bytes(),
+        Locality::Any,
+    )
+    .await?;
     let members = liveliness::Watch::declare(&session, keys::alive_agents_all(&fleet)).await?;
     let queryable = session
         .declare_queryable(homeward_transport::keys::concrete(capacity_key.clone())?)
@@ -103,19 +111,21 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
         events.clear();
         tokio::select! {
             _ = shutdown.recv() => break Ok(()),
-            sample = estimates.recv_async() => {
-                let Ok(sample) = sample else { break Err(anyhow::anyhow!("estimate subscriber closed")) };
+            sample = estimates.recv() => {
+                let Some(sample) = sample else { break Err(anyhow::anyhow!("estimate subscriber closed")) };
                 let payload = sample.payload().to_bytes();
                 if let Err(r) = core.on_estimate(clock.now(), sample.key_expr().as_str(), &payload, &mut events) {
-                    tracing::debug!(key = sample.key_expr().as_str(), reason = r.reason(), "estimate rejected: {r}");
+                    tracing::debug!(reason = r.reason(), "estimate rejected: {r}");
                 }
             }
             change = members.recv() => {
                 let Some(change) = change else { break Err(anyhow::anyhow!("liveliness watch closed")) };
                 match keys::parse_robot_from_alive_key(&fleet, &change.key) {
                     Some(robot) => {
-                        tracing::info!(robot = robot.as_str(), up = change.up, "agent liveliness");
-                        core.on_liveliness(clock.now(), &robot, change.up, &mut events);
+                        let changes = core.on_liveliness(clock.now(), &robot, change.up, &mut events);
+                        if worth_logging(changes) {
+                            tracing::info!(robot = robot.as_str(), up = change.up, changes, "agent liveliness");
+                        }
                     }
                     None => tracing::debug!(key = %change.key, "ignoring liveliness key"),
                 }
@@ -126,6 +136,7 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
             }
             _ = tick.tick() => {
                 let now = clock.now();
+                core.counters_mut().estimate_inbox = estimates.stats();
                 core.tick(now, &mut events);
                 publish_events(&mut core, &mut journal, &events_pub, &mut events).await;
                 let (st, change) = core.status(now, journal.status());
@@ -202,13 +213,22 @@ async fn publish_events(
     }
 }
 
-/// Answers one capacity query on the concrete capacity key.
+/// The longest selector a refusal quotes back (the whole one is the sender's to know).
+const QUOTED_SELECTOR: usize = 120;
+
+/// Answers one capacity query on the concrete capacity key. A selector longer than its class
+/// allows is refused unparsed; refusals are logged rate-limited (the sender controls them).
 async fn answer(core: &mut StationCore, now: f64, key: &str, query: &Query) {
-    let params = query.parameters().as_str().to_owned();
-    let reply = selector::parse(&params)
-        .map_err(|e| e.to_string())
-        .and_then(|w| core.capacity(now, &w).map_err(|e| e.to_string()))
-        .and_then(|r| serde_json::to_vec(&r).map_err(|e| e.to_string()));
+    let params = query.parameters().as_str();
+    let max = PayloadClass::CapacityQuery.max_bytes();
+    let reply = if params.len() > max {
+        Err(format!("selector of {} bytes, at most {max}", params.len()))
+    } else {
+        selector::parse(params)
+            .map_err(|e| e.to_string())
+            .and_then(|w| core.capacity(now, &w).map_err(|e| e.to_string()))
+            .and_then(|r| serde_json::to_vec(&r).map_err(|e| e.to_string()))
+    };
     let sent = match reply {
         Ok(bytes) => {
             core.counters_mut().queries += 1;
@@ -218,9 +238,17 @@ async fn answer(core: &mut StationCore, now: f64, key: &str, query: &Query) {
                 .await
         }
         Err(message) => {
-            core.counters_mut().query_errors += 1;
-            tracing::info!(selector = %params, "capacity query refused: {message}");
-            let body = serde_json::json!({ "error": message, "selector": params }).to_string();
+            let counters = core.counters_mut();
+            counters.query_errors += 1;
+            let quoted: String = params.chars().take(QUOTED_SELECTOR).collect();
+            if worth_logging(counters.query_errors) {
+                tracing::info!(
+                    selector = %quoted,
+                    refused = counters.query_errors,
+                    "capacity query refused: {message}"
+                );
+            }
+            let body = serde_json::json!({ "error": message, "selector": quoted }).to_string();
             query
                 .reply_err(body)
                 .encoding(Encoding::APPLICATION_JSON)

@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use homeward_common::capacity::CapacityReport;
 use homeward_common::occupancy::{ErrorStats, Separation};
 use homeward_common::wire::{Discharge, Phase};
+use homeward_transport::InboxStats;
 use serde::{Deserialize, Serialize};
 
 /// The `schema` field of the status and capacity payloads.
@@ -201,9 +202,16 @@ pub struct Counters {
     /// `duplicate_seq`, `out_of_order`, `seq_jump`, `seq_conflict`, `incarnation_conflict`,
     /// `from_future`, `too_old`).
     pub rejected: BTreeMap<String, u64>,
+    /// The estimate inbox: samples received, refused undecoded for their size, and pushed
+    /// out of the full ring before being read.
+    #[serde(default)]
+    pub estimate_inbox: InboxStats,
     /// Liveliness tokens appeared / vanished.
     pub liveliness_up: u64,
     pub liveliness_down: u64,
+    /// Tokens not recorded: not a member, or `max_robots` reached.
+    #[serde(default)]
+    pub liveliness_refused: u64,
     /// Inside robots forgotten for silence (`stale_after`, never inside the reconnect window).
     pub forgotten_stale: u64,
     /// Plausibility verdicts on robots (each opens or extends a quarantine).
@@ -212,7 +220,7 @@ pub struct Counters {
     pub events_published: u64,
     /// Puts that failed.
     pub publish_errors: u64,
-    /// Capacity queries answered / refused (bad selector or no answer).
+    /// Capacity queries answered / refused (bad or oversized selector, or no answer).
     pub queries: u64,
     pub query_errors: u64,
     /// Records read back from the log at start.

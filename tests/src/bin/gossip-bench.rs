@@ -2,11 +2,14 @@
 //! subscriber, between two processes, in the same run.
 //!
 //! ```text
-//! cargo run --release -p homeward-tests --bin gossip-bench -- [--n 2000] [--interval-us 2000]
+//! cargo run --release -p homeward-tests --bin gossip-bench -- [--n 2000] [--interval-us 2000] [--transport both|tcp|tls]
 //! ```
 //!
-//! The parent spawns itself as the `--sink` child and connects to it over TCP loopback
-//! (peer mode, multicast off). It then alternates, every `interval-us`:
+//! The parent spawns itself as the `--sink` child and connects to it over loopback (peer
+//! mode, multicast off): plain TCP, mutual TLS (certificates of a fresh fleet CA made by
+//! `deploy/pki/make-certs.sh`, both ends presenting one), or — the default — both, one after
+//! the other in the same run, so the cost of TLS is a ratio of two measurements taken
+//! together. On each link it alternates, every `interval-us`:
 //! * **bare**: `put` of 8 bytes (the wall-clock send time in ns) on `bench/<run>/bare`;
 //! * **estimate**: a full Homeward estimate — the agent's publisher settings (express,
 //!   `CongestionControl::Drop`), `wire::encode_into`, stamped on the fleet clock (speedup 1,
@@ -18,6 +21,7 @@
 //! processes reading the same system clock. It prints median and p99 of both paths and their
 //! ratio.
 
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context};
@@ -26,6 +30,7 @@ use homeward_common::keys;
 use homeward_common::peers::{PeerTable, PeerTableConfig};
 use homeward_common::wire::{self, Discharge, Estimate, Phase};
 use homeward_tests::bench::{self, summary};
+use homeward_tests::pki::Pki;
 use homeward_transport::clock::wall_unix_now;
 use homeward_transport::session::{self, ZenohSettings};
 use tokio::io::AsyncBufReadExt;
@@ -38,6 +43,10 @@ struct Args {
     n: usize,
     interval_us: u64,
     run: String,
+    /// The certificates' folder: mutual TLS (the sink's `--tls`).
+    tls: Option<PathBuf>,
+    /// What the parent measures: `tcp`, `tls` or `both`.
+    transport: String,
 }
 
 fn parse_args() -> anyhow::Result<Args> {
@@ -47,6 +56,8 @@ fn parse_args() -> anyhow::Result<Args> {
         n: 2000,
         interval_us: 2000,
         run: format!("b{}", std::process::id()),
+        tls: None,
+        transport: "both".to_owned(),
     };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
@@ -57,8 +68,15 @@ fn parse_args() -> anyhow::Result<Args> {
             "--n" => a.n = value()?.parse().context("--n")?,
             "--interval-us" => a.interval_us = value()?.parse().context("--interval-us")?,
             "--run" => a.run = value()?,
+            "--tls" => a.tls = Some(PathBuf::from(value()?)),
+            "--transport" => {
+                a.transport = value()?;
+                if !["tcp", "tls", "both"].contains(&a.transport.as_str()) {
+                    bail!("--transport is tcp, tls or both, not `{}`", a.transport);
+                }
+            }
             "-h" | "--help" => {
-                println!("gossip-bench [--n 2000] [--interval-us 2000]");
+                println!("gossip-bench [--n 2000] [--interval-us 2000] [--transport both|tcp|tls]");
                 std::process::exit(0);
             }
             other => bail!("unknown argument `{other}`"),
@@ -87,6 +105,7 @@ async fn sink(a: &Args) -> anyhow::Result<()> {
         .ok_or_else(|| anyhow!("--sink needs --listen"))?;
     let s = session::open(&ZenohSettings {
         listen: vec![listen],
+        tls: a.tls.clone().map(|dir| Pki { dir }.tls("agent.sink")),
         ..ZenohSettings::default()
     })
     .await?;
@@ -153,13 +172,20 @@ async fn sink(a: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-async fn parent(a: &Args) -> anyhow::Result<()> {
+/// One measurement over plain TCP (`pki` none) or mutual TLS: the sink's figures.
+async fn measure(a: &Args, pki: Option<&Pki>) -> anyhow::Result<serde_json::Value> {
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let scheme = if pki.is_some() { "tls" } else { "tcp" };
+    let endpoint = format!("{scheme}/127.0.0.1:{port}");
+    let mut args = vec!["--sink", "--listen", &endpoint, "--run", &a.run];
+    let dir = pki.map(|p| p.dir.display().to_string());
+    if let Some(d) = &dir {
+        args.extend(["--tls", d]);
+    }
     let mut child = tokio::process::Command::new(std::env::current_exe()?)
-        .args(["--sink", "--listen", &endpoint, "--run", &a.run])
+        .args(&args)
         .stdout(std::process::Stdio::piped())
         .kill_on_drop(true)
         .spawn()
@@ -173,8 +199,9 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
         bail!("sink said {ready:?}");
     }
     let s = session::open(&ZenohSettings {
-        listen: vec!["tcp/127.0.0.1:0".into()],
+        listen: vec![format!("{scheme}/127.0.0.1:0")],
         connect: vec![endpoint],
+        tls: pki.map(|p| p.tls("agent.sender")),
         ..ZenohSettings::default()
     })
     .await?;
@@ -250,34 +277,81 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
     let v: serde_json::Value = serde_json::from_str(&line)?;
     let _ = tokio::time::timeout(Duration::from_secs(5), child.wait()).await;
     s.close().await.map_err(|e| anyhow!("{e}"))?;
+    Ok(v)
+}
 
-    let f = |path: &str, k: &str| v[path][k].as_f64().unwrap_or(f64::NAN);
+fn us(v: &serde_json::Value, path: &str, k: &str) -> f64 {
+    v[path][k].as_f64().unwrap_or(f64::NAN)
+}
+
+async fn parent(a: &Args) -> anyhow::Result<()> {
+    let pki_dir = std::env::temp_dir().join(format!("gossip-bench-pki-{}", a.run));
+    // Both links: TCP, TLS, TLS, TCP, so that neither gains from going first (a warm cache,
+    // a quieter machine); each ratio is of the means over its two runs.
+    let order: &[&str] = match a.transport.as_str() {
+        "tcp" => &["tcp"],
+        "tls" => &["tls"],
+        _ => &["tcp", "tls", "tls", "tcp"],
+    };
+    let pki = order
+        .contains(&"tls")
+        .then(|| Pki::new(&pki_dir, &["agent.sink", "agent.sender"]));
+    let mut runs: Vec<(&str, serde_json::Value)> = Vec::new();
+    for link in order {
+        let v = measure(a, pki.as_ref().filter(|_| *link == "tls")).await;
+        if v.is_err() {
+            let _ = std::fs::remove_dir_all(&pki_dir);
+        }
+        runs.push((link, v?));
+    }
+    let _ = std::fs::remove_dir_all(&pki_dir);
     println!(
-        "gossip-bench: {} pairs, one every {} µs, two processes, TCP loopback, express",
+        "gossip-bench: {} pairs, one every {} µs, two processes, loopback, express",
         a.n, a.interval_us
     );
     println!(
-        "{:<34} {:>8} {:>10} {:>10}",
-        "path", "n", "p50 µs", "p99 µs"
+        "{:<6} {:<34} {:>8} {:>10} {:>10}",
+        "link", "path", "n", "p50 µs", "p99 µs"
     );
-    for (name, key) in [
-        ("bare zenoh put -> subscriber", "bare"),
-        ("estimate publish -> peer accept", "estimate"),
-    ] {
+    for (link, v) in &runs {
+        for (name, key) in [
+            ("bare zenoh put -> subscriber", "bare"),
+            ("estimate publish -> peer accept", "estimate"),
+        ] {
+            println!(
+                "{:<6} {:<34} {:>8} {:>10.1} {:>10.1}",
+                link,
+                name,
+                v[key]["n"].as_u64().unwrap_or(0),
+                us(v, key, "p50_us"),
+                us(v, key, "p99_us")
+            );
+        }
         println!(
-            "{:<34} {:>8} {:>10.1} {:>10.1}",
-            name,
-            v[key]["n"].as_u64().unwrap_or(0),
-            f(key, "p50_us"),
-            f(key, "p99_us")
+            "{link:<6} ratio estimate/bare: p50 {:.2}x, p99 {:.2}x (rejected: {})",
+            us(v, "estimate", "p50_us") / us(v, "bare", "p50_us"),
+            us(v, "estimate", "p99_us") / us(v, "bare", "p99_us"),
+            v["rejected"]
         );
     }
-    println!(
-        "ratio estimate/bare: p50 {:.2}x, p99 {:.2}x (rejected: {})",
-        f("estimate", "p50_us") / f("bare", "p50_us"),
-        f("estimate", "p99_us") / f("bare", "p99_us"),
-        v["rejected"]
-    );
+    let mean = |link: &str, path: &str, k: &str| {
+        let v: Vec<f64> = runs
+            .iter()
+            .filter(|(l, _)| *l == link)
+            .map(|(_, v)| us(v, path, k))
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    if order.len() > 1 {
+        let ratio = |path: &str, k: &str| mean("tls", path, k) / mean("tcp", path, k);
+        println!(
+            "mutual TLS / TCP (means of two runs each), estimate: p50 {:.2}x, p99 {:.2}x; bare put: p50 {:.2}x, p99 {:.2}x",
+            ratio("estimate", "p50_us"),
+            ratio("estimate", "p99_us"),
+            ratio("bare", "p50_us"),
+            ratio("bare", "p99_us"),
+        );
+    }
     Ok(())
 }
 

@@ -4,9 +4,11 @@ use super::*;
 use crate::battery::ExponentialBattery;
 use crate::wire::{Discharge, ESTIMATE_SCHEMA_VERSION};
 
+mod bounds;
 mod capacity;
 mod honest;
 mod quarantine;
+mod rivals;
 mod sequence;
 mod verdicts;
 
