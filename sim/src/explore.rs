@@ -10,7 +10,7 @@ use std::rc::Rc;
 
 use super::maze::{walk_cells, Cell, Grid};
 use super::passable::PassableCache;
-use super::planner::{astar_cells, distances, nearest_passable, path_length, shorten};
+use super::planner::{astar_cells, nearest_passable, path_length, shorten, CostToGo};
 use homeward_common::Vec2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -316,6 +316,9 @@ pub struct FrontierExplorer {
     planned_at: f64,
     /// Targets reached that stayed frontiers (their unknown neighbour is not observable).
     given_up: Vec<bool>,
+    /// The replans' buffers: the cost-to-go search's, and the cluster walk's marks.
+    cost_to_go: CostToGo,
+    seen: Vec<bool>,
 }
 
 impl FrontierExplorer {
@@ -328,6 +331,8 @@ impl FrontierExplorer {
             next: 0,
             planned_at: f64::NEG_INFINITY,
             given_up: Vec::new(),
+            cost_to_go: CostToGo::default(),
+            seen: Vec::new(),
         }
     }
 
@@ -389,14 +394,16 @@ impl FrontierExplorer {
         let Some(start) = nearest_passable(passable, knowledge, position) else {
             return;
         };
-        let cost = distances(passable, start);
+        let cost = self.cost_to_go.search(passable, start);
         let cols = knowledge.cols;
         let usable = |c: Cell| {
             let i = c.1 * cols + c.0;
             cost[i].is_finite() && !self.given_up[i] && knowledge.is_frontier(c)
         };
         // Clusters of 8-connected usable frontier cells: (size, nearest cell, its path cost).
-        let mut seen = vec![false; cost.len()];
+        let seen = &mut self.seen;
+        seen.clear();
+        seen.resize(cost.len(), false);
         let mut clusters: Vec<(usize, Cell, f64)> = Vec::new();
         for i in 0..cost.len() {
             let c = passable.cell_at(i);

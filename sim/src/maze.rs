@@ -296,6 +296,47 @@ impl Grid {
         moves.into_iter().take(n)
     }
 
+    /// Calls `visit(j, step)` for each of [`Grid::passable_moves`] of the cell at row-major index
+    /// `i`, as indices, in another order: each axis neighbour is looked at once and reused for
+    /// the corner rule of the two diagonals beside it (the cost-to-go search calls this for
+    /// every cell it settles).
+    #[inline]
+    pub(crate) fn for_each_passable_move(&self, i: usize, mut visit: impl FnMut(usize, f64)) {
+        let (cols, rows) = (self.cols, self.rows);
+        let (x, y) = (i % cols, i / cols);
+        let free = |j: usize| !self.occupied[j];
+        let west = x > 0 && free(i - 1);
+        let east = x + 1 < cols && free(i + 1);
+        let south = y > 0 && free(i - cols);
+        let north = y + 1 < rows && free(i + cols);
+        let d = std::f64::consts::SQRT_2;
+        if east {
+            visit(i + 1, 1.0);
+        }
+        if north {
+            visit(i + cols, 1.0);
+        }
+        if west {
+            visit(i - 1, 1.0);
+        }
+        if south {
+            visit(i - cols, 1.0);
+        }
+        // A diagonal needs both axis cells beside it free, and its own.
+        if north && east && free(i + cols + 1) {
+            visit(i + cols + 1, d);
+        }
+        if north && west && free(i + cols - 1) {
+            visit(i + cols - 1, d);
+        }
+        if south && west && free(i - cols - 1) {
+            visit(i - cols - 1, d);
+        }
+        if south && east && free(i - cols + 1) {
+            visit(i - cols + 1, d);
+        }
+    }
+
     /// m, distance from `p` to the nearest occupied cell (or the grid's edge), capped at `max`.
     pub fn clearance(&self, p: Vec2, max: f64) -> f64 {
         let q = (p - self.origin) / self.cell;

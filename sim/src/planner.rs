@@ -8,7 +8,8 @@
 use super::explore::Knowledge;
 use super::maze::{Cell, Grid};
 use homeward_common::Vec2;
-use std::cmp::{Ordering, Reverse};
+use std::cell::RefCell;
+use std::cmp::Ordering;
 use std::collections::{BinaryHeap, VecDeque};
 
 /// An f64 with a total order, for the priority queue (costs are finite and non-negative).
@@ -67,17 +68,44 @@ pub fn astar_cells(grid: &Grid, start: Cell, goal: Cell) -> Option<Vec<Cell>> {
     if grid.is_occupied(start) || grid.is_occupied(goal) {
         return None;
     }
+    thread_local! {
+        /// The search's buffers, kept between searches (allocating them was the search's
+        /// largest cost after the queue on a maze's grid).
+        static SCRATCH: RefCell<AstarScratch> = RefCell::default();
+    }
+    SCRATCH.with_borrow_mut(|scratch| astar_in(scratch, grid, start, goal))
+}
+
+#[derive(Default)]
+struct AstarScratch {
+    g: Vec<f64>,
+    parent: Vec<usize>,
+    closed: Vec<bool>,
+    open: BinaryHeap<Open>,
+}
+
+fn astar_in(scratch: &mut AstarScratch, grid: &Grid, start: Cell, goal: Cell) -> Option<Vec<Cell>> {
     let n = grid.cols * grid.rows;
-    let mut g = vec![f64::INFINITY; n];
-    let mut parent = vec![usize::MAX; n];
-    let mut closed = vec![false; n];
+    let AstarScratch {
+        g,
+        parent,
+        closed,
+        open,
+    } = scratch;
+    g.clear();
+    g.resize(n, f64::INFINITY);
+    parent.clear();
+    parent.resize(n, usize::MAX);
+    closed.clear();
+    closed.resize(n, false);
+    open.clear();
     let (s, t) = (grid.index(start), grid.index(goal));
     g[s] = 0.0;
-    let mut open = BinaryHeap::from([Open {
+    open.push(Open {
         f: Cost(octile(start, goal)),
         g: Cost(0.0),
         index: s,
-    }]);
+    });
     while let Some(Open { index, .. }) = open.pop() {
         if closed[index] {
             continue;
@@ -127,33 +155,92 @@ pub fn astar(grid: &Grid, from: Vec2, to: Vec2) -> Option<Vec<Vec2>> {
 
 /// m, cost to reach every cell from `start` over `grid` with the A* moves (∞ where unreachable),
 /// in row-major order. The explorer ranks frontiers by it.
+///
+/// Each cell's cost is the least over its neighbours of their cost plus the step: the one
+/// solution of those equations (steps are positive), whatever order the cells are settled in,
+/// so a bucket queue does what a heap would, in constant time per cell. A bucket is one cell
+/// wide, the shortest step, so a cell never improves another of its own bucket; where rounding
+/// says otherwise the improved cell is simply settled again.
 pub fn distances(grid: &Grid, start: Cell) -> Vec<f64> {
-    let n = grid.cols * grid.rows;
-    let mut dist = vec![f64::INFINITY; n];
-    if grid.is_occupied(start) {
-        return dist;
-    }
-    let s = grid.index(start);
-    dist[s] = 0.0;
-    // Keyed by the cost's bits: costs are sums of positive steps from +0, and the bits of
-    // non-negative floats order as their values. Each cell's cost is the least of its settled
-    // neighbours' costs plus the step, whatever order equal keys leave the queue in.
-    let mut open = BinaryHeap::with_capacity(n / 4);
-    open.push(Reverse((0u64, s)));
-    while let Some(Reverse((bits, index))) = open.pop() {
-        if f64::from_bits(bits) > dist[index] {
-            continue;
+    CostToGo::default().search(grid, start).to_vec()
+}
+
+/// The buffers of [`distances`], kept from one search to the next: on a maze's grid, allocating
+/// them afresh (and faulting their pages in) was a tenth of a run.
+#[derive(Debug, Clone, Default)]
+pub struct CostToGo {
+    dist: Vec<f64>,
+    open: Buckets,
+}
+
+impl CostToGo {
+    /// [`distances`] from `start` over `grid`, into the kept buffers.
+    pub fn search(&mut self, grid: &Grid, start: Cell) -> &[f64] {
+        let dist = &mut self.dist;
+        dist.clear();
+        dist.resize(grid.cols * grid.rows, f64::INFINITY);
+        if grid.is_occupied(start) {
+            return dist;
         }
-        for (m, len) in grid.passable_moves(grid.cell_at(index)) {
-            let j = grid.index(m);
-            let d = dist[index] + len * grid.cell;
-            if d < dist[j] {
-                dist[j] = d;
-                open.push(Reverse((d.to_bits(), j)));
+        let s = grid.index(start);
+        dist[s] = 0.0;
+        let open = &mut self.open;
+        open.reset(grid.cell);
+        open.push(0.0, s);
+        while let Some((d, index)) = open.pop() {
+            if d > dist[index] {
+                continue;
             }
+            grid.for_each_passable_move(index, |j, len| {
+                let dj = d + len * grid.cell;
+                if dj < dist[j] {
+                    dist[j] = dj;
+                    open.push(dj, j);
+                }
+            });
         }
+        dist
     }
-    dist
+}
+
+/// A monotone bucket queue over non-negative costs: bucket `⌊cost / width⌋`, kept in a ring of
+/// four (a step of at most √2 widths lands at most two buckets ahead).
+#[derive(Debug, Clone, Default)]
+struct Buckets {
+    width: f64,
+    ring: [Vec<(f64, usize)>; 4],
+    /// The bucket being emptied.
+    current: usize,
+    queued: usize,
+}
+
+impl Buckets {
+    /// Empty, with buckets `width` wide (the buffers kept).
+    fn reset(&mut self, width: f64) {
+        self.width = width;
+        self.ring.iter_mut().for_each(Vec::clear);
+        self.current = 0;
+        self.queued = 0;
+    }
+
+    fn push(&mut self, cost: f64, index: usize) {
+        // Never behind the bucket being emptied, never a full ring ahead: any order is correct
+        // (see `distances`), this keeps it nearly Dijkstra's.
+        let b = ((cost / self.width) as usize).clamp(self.current, self.current + 3);
+        self.ring[b % 4].push((cost, index));
+        self.queued += 1;
+    }
+
+    fn pop(&mut self) -> Option<(f64, usize)> {
+        while self.queued > 0 {
+            if let Some(e) = self.ring[self.current % 4].pop() {
+                self.queued -= 1;
+                return Some(e);
+            }
+            self.current += 1;
+        }
+        None
+    }
 }
 
 /// Line-of-sight shortening: from each kept point, jump to the furthest later point the straight
@@ -281,6 +368,63 @@ mod tests {
         match (grid.cell_of(a), grid.cell_of(b)) {
             (Some(p), Some(q)) => p != q && p.0.abs_diff(q.0) <= 1 && p.1.abs_diff(q.1) <= 1,
             _ => false,
+        }
+    }
+
+    /// The cost-to-go by a binary heap over `passable_moves` (the definition, and what the
+    /// campaigns' records were made with).
+    fn heap_distances(grid: &Grid, start: Cell) -> Vec<f64> {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let mut dist = vec![f64::INFINITY; grid.cols * grid.rows];
+        if grid.is_occupied(start) {
+            return dist;
+        }
+        dist[grid.index(start)] = 0.0;
+        let mut open = BinaryHeap::from([Reverse((0u64, grid.index(start)))]);
+        while let Some(Reverse((bits, i))) = open.pop() {
+            if f64::from_bits(bits) > dist[i] {
+                continue;
+            }
+            for (m, len) in grid.passable_moves(grid.cell_at(i)) {
+                let j = grid.index(m);
+                let d = dist[i] + len * grid.cell;
+                if d < dist[j] {
+                    dist[j] = d;
+                    open.push(Reverse((d.to_bits(), j)));
+                }
+            }
+        }
+        dist
+    }
+
+    #[test]
+    fn the_bucket_queue_gives_the_heaps_costs_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for case in 0..300 {
+            let (cols, rows) = (rng.gen_range(1..60), rng.gen_range(1..60));
+            let cell = [0.05, 0.1, 0.25, 1.0 / 3.0][case % 4];
+            let mut g = Grid::new(cols, rows, cell, Vec2::new(-1.0, 2.0));
+            let density = rng.gen_range(0.0..0.5);
+            for i in 0..cols * rows {
+                g.set(g.cell_at(i), rng.gen_bool(density));
+            }
+            for i in 0..cols * rows {
+                let mut fast: Vec<(usize, u64)> = Vec::new();
+                g.for_each_passable_move(i, |j, l| fast.push((j, l.to_bits())));
+                let mut slow: Vec<(usize, u64)> = g
+                    .passable_moves(g.cell_at(i))
+                    .map(|(m, l)| (g.index(m), l.to_bits()))
+                    .collect();
+                fast.sort_unstable();
+                slow.sort_unstable();
+                assert_eq!(fast, slow, "case {case}, cell {i}");
+            }
+            let start = g.cell_at(rng.gen_range(0..cols * rows));
+            let (fast, slow) = (distances(&g, start), heap_distances(&g, start));
+            let bits = |v: &[f64]| v.iter().map(|d| d.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&fast), bits(&slow), "case {case}");
         }
     }
 

@@ -11,8 +11,8 @@
 //!   date, and the guarantee that the binary under test is never a stale one. It must be that
 //!   workspace-wide build: `cargo build -p <package>` resolves other features (tokio's
 //!   `test-util`, a dev-dependency, drops out), which rebuilt Zenoh and everything under it for
-//!   each package. `HOMEWARD_AGENT_BIN`, `HOMEWARD_STATION_BIN` and
-//!   `HOMEWARD_SIM_BIN` test other builds.
+//!   each package. `HOMEWARD_AGENT_BIN`, `HOMEWARD_STATION_BIN` and `HOMEWARD_SIM_BIN` test
+//!   other builds.
 //! * **Children die with the test.** [`Child`] kills (SIGKILL) and reaps its process on drop,
 //!   also while a failing test unwinds; every child's stderr goes to a log file whose tail is
 //!   printed when a wait times out.
@@ -77,12 +77,21 @@ pub fn free_port() -> u16 {
 
 /// `target/<profile>/`: the parent of the directory holding the running test executable.
 pub fn profile_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    let mut dir = exe.parent().expect("executable directory").to_path_buf();
-    if dir.file_name().is_some_and(|n| n == "deps") {
+    let (mut dir, under_test) = exe_dir();
+    if under_test {
         dir.pop();
     }
     dir
+}
+
+/// The running executable's directory, and whether it is `deps/`: a test or bench executable
+/// lives there (its build was `cargo test` or bench, with dev-dependencies), a binary run by
+/// `cargo run` beside it (a plain build).
+fn exe_dir() -> (PathBuf, bool) {
+    let exe = std::env::current_exe().expect("running executable path");
+    let dir = exe.parent().expect("executable directory").to_path_buf();
+    let under_test = dir.file_name().is_some_and(|n| n == "deps");
+    (dir, under_test)
 }
 
 /// The `homeward-agent` binary, built if needed (see the [crate docs](crate)).
@@ -121,14 +130,8 @@ fn build_workspace_bins() -> PathBuf {
     let dir = profile_dir();
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let mut cmd = Command::new(cargo);
-    // A test or bench executable lives in `deps/`: its build was `cargo test` (or bench), with
-    // dev-dependencies; a benchmark binary run by `cargo run` was a plain build.
-    let exe = std::env::current_exe().expect("test executable path");
-    let under_test = exe
-        .parent()
-        .and_then(Path::file_name)
-        .is_some_and(|n| n == "deps");
-    if under_test {
+    // Build them the way this executable was built, so the build is a no-op.
+    if exe_dir().1 {
         cmd.args(["test", "--quiet", "--workspace", "--no-run"]);
     } else {
         cmd.args(["build", "--quiet", "--workspace", "--bins"]);

@@ -126,6 +126,8 @@ pub struct Swarm {
     pub zenoh_cfg: Vec<String>,
     /// Mutual TLS and access rules on every link ([`Swarm::secure`]).
     pub security: Option<Security>,
+    /// Behind a router (every process its client) rather than a peer mesh.
+    pub behind_router: bool,
     /// The router of the router topology.
     pub router: Option<Child>,
     pub router_port: u16,
@@ -137,8 +139,6 @@ pub struct Swarm {
 pub struct Security {
     /// The fleet CA and every node's certificate.
     pub pki: Pki,
-    /// Behind a router (every process its client) rather than a peer mesh.
-    pub router: bool,
 }
 
 /// The dashboards a secure swarm has certificates for: the recorder, an observer, and one the
@@ -168,6 +168,7 @@ impl Swarm {
             robot_extra: BTreeMap::new(),
             zenoh_cfg: Vec::new(),
             security: None,
+            behind_router: false,
             router: None,
             router_port: free_port(),
             dir,
@@ -188,12 +189,9 @@ impl Swarm {
         names.extend(DASHBOARDS.iter().map(|d| format!("dashboard.{d}")));
         let refs: Vec<&str> = names.iter().map(String::as_str).collect();
         let pki = Pki::new(&swarm.dir.join("pki"), &refs);
-        swarm.security = Some(Security { pki, router });
+        swarm.security = Some(Security { pki });
+        swarm.behind_router = router;
         swarm
-    }
-
-    fn behind_router(&self) -> bool {
-        self.security.as_ref().is_some_and(|s| s.router)
     }
 
     /// `tls` for a secure swarm, else `tcp`.
@@ -207,7 +205,7 @@ impl Swarm {
 
     /// Every process's seed: the station's endpoint, or the router's.
     pub fn seed(&self) -> String {
-        let port = if self.behind_router() {
+        let port = if self.behind_router {
             self.router_port
         } else {
             self.station_port
@@ -221,7 +219,7 @@ impl Swarm {
             robots: self.robot_ids(),
             stations: vec!["dock".into()],
             dashboards: DASHBOARDS.iter().map(|d| (*d).to_owned()).collect(),
-            routers: if self.behind_router() {
+            routers: if self.behind_router {
                 vec!["core".into()]
             } else {
                 Vec::new()
@@ -229,8 +227,8 @@ impl Swarm {
         }
     }
 
-    /// `--set` assignments of a secure node with certificate `cn`: its certificate, the access
-    /// rules, and (behind a router) client mode without listening.
+    /// `--set` assignments of a secure node with certificate `cn`: its certificate and the
+    /// access rules.
     fn security_sets(&self, cn: &str) -> Vec<String> {
         let Some(sec) = &self.security else {
             return Vec::new();
@@ -249,7 +247,14 @@ impl Swarm {
             format!("access.dashboards=[{}]", list(&a.dashboards)),
             format!("access.routers=[{}]", list(&a.routers)),
         ]);
-        if sec.router && !cn.starts_with("router.") {
+        sets
+    }
+
+    /// `--set` assignments of node `cn`: its security ([`Swarm::security_sets`]) and, behind a
+    /// router, client mode without listening.
+    fn node_sets(&self, cn: &str) -> Vec<String> {
+        let mut sets = self.security_sets(cn);
+        if self.behind_router && !cn.starts_with("router.") {
             sets.push("zenoh.mode=\"client\"".into());
             sets.push("zenoh.listen=[]".into());
             // A client gives up at once if its router is not listening yet.
@@ -279,11 +284,11 @@ impl Swarm {
                     .access_control(&self.fleet)
                     .expect("valid access settings"),
             );
-            if sec.router {
-                z.mode = ZenohMode::Client;
-                z.listen.clear();
-                z.overrides.push("connect/timeout_ms:15000".into());
-            }
+        }
+        if self.behind_router {
+            z.mode = ZenohMode::Client;
+            z.listen.clear();
+            z.overrides.push("connect/timeout_ms:15000".into());
         }
         z
     }
@@ -347,10 +352,10 @@ impl Swarm {
         for o in &self.zenoh_cfg {
             args.extend(["--zenoh-cfg".to_owned(), o.clone()]);
         }
-        if self.behind_router() {
+        if self.behind_router {
             args.extend(["--connect".to_owned(), self.seed()]);
         }
-        for set in self.security_sets("station.dock") {
+        for set in self.node_sets("station.dock") {
             args.extend(["--set".to_owned(), set]);
         }
         self.station = Some(Child::spawn("station", &station_bin(), &args, &[]));
@@ -383,7 +388,7 @@ impl Swarm {
             "control.command_ttl_s=0.1".to_owned(),
             members,
         ];
-        sets.extend(self.security_sets(&format!("agent.{robot}")));
+        sets.extend(self.node_sets(&format!("agent.{robot}")));
         sets.extend(self.agent_extra.get(&robot).cloned().unwrap_or_default());
         let port = self.agent_ports[&robot];
         let mut args: Vec<String> = [
@@ -425,9 +430,9 @@ impl Swarm {
             format!("station.t_ch={}", s.t_ch),
             format!("seed={k}"),
         ];
-        sets.extend(self.security_sets(&format!("robot.{robot}")));
+        sets.extend(self.node_sets(&format!("robot.{robot}")));
         sets.extend(self.robot_extra.get(&robot).cloned().unwrap_or_default());
-        let connect = if self.behind_router() {
+        let connect = if self.behind_router {
             self.seed()
         } else {
             format!("{}/127.0.0.1:{}", self.scheme(), self.agent_ports[&robot])
@@ -447,7 +452,7 @@ impl Swarm {
 
     /// Starts the station, every agent and every simulated robot.
     pub fn start_all(&mut self) {
-        if self.behind_router() {
+        if self.behind_router {
             self.start_router();
         }
         self.start_station();

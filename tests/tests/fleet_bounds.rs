@@ -70,10 +70,10 @@ fn loop_counts(observer: &Observer, robots: &[String]) -> Vec<LoopCounts> {
     robots
         .iter()
         .map(|r| {
-            let s = observer.status(r).expect("status");
+            let s = observer.agent_status(r).expect("status");
             LoopCounts {
-                ticks: status::ticks(&s),
-                missed: s["control"]["missed_deadlines"].as_u64().unwrap_or(0),
+                ticks: s.control.ticks,
+                missed: s.control.missed_deadlines,
             }
         })
         .collect()

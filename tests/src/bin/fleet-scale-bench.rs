@@ -8,7 +8,7 @@
 //!     [--robots 50] [--topology mesh|router] [--minutes 10] [--warmup-s 30] [--plain]
 //! ```
 //!
-//! `--plain`: the mesh over plain TCP without access rules, to tell what TLS costs.
+//! `--plain`: plain TCP without access rules (either topology), to tell what TLS costs.
 //!
 //! Topologies:
 //! * `mesh`: the station and every agent are peers (each connects to the station, gossip
@@ -89,9 +89,6 @@ fn parse_args() -> anyhow::Result<Args> {
             }
             other => bail!("unknown argument `{other}`"),
         }
-    }
-    if a.plain && a.topology == Topology::Router {
-        bail!("--plain runs a peer mesh only (the router topology is secured)");
     }
     if !(2..=200).contains(&a.robots) {
         bail!("--robots must be 2..=200, not {}", a.robots);
@@ -246,10 +243,13 @@ const SETUP: Duration = Duration::from_secs(180);
 /// alive; the time it took, or `None`.
 async fn start(a: &Args) -> anyhow::Result<(Swarm, Observer, Option<f64>)> {
     let spec = spec(a.robots)?;
+    let behind_router = a.topology == Topology::Router;
     let mut swarm = if a.plain {
-        Swarm::new(spec)
+        let mut swarm = Swarm::new(spec);
+        swarm.behind_router = behind_router;
+        swarm
     } else {
-        Swarm::secure(spec, a.topology == Topology::Router)
+        Swarm::secure(spec, behind_router)
     };
     let robots = swarm.robot_ids();
     for r in &robots {
