@@ -406,8 +406,12 @@ impl FrontierExplorer {
         seen.resize(cost.len(), false);
         let mut clusters: Vec<(usize, Cell, f64)> = Vec::new();
         for i in 0..cost.len() {
+            // `usable`, the cheap tests first: most cells are unreachable or inside.
+            if seen[i] || !cost[i].is_finite() || self.given_up[i] {
+                continue;
+            }
             let c = passable.cell_at(i);
-            if seen[i] || !usable(c) {
+            if !knowledge.is_frontier(c) {
                 continue;
             }
             seen[i] = true;

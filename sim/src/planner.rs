@@ -9,49 +9,22 @@ use super::explore::Knowledge;
 use super::maze::{Cell, Grid};
 use homeward_common::Vec2;
 use std::cell::RefCell;
-use std::cmp::Ordering;
+use std::cmp::Reverse;
 use std::collections::{BinaryHeap, VecDeque};
 
-/// An f64 with a total order, for the priority queue (costs are finite and non-negative).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Cost(f64);
+/// A queue entry of A*, as one integer key the max-heap pops in order: the lowest `f` first,
+/// then the deepest (highest `g`, which heads straight for the goal among equals), then the
+/// lowest index. `f` and `g` are non-negative, so their bits order as their values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct Open(Reverse<(u64, u64, usize)>);
 
-impl Eq for Cost {}
-
-impl PartialOrd for Cost {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
+impl Open {
+    fn new(f: f64, g: f64, index: usize) -> Self {
+        Self(Reverse((f.to_bits(), !g.to_bits(), index)))
     }
-}
 
-impl Ord for Cost {
-    fn cmp(&self, other: &Self) -> Ordering {
-        self.0.total_cmp(&other.0)
-    }
-}
-
-/// A queue entry; the heap is a max-heap, so the order is reversed: lowest `f` first, then the
-/// deepest (highest `g`, which heads straight for the goal among equals), then the lowest index.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Open {
-    f: Cost,
-    g: Cost,
-    index: usize,
-}
-
-impl PartialOrd for Open {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl Ord for Open {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .f
-            .cmp(&self.f)
-            .then(self.g.cmp(&other.g))
-            .then(other.index.cmp(&self.index))
+    fn index(self) -> usize {
+        (self.0).0 .2
     }
 }
 
@@ -101,12 +74,9 @@ fn astar_in(scratch: &mut AstarScratch, grid: &Grid, start: Cell, goal: Cell) ->
     open.clear();
     let (s, t) = (grid.index(start), grid.index(goal));
     g[s] = 0.0;
-    open.push(Open {
-        f: Cost(octile(start, goal)),
-        g: Cost(0.0),
-        index: s,
-    });
-    while let Some(Open { index, .. }) = open.pop() {
+    open.push(Open::new(octile(start, goal), 0.0, s));
+    while let Some(entry) = open.pop() {
+        let index = entry.index();
         if closed[index] {
             continue;
         }
@@ -128,11 +98,7 @@ fn astar_in(scratch: &mut AstarScratch, grid: &Grid, start: Cell, goal: Cell) ->
             if !closed[j] && gj < g[j] {
                 g[j] = gj;
                 parent[j] = index;
-                open.push(Open {
-                    f: Cost(gj + octile(m, goal)),
-                    g: Cost(gj),
-                    index: j,
-                });
+                open.push(Open::new(gj + octile(m, goal), gj, j));
             }
         }
     }

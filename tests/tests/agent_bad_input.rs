@@ -114,8 +114,12 @@ async fn garbage_is_refused_and_counted_while_agents_keep_running() {
         .unwrap_or_else(|| panic!("duplicate r1 reported: {s2}"));
     assert_eq!(dup["rival_incarnation"], 0xdead_beef_u64, "{dup}");
     // The real r1's incarnation from r1 itself (the observer's latest r1 estimate may be the
-    // impostor's: it decodes whatever is published on the key).
-    let real_r1 = obs.status("r1").and_then(|s| s["incarnation"].as_u64());
+    // impostor's: it decodes whatever is published on the key), once its status is back after
+    // `forget_status`.
+    let real_r1 = obs
+        .wait_status("r1", "r1's own status", |s| s["incarnation"].is_u64())
+        .await["incarnation"]
+        .as_u64();
     let seen_inc = status::peer(&s2, "r1").and_then(|p| p["incarnation"].as_u64());
     assert_eq!(seen_inc, real_r1, "state intact: r2 follows the real r1");
 
