@@ -59,7 +59,7 @@ pub fn unique(prefix: &str) -> String {
     )
 }
 
-/// A free TCP port on 127.0.0.1, never the same twice in this process.
+/// A port on 127.0.0.1 free for TCP and for UDP (QUIC), never the same twice in this process.
 pub fn free_port() -> u16 {
     static GIVEN: OnceLock<Mutex<HashSet<u16>>> = OnceLock::new();
     let given = GIVEN.get_or_init(|| Mutex::new(HashSet::new()));
@@ -68,6 +68,9 @@ pub fn free_port() -> u16 {
             .and_then(|l| l.local_addr())
             .map(|a| a.port())
             .expect("bind an ephemeral port on 127.0.0.1");
+        if std::net::UdpSocket::bind(("127.0.0.1", port)).is_err() {
+            continue;
+        }
         let mut g = given.lock().unwrap_or_else(|e| e.into_inner());
         if g.insert(port) {
             return port;

@@ -194,10 +194,10 @@ impl Swarm {
         swarm
     }
 
-    /// `tls` for a secure swarm, else `tcp`.
+    /// `quic` (mutual TLS) for a secure swarm, else `tcp`.
     pub fn scheme(&self) -> &'static str {
         if self.security.is_some() {
-            "tls"
+            homeward_transport::security::SECURE_PROTOCOL
         } else {
             "tcp"
         }

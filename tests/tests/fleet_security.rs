@@ -152,9 +152,10 @@ async fn secure_swarm_keeps_the_guarantees_and_nobody_speaks_for_another(router:
     let fleet_all = keys::everything(&swarm.fleet);
     let robots = swarm.robot_ids();
 
-    // Outsiders, from our own process: plain TCP on the TLS port, TLS without a certificate,
-    // a certificate of another CA named like a real agent. Raw Zenoh configurations: our own
-    // builder refuses such settings.
+    // Outsiders, from our own process: QUIC without a certificate, a certificate of another
+    // CA named like a real agent. Raw Zenoh configurations: our own builder refuses such
+    // settings. (Plaintext on the fleet's port is the Python client's, below: this build has
+    // no UDP link.)
     let sec = swarm.security.clone().expect("secure");
     let rogue = Pki::new(
         &std::env::temp_dir().join(homeward_tests::unique("rogue-ca")),
@@ -166,12 +167,8 @@ async fn secure_swarm_keeps_the_guarantees_and_nobody_speaks_for_another(router:
     let rogue_cert = rogue.dir.join("agent.r2.pem").display().to_string();
     let rogue_key = rogue.dir.join("agent.r2.key").display().to_string();
     let q = |x: &str| format!("\"{x}\"");
-    let plain_ep = seed.replace("tls/", "tcp/");
+    let plain_ep = seed.replace("quic/", "udp/");
     let outsider_cfgs: Vec<(&str, Vec<(&str, String)>)> = vec![
-        (
-            "plain tcp",
-            vec![("connect/endpoints", format!("[{}]", q(&plain_ep)))],
-        ),
         (
             "no certificate",
             vec![
@@ -297,6 +294,7 @@ async fn secure_swarm_keeps_the_guarantees_and_nobody_speaks_for_another(router:
     for (_, s, _) in &outsiders {
         attack(s, &swarm, fleet_now(&swarm), 10).await;
     }
+    let (py0_received, py0_links) = python_outsider(&plain_ep, None, None, &fleet_all);
     let (py_received, py_links) = python_outsider(&seed, Some(&ca), None, &fleet_all);
     let (py2_received, py2_links) = python_outsider(
         &seed,
@@ -320,6 +318,11 @@ async fn secure_swarm_keeps_the_guarantees_and_nobody_speaks_for_another(router:
         let links = s.info().peers_zid().await.count() + s.info().routers_zid().await.count();
         assert_eq!(links, 0, "{name} has a link into the fleet");
     }
+    assert_eq!(
+        (py0_received, py0_links),
+        (0, 0),
+        "Python client in plaintext (UDP) on the fleet's port"
+    );
     assert_eq!(
         (py_received, py_links),
         (0, 0),
@@ -402,8 +405,18 @@ fn unenforceable_security_settings_exit_2_naming_the_field() {
         ),
         (
             homeward_tests::agent_bin(),
-            vec!["--listen".into(), "tls/127.0.0.1:0".into()],
+            vec!["--listen".into(), "quic/127.0.0.1:0".into()],
             "zenoh.tls",
+        ),
+        (
+            homeward_tests::agent_bin(),
+            vec![
+                "--listen".into(),
+                "tls/127.0.0.1:0".into(),
+                "--set".into(),
+                tls.clone(),
+            ],
+            "#2557",
         ),
         (
             homeward_tests::agent_bin(),

@@ -1,9 +1,14 @@
 //! What secures a session, and refusing what this build cannot secure.
 //!
-//! * **Mutual TLS** (`[zenoh.tls]`): every link is TLS, both sides present a certificate signed
-//!   by the fleet CA (Zenoh's `transport/link/tls`, with `enable_mtls` on both the listening
-//!   and the connecting side). With it, every endpoint must be `tls/…`; without it, a `tls/`
-//!   endpoint is refused (it would fail at open, far from the setting).
+//! * **Mutual TLS** (`[zenoh.tls]`): every link is QUIC, whose handshake is TLS 1.3, and both
+//!   sides present a certificate signed by the fleet CA (Zenoh's `transport/link/tls` settings,
+//!   which its QUIC link reads, with `enable_mtls` on both the listening and the connecting
+//!   side). With it, every endpoint must be `quic/…`; without it, a `quic/` endpoint is refused
+//!   (it would fail at open, far from the setting).
+//! * **Not Zenoh's `tls/` link**: in Zenoh 1.10.2 it reads and writes one rustls connection
+//!   from two tasks at once (Zenoh issue #2557), which corrupts it; it aborted our router and
+//!   agents. QUIC gives each direction a stream of its own. A `tls/` endpoint is refused,
+//!   saying so.
 //! * **Fail closed**: Zenoh accepts and silently ignores settings for features this build does
 //!   not have (user/password authentication, other link protocols); the final configuration is
 //!   checked for them and any such setting is a start-up error naming it.
@@ -35,8 +40,16 @@ fn yes() -> bool {
     true
 }
 
-/// Link protocols this build implements.
-pub const PROTOCOLS: [&str; 2] = ["tcp", "tls"];
+/// Link protocols this build implements: plain TCP, and QUIC for mutual TLS.
+pub const PROTOCOLS: [&str; 2] = ["tcp", "quic"];
+
+/// The link protocol of a secured fleet.
+pub const SECURE_PROTOCOL: &str = "quic";
+
+/// Why `tls/` endpoints are refused.
+const TLS_LINK_UNSOUND: &str = "Zenoh 1.10.2's tls/ link is unsound (Zenoh issue #2557: it \
+     corrupts its connection under load and aborted nodes in our tests); use quic/ with \
+     [zenoh.tls], mutual TLS 1.3 over UDP";
 
 /// Zenoh settings this build does not implement, with what to use instead. Zenoh would accept
 /// and ignore them.
@@ -75,24 +88,30 @@ fn protocol(endpoint: &str) -> &str {
     endpoint.split('/').next().unwrap_or("")
 }
 
-/// Checks the endpoints of the final configuration: known protocols only, all `tls/` with TLS
-/// and none without. `which` is `listen` or `connect`.
+/// Checks the endpoints of the final configuration: known protocols only, all `quic/` with
+/// TLS and none without. `which` is `listen` or `connect`.
 pub fn check_endpoints(which: &str, endpoints: &[String], tls: bool) -> Result<(), Unenforceable> {
     for ep in endpoints {
         let p = protocol(ep);
+        if p == "tls" {
+            return Err(unenforceable(
+                format!("zenoh.{which}"),
+                format!("`{ep}`: {TLS_LINK_UNSOUND}"),
+            ));
+        }
         if !PROTOCOLS.contains(&p) {
             return Err(unenforceable(
                 format!("zenoh.{which}"),
-                format!("`{ep}`: this build implements tcp/ and tls/ endpoints only"),
+                format!("`{ep}`: this build implements tcp/ and quic/ endpoints only"),
             ));
         }
-        if tls && p != "tls" {
+        if tls && p != SECURE_PROTOCOL {
             return Err(unenforceable(
                 format!("zenoh.{which}"),
-                format!("`{ep}` is plaintext but [zenoh.tls] is set: every link must be tls/"),
+                format!("`{ep}` is plaintext but [zenoh.tls] is set: every link must be quic/"),
             ));
         }
-        if !tls && p == "tls" {
+        if !tls && p == SECURE_PROTOCOL {
             return Err(unenforceable(
                 "zenoh.tls",
                 format!("`{ep}` needs [zenoh.tls] (ca, cert, key)"),
@@ -192,15 +211,28 @@ mod tests {
     #[test]
     fn endpoints_must_match_the_tls_setting() {
         let tcp = vec!["tcp/127.0.0.1:7450".to_owned()];
-        let tls = vec!["tls/127.0.0.1:7450".to_owned()];
+        let quic = vec!["quic/127.0.0.1:7450".to_owned()];
         assert!(check_endpoints("listen", &tcp, false).is_ok());
-        assert!(check_endpoints("listen", &tls, true).is_ok());
+        assert!(check_endpoints("listen", &quic, true).is_ok());
         let e = check_endpoints("connect", &tcp, true).expect_err("plaintext with tls");
         assert_eq!(e.field, "zenoh.connect");
-        let e = check_endpoints("listen", &tls, false).expect_err("tls without settings");
+        let e = check_endpoints("listen", &quic, false).expect_err("quic without settings");
         assert_eq!(e.field, "zenoh.tls");
         let e = check_endpoints("listen", &["udp/127.0.0.1:1".to_owned()], false).expect_err("udp");
-        assert!(e.reason.contains("tcp/ and tls/"), "{e}");
+        assert!(e.reason.contains("tcp/ and quic/"), "{e}");
+    }
+
+    #[test]
+    fn the_unsound_tls_link_is_refused_with_or_without_certificates() {
+        for tls in [false, true] {
+            let e = check_endpoints("listen", &["tls/127.0.0.1:7450".to_owned()], tls)
+                .expect_err("tls/");
+            assert_eq!(e.field, "zenoh.listen");
+            assert!(
+                e.reason.contains("#2557") && e.reason.contains("quic/"),
+                "{e}"
+            );
+        }
     }
 
     #[test]

@@ -63,7 +63,7 @@ pub struct ZenohSettings {
     pub overrides: Vec<String>,
     /// Mutual TLS with the fleet CA (`[zenoh.tls]`: `ca`, `cert`, `key`, `verify_name`).
     /// Default none (plain TCP, for a closed lab network). With it every endpoint must be
-    /// `tls/`.
+    /// `quic/` (TLS 1.3 inside QUIC).
     pub tls: Option<TlsSettings>,
     /// bytes, the largest message this node reassembles
     /// (`transport/link/rx/max_message_size`); ≥ 65 536. Default 1 MiB: an estimate is about
@@ -100,7 +100,7 @@ impl Default for ZenohSettings {
 /// The default listen endpoint when neither the settings nor a file give one.
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:0";
 /// The same with `[zenoh.tls]`.
-pub const DEFAULT_LISTEN_TLS: &str = "tls/127.0.0.1:0";
+pub const DEFAULT_LISTEN_TLS: &str = "quic/127.0.0.1:0";
 
 impl ZenohSettings {
     /// These settings with Zenoh's `access_control` from a daemon's access rules; an error

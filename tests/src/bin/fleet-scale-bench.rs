@@ -1,6 +1,6 @@
 //! `fleet-scale-bench`: a station, N agents and N simulated robots in real time (control 10 Hz,
-//! gossip 5 Hz) over mutual TLS with the access rules, for minutes, and what it costs on this
-//! machine: missed control deadlines, peers in view, estimate age, CPU and memory per process,
+//! gossip 5 Hz) over mutual TLS (QUIC links) with the access rules, for minutes, and what it
+//! costs on this machine: missed control deadlines, peers in view, estimate age, CPU and memory per process,
 //! and the guarantees measured from every estimate and telemetry sample.
 //!
 //! ```text
@@ -8,7 +8,7 @@
 //!     [--robots 50] [--topology mesh|router] [--minutes 10] [--warmup-s 30] [--plain]
 //! ```
 //!
-//! `--plain`: plain TCP without access rules (either topology), to tell what TLS costs.
+//! `--plain`: plain TCP without access rules (either topology), to tell what security costs.
 //!
 //! Topologies:
 //! * `mesh`: the station and every agent are peers (each connects to the station, gossip

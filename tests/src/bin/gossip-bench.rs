@@ -2,14 +2,14 @@
 //! subscriber, between two processes, in the same run.
 //!
 //! ```text
-//! cargo run --release -p homeward-tests --bin gossip-bench -- [--n 2000] [--interval-us 2000] [--transport both|tcp|tls]
+//! cargo run --release -p homeward-tests --bin gossip-bench -- [--n 2000] [--interval-us 2000] [--transport both|tcp|quic]
 //! ```
 //!
 //! The parent spawns itself as the `--sink` child and connects to it over loopback (peer
-//! mode, multicast off): plain TCP, mutual TLS (certificates of a fresh fleet CA made by
-//! `deploy/pki/make-certs.sh`, both ends presenting one), or — the default — both, one after
-//! the other in the same run, so the cost of TLS is a ratio of two measurements taken
-//! together. On each link it alternates, every `interval-us`:
+//! mode, multicast off): plain TCP, mutual TLS over QUIC (certificates of a fresh fleet CA made
+//! by `deploy/pki/make-certs.sh`, both ends presenting one), or — the default — both, one
+//! after the other in the same run, so the cost of security is a ratio of two measurements
+//! taken together. On each link it alternates, every `interval-us`:
 //! * **bare**: `put` of 8 bytes (the wall-clock send time in ns) on `bench/<run>/bare`;
 //! * **estimate**: a full Homeward estimate — the agent's publisher settings (express,
 //!   `CongestionControl::Drop`), `wire::encode_into`, stamped on the fleet clock (speedup 1,
@@ -45,7 +45,7 @@ struct Args {
     run: String,
     /// The certificates' folder: mutual TLS (the sink's `--tls`).
     tls: Option<PathBuf>,
-    /// What the parent measures: `tcp`, `tls` or `both`.
+    /// What the parent measures: `tcp`, `quic` or `both`.
     transport: String,
 }
 
@@ -71,12 +71,14 @@ fn parse_args() -> anyhow::Result<Args> {
             "--tls" => a.tls = Some(PathBuf::from(value()?)),
             "--transport" => {
                 a.transport = value()?;
-                if !["tcp", "tls", "both"].contains(&a.transport.as_str()) {
-                    bail!("--transport is tcp, tls or both, not `{}`", a.transport);
+                if !["tcp", "quic", "both"].contains(&a.transport.as_str()) {
+                    bail!("--transport is tcp, quic or both, not `{}`", a.transport);
                 }
             }
             "-h" | "--help" => {
-                println!("gossip-bench [--n 2000] [--interval-us 2000] [--transport both|tcp|tls]");
+                println!(
+                    "gossip-bench [--n 2000] [--interval-us 2000] [--transport both|tcp|quic]"
+                );
                 std::process::exit(0);
             }
             other => bail!("unknown argument `{other}`"),
@@ -172,12 +174,10 @@ async fn sink(a: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One measurement over plain TCP (`pki` none) or mutual TLS: the sink's figures.
+/// One measurement over plain TCP (`pki` none) or mutual TLS over QUIC: the sink's figures.
 async fn measure(a: &Args, pki: Option<&Pki>) -> anyhow::Result<serde_json::Value> {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port();
-    let scheme = if pki.is_some() { "tls" } else { "tcp" };
+    let port = homeward_tests::free_port();
+    let scheme = if pki.is_some() { "quic" } else { "tcp" };
     let endpoint = format!("{scheme}/127.0.0.1:{port}");
     let mut args = vec!["--sink", "--listen", &endpoint, "--run", &a.run];
     let dir = pki.map(|p| p.dir.display().to_string());
@@ -286,19 +286,19 @@ fn us(v: &serde_json::Value, path: &str, k: &str) -> f64 {
 
 async fn parent(a: &Args) -> anyhow::Result<()> {
     let pki_dir = std::env::temp_dir().join(format!("gossip-bench-pki-{}", a.run));
-    // Both links: TCP, TLS, TLS, TCP, so that neither gains from going first (a warm cache,
+    // Both links: TCP, QUIC, QUIC, TCP, so that neither gains from going first (a warm cache,
     // a quieter machine); each ratio is of the means over its two runs.
     let order: &[&str] = match a.transport.as_str() {
         "tcp" => &["tcp"],
-        "tls" => &["tls"],
-        _ => &["tcp", "tls", "tls", "tcp"],
+        "quic" => &["quic"],
+        _ => &["tcp", "quic", "quic", "tcp"],
     };
     let pki = order
-        .contains(&"tls")
+        .contains(&"quic")
         .then(|| Pki::new(&pki_dir, &["agent.sink", "agent.sender"]));
     let mut runs: Vec<(&str, serde_json::Value)> = Vec::new();
     for link in order {
-        let v = measure(a, pki.as_ref().filter(|_| *link == "tls")).await;
+        let v = measure(a, pki.as_ref().filter(|_| *link == "quic")).await;
         if v.is_err() {
             let _ = std::fs::remove_dir_all(&pki_dir);
         }
@@ -343,9 +343,9 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
         v.iter().sum::<f64>() / v.len() as f64
     };
     if order.len() > 1 {
-        let ratio = |path: &str, k: &str| mean("tls", path, k) / mean("tcp", path, k);
+        let ratio = |path: &str, k: &str| mean("quic", path, k) / mean("tcp", path, k);
         println!(
-            "mutual TLS / TCP (means of two runs each), estimate: p50 {:.2}x, p99 {:.2}x; bare put: p50 {:.2}x, p99 {:.2}x",
+            "mutual TLS over QUIC / TCP (means of two runs each), estimate: p50 {:.2}x, p99 {:.2}x; bare put: p50 {:.2}x, p99 {:.2}x",
             ratio("estimate", "p50_us"),
             ratio("estimate", "p99_us"),
             ratio("bare", "p50_us"),

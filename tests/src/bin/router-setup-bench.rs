@@ -1,6 +1,6 @@
 //! `router-setup-bench`: how long a fleet of N agents takes to come up behind
-//! `homeward-station router` over mutual TLS with the access rules, until every agent sees
-//! every other agent's liveliness token — and, in the same run, how long N bare Zenoh client
+//! `homeward-station router` over mutual TLS (QUIC) with the access rules, until every agent
+//! sees every other agent's liveliness token — and, in the same run, how long N bare Zenoh client
 //! sessions of this process, with the same certificates, take to do the same through the same
 //! router (the floor).
 //!
@@ -193,7 +193,7 @@ async fn main() -> std::process::ExitCode {
         let floor = bare(&swarm, a.robots).await?;
         let (setup, router_rss, agent_rss) = agents(&mut swarm, a.robots).await?;
         println!(
-            "router-setup-bench: {} agents behind homeward-station router, mutual TLS, access rules",
+            "router-setup-bench: {} agents behind homeward-station router, mutual TLS over QUIC, access rules",
             a.robots
         );
         println!(
