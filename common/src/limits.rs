@@ -18,15 +18,18 @@ pub enum PayloadClass {
     Path,
     /// `station/<s>/capacity` query selectors (`?robots=…;delta_t=…`).
     CapacityQuery,
+    /// `agent/<r>/status`, `station/<s>/status`: JSON, one line per peer or robot known.
+    Status,
 }
 
 impl PayloadClass {
     /// Every class.
-    pub const ALL: [PayloadClass; 4] = [
+    pub const ALL: [PayloadClass; 5] = [
         PayloadClass::Estimate,
         PayloadClass::RobotIo,
         PayloadClass::Path,
         PayloadClass::CapacityQuery,
+        PayloadClass::Status,
     ];
 
     /// Bytes, the largest payload (or selector) of this class a receiver accepts.
@@ -36,6 +39,7 @@ impl PayloadClass {
             PayloadClass::RobotIo => 4 * 1024,
             PayloadClass::Path => 128 * 1024,
             PayloadClass::CapacityQuery => 1024,
+            PayloadClass::Status => 512 * 1024,
         }
     }
 
@@ -46,6 +50,7 @@ impl PayloadClass {
             PayloadClass::RobotIo => "robot_io",
             PayloadClass::Path => "path",
             PayloadClass::CapacityQuery => "capacity_query",
+            PayloadClass::Status => "status",
         }
     }
 }

@@ -84,6 +84,18 @@ pub enum OccupancyEvent {
     },
 }
 
+impl OccupancyEvent {
+    /// s, when it happened.
+    pub fn t(&self) -> f64 {
+        match self {
+            OccupancyEvent::Arrival { t, .. }
+            | OccupancyEvent::Departure { t, .. }
+            | OccupancyEvent::Overlap { t, .. }
+            | OccupancyEvent::Queueing { t, .. } => *t,
+        }
+    }
+}
+
 /// Summary statistics of separation errors, s.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ErrorStats {

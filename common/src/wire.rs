@@ -368,6 +368,12 @@ pub fn encode(estimate: &Estimate) -> Vec<u8> {
     buf
 }
 
+/// The estimate as a JSON object with the fields of the binary layout (recordings, tools).
+pub fn estimate_json(estimate: &Estimate) -> Vec<u8> {
+    serde_json::to_vec(&Body::from(estimate))
+        .expect("JSON cannot fail on integers, finite floats, strings and unit enums")
+}
+
 /// Validates, then encodes: what an agent publishes.
 pub fn try_encode(estimate: &Estimate) -> Result<Vec<u8>, WireError> {
     estimate.validate()?;

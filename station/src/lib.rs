@@ -10,6 +10,7 @@
 //! arguments or input files.
 
 pub mod capacity_cli;
+pub mod dashboard;
 pub mod eventlog;
 pub mod log_cli;
 pub mod router_cli;

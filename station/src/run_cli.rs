@@ -76,6 +76,13 @@ pub struct RunArgs {
     /// Directory of the default event log file (default the working directory).
     #[arg(long = "state-dir", value_name = "DIR")]
     pub state_dir: Option<PathBuf>,
+    /// Serve the operators' dashboard on IP:PORT, e.g. 127.0.0.1:8080 (config
+    /// `dashboard.listen`; beyond loopback it needs `dashboard.token`).
+    #[arg(long = "http", value_name = "IP:PORT")]
+    pub http: Option<String>,
+    /// Record every estimate, status and event to this MCAP file (config `dashboard.record`).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
     /// Fleet clock speed-up (config `clock.speedup`, default 1).
     #[arg(long, allow_negative_numbers = true)]
     pub speedup: Option<f64>,
@@ -192,6 +199,12 @@ impl RunArgs {
         }
         if let Some(p) = &self.log_path {
             o.push(Override::flag("--log-path", "log_path", path(p)));
+        }
+        if let Some(a) = &self.http {
+            o.push(Override::flag("--http", "dashboard.listen", a.as_str()));
+        }
+        if let Some(p) = &self.record {
+            o.push(Override::flag("--record", "dashboard.record", path(p)));
         }
         if let Some(p) = &self.state_dir {
             o.push(Override::flag("--state-dir", "state_dir", path(p)));

@@ -25,6 +25,7 @@
 //!   plays a robot stack (telemetry and nominal out, commands in).
 
 pub mod bench;
+pub mod browser;
 pub mod fleet;
 pub mod forge;
 pub mod observer;

@@ -121,6 +121,8 @@ pub struct Swarm {
     pub agent_extra: BTreeMap<String, Vec<String>>,
     /// Extra `--set` assignments of one simulated robot, by robot id.
     pub robot_extra: BTreeMap<String, Vec<String>>,
+    /// Extra arguments of the station (`--http …`, `--record …`).
+    pub station_extra: Vec<String>,
     /// Extra Zenoh `KEY:VALUE` overrides of the station, every agent and the test's peer
     /// sessions (e.g. the gossip strategy of a large peer mesh).
     pub zenoh_cfg: Vec<String>,
@@ -166,6 +168,7 @@ impl Swarm {
             agent_ports,
             agent_extra: BTreeMap::new(),
             robot_extra: BTreeMap::new(),
+            station_extra: Vec::new(),
             zenoh_cfg: Vec::new(),
             security: None,
             behind_router: false,
@@ -358,6 +361,7 @@ impl Swarm {
         for set in self.node_sets("station.dock") {
             args.extend(["--set".to_owned(), set]);
         }
+        args.extend(self.station_extra.iter().cloned());
         self.station = Some(Child::spawn("station", &station_bin(), &args, &[]));
     }
 
@@ -528,6 +532,11 @@ impl Swarm {
             "children exited: {dead:?}\n{}",
             self.logs()
         );
+    }
+
+    /// The swarm's scratch folder (removed on drop unless a test failed).
+    pub fn dir(&self) -> &std::path::Path {
+        &self.dir
     }
 
     /// The station's durable log, one JSON value per good line.

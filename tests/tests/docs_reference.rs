@@ -207,3 +207,57 @@ fn the_keys_page_states_every_payload_bound() {
         );
     }
 }
+
+#[test]
+fn the_dashboard_page_documents_its_settings_rows_alarms_and_topics() {
+    use homeward_station::dashboard::board::Row;
+    use homeward_station::dashboard::DashboardSettings;
+    let text = page("dashboard.md");
+    let keys = |v: serde_json::Value| -> Vec<String> {
+        v.as_object()
+            .map(|o| o.keys().cloned().collect())
+            .unwrap_or_default()
+    };
+    let settings = keys(serde_json::to_value(DashboardSettings::default()).expect("json"));
+    let row = Row {
+        robot: String::new(),
+        stamp: None,
+        phase: None,
+        voltage: None,
+        v_lb: None,
+        margin: None,
+        v_m: None,
+        t_a: None,
+        arrival_at: None,
+        order: None,
+        binding: None,
+        mode: None,
+        peers_in_view: None,
+        inside: false,
+        estimate_age: None,
+        status_age: None,
+        stale: false,
+        cycles: 0,
+        alarms: Vec::new(),
+    };
+    let fields = keys(serde_json::to_value(row).expect("json"));
+    let alarms = homeward_station::dashboard::board::ALARMS
+        .map(str::to_owned)
+        .to_vec();
+    let schemas = homeward_station::dashboard::record::SCHEMAS
+        .iter()
+        .map(|(_, name, _)| (*name).to_owned())
+        .collect();
+    for (what, names) in [
+        ("settings", settings),
+        ("row fields", fields),
+        ("alarms", alarms),
+        ("schemas", schemas),
+    ] {
+        let absent = missing(&text, names.iter().map(String::as_str));
+        assert!(
+            absent.is_empty(),
+            "docs/dashboard.md misses {what} {absent:?}"
+        );
+    }
+}

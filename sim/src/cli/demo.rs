@@ -59,6 +59,7 @@ use zenoh::sample::{Sample, SampleKind};
 
 use crate::{EXIT_FAILURE, EXIT_USAGE};
 use homeward_sim::plots;
+use homeward_station::dashboard::DashboardSettings;
 use homeward_station::eventlog;
 use homeward_station::service::config::StationConfig;
 use homeward_station::service::status::StationStatus;
@@ -131,6 +132,15 @@ pub struct DemoArgs {
     /// Run even if the scenario's delta_t exceeds delta_t,cr (to watch the infeasible case).
     #[arg(long)]
     pub allow_infeasible: bool,
+    /// Where the station serves the operators' dashboard (default: a free port on 127.0.0.1).
+    #[arg(long, value_name = "IP:PORT", conflicts_with = "no_dashboard")]
+    pub dashboard: Option<String>,
+    /// No dashboard.
+    #[arg(long)]
+    pub no_dashboard: bool,
+    /// Record every estimate, status and event of the run to this MCAP file.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -163,6 +173,8 @@ struct Plan {
     control_rate: f64,
     gossip_rate: f64,
     station_port: u16,
+    /// Where the station serves its dashboard.
+    dashboard: Option<String>,
     max_wall: Duration,
     delta_t_cr: f64,
     tolerance: Tolerance,
@@ -389,6 +401,11 @@ impl Plan {
             Some(p) => p,
             None => free_port()?,
         };
+        let dashboard = match (&args.dashboard, args.no_dashboard) {
+            (_, true) => None,
+            (Some(a), false) => Some(a.clone()),
+            (None, false) => Some(format!("127.0.0.1:{}", free_port()?)),
+        };
         let epoch = wall_unix_now();
         let clock = ClockSettings { speedup, epoch };
         let gossip_period = speedup / gossip_rate;
@@ -444,6 +461,11 @@ impl Plan {
                 ..ZenohSettings::default()
             },
             clock,
+            dashboard: DashboardSettings {
+                listen: dashboard.clone(),
+                record: args.record.clone(),
+                ..DashboardSettings::default()
+            },
             ..StationConfig::default()
         };
 
@@ -533,6 +555,7 @@ impl Plan {
             control_rate,
             gossip_rate,
             station_port,
+            dashboard,
             max_wall: Duration::from_secs_f64(max_wall),
             notes,
         })
@@ -1445,6 +1468,9 @@ async fn supervise(
         plan.robots.len(),
         plan.out.display()
     );
+    if let Some(addr) = &plan.dashboard {
+        eprintln!("dashboard: http://{addr}/");
+    }
 
     let mut tick = tokio::time::interval(TICK);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);

@@ -16,6 +16,7 @@ use homeward_transport::{ClockSettings, ConfigError, ZenohSettings};
 use serde::{Deserialize, Serialize};
 
 use super::core::CoreConfig;
+use crate::dashboard::DashboardSettings;
 
 /// Estimates a robot's `seq` may jump at once, and per fleet second after that: far above any
 /// gossip rate (the station does not know the agents'), far below a forged `seq` near 2⁶⁴.
@@ -94,6 +95,8 @@ pub struct StationConfig {
     pub clock: ClockSettings,
     /// Logging (`[log]`).
     pub log: LogSettings,
+    /// The operators' dashboard and the run recorder (`[dashboard]`). Default off.
+    pub dashboard: DashboardSettings,
 }
 
 impl Default for StationConfig {
@@ -123,6 +126,7 @@ impl Default for StationConfig {
             access: None,
             clock: ClockSettings::default(),
             log: LogSettings::default(),
+            dashboard: DashboardSettings::default(),
         }
     }
 }
@@ -239,6 +243,7 @@ impl Validate for StationConfig {
         }
         self.clock.validate("clock")?;
         self.session_settings()?.validate("zenoh")?;
+        self.dashboard.validate()?;
         Ok(())
     }
 }

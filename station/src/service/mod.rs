@@ -31,6 +31,7 @@ use zenoh::Session;
 use self::config::StationConfig;
 use self::core::{FeasibilityChange, StationCore};
 use self::journal::Journal;
+use crate::dashboard::{FeedItem, FeedSender};
 use crate::eventlog::{quarantine_path, EventLog, Opened};
 
 /// Capacity of the estimate ring channel (samples).
@@ -55,6 +56,9 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
         );
     }
     let mut journal = Journal::new(log, &opened);
+    let board = cfg.dashboard.enabled().then(|| {
+        crate::dashboard::restored_board(&cfg.dashboard, &fleet, &opened.recovered.records)
+    });
     drop(opened);
 
     if cfg.member_set().is_none() {
@@ -93,6 +97,13 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
         .await
         .map_err(|e| declare("capacity queryable", &capacity_key, e))?;
     let _token = liveliness::declare_token(&session, keys::alive_station(&fleet, &station)).await?;
+    let dashboard = match board {
+        Some(board) => Some(
+            crate::dashboard::start(&cfg, board, &session, &capacity_key, shutdown.clone()).await?,
+        ),
+        None => None,
+    };
+    let feed = dashboard.as_ref().map(|d| d.feed.clone());
     // Robots need the lease and a gossip period or two to be heard again.
     let window = cfg.reconnect_window();
     core.hold_departures_until(clock.now() + window);
@@ -138,7 +149,7 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
                 let now = clock.now();
                 core.counters_mut().estimate_inbox = estimates.stats();
                 core.tick(now, &mut events);
-                publish_events(&mut core, &mut journal, &events_pub, &mut events).await;
+                publish_events(&mut core, &mut journal, &events_pub, &mut events, feed.as_ref()).await;
                 let (st, change) = core.status(now, journal.status());
                 match change {
                     Some(FeasibilityChange::BecameInfeasible(alarms)) => tracing::warn!(
@@ -159,13 +170,27 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
                     }
                     Err(e) => tracing::error!("status does not serialise: {e}"),
                 }
+                if let Some(f) = &feed {
+                    f.send(FeedItem::Status(Box::new(st)));
+                }
             }
         }
         if !events.is_empty() {
-            publish_events(&mut core, &mut journal, &events_pub, &mut events).await;
+            publish_events(
+                &mut core,
+                &mut journal,
+                &events_pub,
+                &mut events,
+                feed.as_ref(),
+            )
+            .await;
         }
     };
     tracing::info!("station shutting down");
+    drop(feed);
+    if let Some(d) = dashboard {
+        d.stop().await;
+    }
     close(session).await;
     result
 }
@@ -199,10 +224,14 @@ async fn publish_events(
     journal: &mut Journal,
     publisher: &zenoh::pubsub::Publisher<'_>,
     events: &mut Vec<OccupancyEvent>,
+    feed: Option<&FeedSender>,
 ) {
     journal.push(events.drain(..));
     for (record, line) in journal.flush() {
         tracing::info!(seq = record.seq, event = ?record.event, "station event");
+        if let Some(f) = feed {
+            f.send(FeedItem::Event(record.clone()));
+        }
         match publisher.put(line.trim_end().to_owned()).await {
             Ok(()) => core.counters_mut().events_published += 1,
             Err(e) => {

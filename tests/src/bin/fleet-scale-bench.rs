@@ -50,6 +50,9 @@ struct Args {
     warmup_s: f64,
     /// Plain TCP without access rules (mesh only), to tell TLS costs from the rest.
     plain: bool,
+    /// s: after the window, the station's dashboard measured this long closed, then open in
+    /// a real browser (0: no dashboard).
+    dashboard_s: f64,
 }
 
 fn parse_args() -> anyhow::Result<Args> {
@@ -58,6 +61,7 @@ fn parse_args() -> anyhow::Result<Args> {
         topology: Topology::Mesh,
         minutes: 10.0,
         warmup_s: 30.0,
+        dashboard_s: 0.0,
         plain: false,
     };
     let mut it = std::env::args().skip(1);
@@ -81,9 +85,14 @@ fn parse_args() -> anyhow::Result<Args> {
                 }
             }
             "--plain" => a.plain = true,
+            "--dashboard-s" => {
+                a.dashboard_s = value("--dashboard-s", &mut it)?
+                    .parse()
+                    .context("--dashboard-s")?;
+            }
             "-h" | "--help" => {
                 println!(
-                    "fleet-scale-bench [--robots 50] [--topology mesh|router] [--minutes 10] [--warmup-s 30] [--plain]"
+                    "fleet-scale-bench [--robots 50] [--topology mesh|router] [--minutes 10] [--warmup-s 30] [--plain] [--dashboard-s 60]"
                 );
                 std::process::exit(0);
             }
@@ -275,6 +284,10 @@ async fn start(a: &Args) -> anyhow::Result<(Swarm, Observer, Option<f64>)> {
     }
     if a.topology == Topology::Mesh {
         swarm.zenoh_cfg.push(GREATER_ZID.into());
+    }
+    if a.dashboard_s > 0.0 {
+        let addr = format!("127.0.0.1:{}", homeward_tests::free_port());
+        swarm.station_extra = vec!["--http".into(), addr];
     }
     let t0 = Instant::now();
     swarm.start_all();
@@ -554,10 +567,83 @@ async fn run(a: Args) -> anyhow::Result<()> {
     });
     println!("processes (CPU over the window, 100 % = one core; RSS at the end):");
     print_processes(&before, &after, window_s);
+    if a.dashboard_s > 0.0 && ended_early.is_empty() {
+        measure_dashboard(&mut swarm, a.dashboard_s).await?;
+    }
     if !ended_early.is_empty() {
         // The swarm's children and logs are kept for the post-mortem.
         swarm.assert_running();
     }
+    Ok(())
+}
+
+/// `GET path` on the dashboard; the body.
+fn http_get(addr: &str, path: &str) -> anyhow::Result<String> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr)?;
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+    )?;
+    let mut out = String::new();
+    s.read_to_string(&mut out)?;
+    let body = out.split_once("\r\n\r\n").map(|(_, b)| b).unwrap_or("");
+    Ok(body.to_owned())
+}
+
+fn stream_bytes(addr: &str) -> anyhow::Result<(u64, usize)> {
+    let body = http_get(addr, "/api/snapshot")?;
+    let v: serde_json::Value = serde_json::from_str(&body).context("snapshot JSON")?;
+    let sent = v["frame"]["dashboard"]["stream_bytes"]
+        .as_u64()
+        .unwrap_or(0);
+    Ok((sent, body.len()))
+}
+
+/// The station's CPU with the dashboard closed, then open in a real browser; the page's load
+/// and render cost; the stream's bytes per second.
+async fn measure_dashboard(swarm: &mut Swarm, secs: f64) -> anyhow::Result<()> {
+    let addr = swarm.station_extra[1].clone();
+    let pid = swarm.station.as_ref().context("station")?.pid();
+    let span = Duration::from_secs_f64(secs);
+    let cpu = |pid| proc_sample(pid).map_or(f64::NAN, |s| s.cpu_s);
+    let (c0, t0) = (cpu(pid), Instant::now());
+    tokio::time::sleep(span).await;
+    let closed = 100.0 * (cpu(pid) - c0) / t0.elapsed().as_secs_f64();
+    let mut browser = homeward_tests::browser::Browser::launch().await;
+    let opened = Instant::now();
+    browser
+        .ask(
+            "open",
+            serde_json::json!({ "url": format!("http://{addr}/") }),
+        )
+        .await;
+    let first_frame = opened.elapsed().as_secs_f64();
+    let (b0, snapshot_bytes) = stream_bytes(&addr)?;
+    let (c1, t1) = (cpu(pid), Instant::now());
+    tokio::time::sleep(span).await;
+    let open = 100.0 * (cpu(pid) - c1) / t1.elapsed().as_secs_f64();
+    let (b1, _) = stream_bytes(&addr)?;
+    let rate = (b1 - b0) as f64 / t1.elapsed().as_secs_f64();
+    let perf = browser.ask("perf", serde_json::json!({})).await;
+    let render: Vec<f64> = perf["render_ms"]
+        .as_array()
+        .map(|v| v.iter().filter_map(serde_json::Value::as_f64).collect())
+        .unwrap_or_default();
+    let (n, p50, p99, max) = bench::summary(render);
+    println!("dashboard ({secs:.0} s closed, then {secs:.0} s open in headless chromium):");
+    println!("  station CPU: {closed:.1} % closed, {open:.1} % open (100 % = one core)");
+    println!(
+        "  stream: {:.0} bytes/s to the page; snapshot {snapshot_bytes} bytes",
+        rate
+    );
+    println!(
+        "  page: load {} ms, {} bytes transferred, first frame drawn {first_frame:.2} s after opening",
+        perf["load_ms"], perf["load_bytes"]
+    );
+    println!(
+        "  render per frame over {n} frames: p50 {p50:.1} ms, p99 {p99:.1} ms, max {max:.1} ms"
+    );
     Ok(())
 }
 

@@ -1,0 +1,357 @@
+//! The operators' dashboard in a real headless Chromium, with a real station, three agents and
+//! their simulated robots on loopback: the page lists every robot with the station's and the
+//! agents' figures, shows a real arrival on the charger timeline after it happens, answers a
+//! what-if with the capacity queryable's numbers, and turns a SIGKILLed agent stale. The same
+//! run is recorded to MCAP and read back with the third-party Python `mcap` reader.
+
+use std::path::Path;
+use std::time::Duration;
+
+use homeward_tests::browser::Browser;
+use homeward_tests::swarm::{exclusive, Recorder, Swarm, SwarmSpec};
+use homeward_tests::{free_port, wait_until, Observer};
+use serde_json::{json, Value};
+
+const SPEC: SwarmSpec = SwarmSpec::THREE_ROBOTS_X40;
+/// Wall time for anything the page must show (a frame comes 4 times a second).
+const SHOWN: Duration = Duration::from_secs(30);
+
+fn num(v: &Value) -> Option<f64> {
+    v.as_str()
+        .and_then(|s| s.parse().ok())
+        .or_else(|| v.as_f64())
+}
+
+/// Polls the page until `cond` holds on its rows; returns them.
+async fn rows_until(browser: &mut Browser, what: &str, cond: impl Fn(&Value) -> bool) -> Value {
+    let end = std::time::Instant::now() + SHOWN;
+    loop {
+        let rows = browser.ask("rows", json!({})).await;
+        if cond(&rows) {
+            return rows;
+        }
+        assert!(
+            std::time::Instant::now() < end,
+            "the page never showed {what}: {rows:#}"
+        );
+        browser.ask("wait_frames", json!({ "n": 1 })).await;
+    }
+}
+
+fn row<'a>(rows: &'a Value, robot: &str) -> &'a Value {
+    rows["rows"]
+        .as_array()
+        .and_then(|r| r.iter().find(|r| r["robot"] == robot))
+        .unwrap_or_else(|| panic!("no row for {robot}: {rows:#}"))
+}
+
+/// The page's figures from the station are those of one station status exactly (the frame's
+/// stamp names it); those from the agents are their last status or the one before.
+async fn figures_match(browser: &mut Browser, swarm: &Swarm, observer: &Observer) {
+    let feed = observer.station_feed(&swarm.fleet, "dock", 64).await;
+    let mut statuses: Vec<Value> = Vec::new();
+    let end = std::time::Instant::now() + SHOWN;
+    loop {
+        let before: Vec<_> = swarm
+            .robot_ids()
+            .iter()
+            .map(|r| observer.agent_status(r))
+            .collect();
+        let page = browser.ask("rows", json!({})).await;
+        let after: Vec<_> = swarm
+            .robot_ids()
+            .iter()
+            .map(|r| observer.agent_status(r))
+            .collect();
+        statuses.extend(feed.drain());
+        let now = num(&page["now"]);
+        if let Some(st) = statuses.iter().find(|s| s["stamp"].as_f64() == now) {
+            for (k, robot) in swarm.robot_ids().iter().enumerate() {
+                let shown = &row(&page, robot)["fields"];
+                let seen = st["robots"]
+                    .as_array()
+                    .and_then(|a| a.iter().find(|r| r["robot"] == *robot))
+                    .expect("the station knows the robot");
+                for (field, key) in [("voltage", "voltage"), ("v_m", "v_m"), ("t_a", "t_a")] {
+                    assert_eq!(num(&shown[field]), seen[key].as_f64(), "{robot} {field}");
+                }
+                assert_eq!(shown["phase"], seen["phase"], "{robot} phase");
+                let lb = seen["discharge"]["v_lb"].as_f64().expect("v_lb");
+                let margin = num(&shown["margin"]).expect("margin");
+                assert!((margin - (seen["voltage"].as_f64().expect("V") - lb)).abs() < 1e-12);
+                let peers = num(&shown["peers"]).map(|p| p as usize);
+                let agent = [&before[k], &after[k]];
+                assert!(
+                    agent
+                        .iter()
+                        .copied()
+                        .flatten()
+                        .any(|a| Some(a.peers.in_view) == peers),
+                    "{robot}: page peers {peers:?}, agent {:?}",
+                    agent
+                        .iter()
+                        .copied()
+                        .flatten()
+                        .map(|a| a.peers.in_view)
+                        .collect::<Vec<_>>()
+                );
+            }
+            return;
+        }
+        assert!(
+            std::time::Instant::now() < end,
+            "no station status with the page's stamp {now:?}"
+        );
+        browser.ask("wait_frames", json!({ "n": 1 })).await;
+    }
+}
+
+/// The arrival the station logged first appears on the page's timeline at its time.
+async fn arrival_on_timeline(browser: &mut Browser, swarm: &Swarm) {
+    let (robot, t) = wait_until(Duration::from_secs(90), "a logged arrival", || {
+        swarm.log_records().iter().find_map(|r| {
+            if r["event"]["kind"] != "arrival" {
+                return None;
+            }
+            Some((
+                r["event"]["robot"].as_str()?.to_owned(),
+                r["event"]["t"].as_f64()?,
+            ))
+        })
+    })
+    .await;
+    let end = std::time::Instant::now() + SHOWN;
+    loop {
+        let tl = browser.ask("timeline", json!({})).await;
+        let shown = tl["intervals"].as_array().is_some_and(|iv| {
+            iv.iter()
+                .any(|i| i["robot"] == robot.as_str() && i["start"].as_f64() == Some(t))
+        });
+        if shown {
+            assert!(
+                tl["plotted"]
+                    .as_array()
+                    .is_some_and(|p| p.len() == SPEC.robots),
+                "every robot's voltage is plotted: {tl}"
+            );
+            return;
+        }
+        assert!(
+            std::time::Instant::now() < end,
+            "the arrival of {robot} at {t} never showed on the timeline: {tl:#}"
+        );
+        browser.ask("wait_frames", json!({ "n": 1 })).await;
+    }
+}
+
+/// The what-if form returns the capacity queryable's own numbers, and shows a refusal.
+async fn what_if_matches_the_queryable(browser: &mut Browser, swarm: &Swarm, recorder: &Recorder) {
+    let shown = browser
+        .ask(
+            "whatif",
+            json!({ "robots": "5", "delta_t": "150", "t_ch": "30" }),
+        )
+        .await;
+    assert_eq!(shown["state"], "answered", "{shown}");
+    let key = format!(
+        "homeward/@v1/{}/station/dock/capacity?robots=5;delta_t=150.0;t_ch=30.0",
+        swarm.fleet
+    );
+    let replies = recorder.session.get(key.as_str()).await.expect("query");
+    let reply = replies.recv_async().await.expect("a reply");
+    let sample = reply.result().expect("an answer");
+    let answer: Value = serde_json::from_slice(&sample.payload().to_bytes()).expect("JSON");
+    let report = &answer["report"];
+    assert_eq!(num(&shown["delta_t_cr"]), report["delta_t_cr"].as_f64());
+    assert_eq!(num(&shown["max_robots"]), report["max_robots"].as_f64());
+    assert_eq!(num(&shown["v_m_bar"]), answer["v_m_bar"].as_f64());
+    assert_eq!(shown["feasible"], report["feasible"].to_string());
+    assert_eq!(report["robots"], 5);
+
+    let refused = browser.ask("whatif", json!({ "robots": "0" })).await;
+    assert_eq!(refused["state"], "error", "{refused}");
+    assert!(
+        refused["problems"]
+            .as_str()
+            .is_some_and(|p| p.contains("robots")),
+        "{refused}"
+    );
+}
+
+/// Reads the recording with the Python `mcap` package: per topic, its schema encoding and
+/// name, message encoding, and how many messages parse as JSON.
+fn read_back(path: &Path) -> Value {
+    const SCRIPT: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+topics = {}
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f)
+    for schema, channel, message in reader.iter_messages():
+        json.loads(message.data)
+        t = topics.setdefault(channel.topic, {"count": 0, "schema": schema.name,
+            "schema_encoding": schema.encoding, "encoding": channel.message_encoding})
+        t["count"] += 1
+    summary = reader.get_summary()
+    stats = summary.statistics.message_count if summary and summary.statistics else None
+print(json.dumps({"topics": topics, "summary_count": stats}))
+"#;
+    let out = std::process::Command::new("python3")
+        .args(["-c", SCRIPT])
+        .arg(path)
+        .output()
+        .expect("python3 (the recording test reads MCAP with the `mcap` package)");
+    assert!(
+        out.status.success(),
+        "the Python mcap reader failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("reader output")
+}
+
+fn check_recording(swarm: &mut Swarm, mcap: &Path) {
+    let station = swarm.station.as_mut().expect("station");
+    station.signal("TERM");
+    let exit = station.wait_timeout(Duration::from_secs(20));
+    assert!(exit.is_some_and(|s| s.success()), "station exit {exit:?}");
+    let log = station.log();
+    let closed = log
+        .lines()
+        .find(|l| l.contains("recording closed"))
+        .unwrap_or_else(|| panic!("no `recording closed` line:\n{log}"));
+    let written: u64 = closed
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("messages="))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no message count in `{closed}`"));
+
+    let read = read_back(mcap);
+    let topics = read["topics"].as_object().expect("topics");
+    let count = |t: &str| {
+        topics
+            .get(t)
+            .map_or(0, |v| v["count"].as_u64().unwrap_or(0))
+    };
+    let total: u64 = topics.values().filter_map(|v| v["count"].as_u64()).sum();
+    assert_eq!(
+        total, written,
+        "the reader found every message the station wrote"
+    );
+    assert_eq!(read["summary_count"], written);
+    assert_eq!(
+        count("/station/dock/events"),
+        swarm.log_records().len() as u64,
+        "every durable event is recorded"
+    );
+    assert!(count("/station/dock/status") >= 20, "{topics:?}");
+    for r in swarm.robot_ids() {
+        assert!(
+            count(&format!("/agent/{r}/estimate")) >= 20,
+            "{r}: {topics:?}"
+        );
+        assert!(count(&format!("/agent/{r}/status")) >= 3, "{r}: {topics:?}");
+    }
+    for (topic, t) in topics {
+        assert_eq!(t["encoding"], "json", "{topic}");
+        assert_eq!(t["schema_encoding"], "jsonschema", "{topic}");
+        assert!(t["schema"]
+            .as_str()
+            .is_some_and(|s| s.starts_with("homeward.")));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_shows_the_fleet_live_in_a_real_browser_and_the_run_is_recorded() {
+    let _one = exclusive().await;
+    let mut swarm = Swarm::new(SPEC);
+    let http = format!("127.0.0.1:{}", free_port());
+    let mcap = swarm.dir().join("run.mcap");
+    swarm.station_extra = vec![
+        "--http".into(),
+        http.clone(),
+        "--record".into(),
+        mcap.display().to_string(),
+    ];
+    swarm.start_all();
+    let recorder = Recorder::connect(&swarm).await;
+    let observer = Observer::connect(&swarm.fleet, &swarm.seed()).await;
+    let robots = swarm.robot_ids();
+    wait_until(SHOWN, "the dashboard listening", || {
+        std::net::TcpStream::connect(&http).ok()
+    })
+    .await;
+
+    let mut browser = Browser::launch().await;
+    browser
+        .ask("open", json!({ "url": format!("http://{http}/") }))
+        .await;
+    rows_until(
+        &mut browser,
+        "a row per robot with its agent's figures",
+        |p| {
+            robots.iter().all(|r| {
+                p["rows"].as_array().is_some_and(|rows| {
+                    rows.iter().any(|x| {
+                        x["robot"] == r.as_str()
+                            && x["stale"] == false
+                            && num(&x["fields"]["peers"]).is_some()
+                    })
+                })
+            })
+        },
+    )
+    .await;
+    figures_match(&mut browser, &swarm, &observer).await;
+    arrival_on_timeline(&mut browser, &swarm).await;
+    what_if_matches_the_queryable(&mut browser, &swarm, &recorder).await;
+
+    let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard.png");
+    browser
+        .ask("screenshot", json!({ "path": shot.display().to_string() }))
+        .await;
+    let png = std::fs::read(&shot).expect("screenshot");
+    assert!(
+        png.starts_with(b"\x89PNG") && png.len() > 20_000,
+        "{} bytes",
+        png.len()
+    );
+    eprintln!("dashboard screenshot: {}", shot.display());
+
+    swarm.kill_agent("r3");
+    let page = rows_until(&mut browser, "r3 stale after its agent was killed", |p| {
+        p["rows"].as_array().is_some_and(|rows| {
+            rows.iter()
+                .any(|x| x["robot"] == "r3" && x["stale"] == true)
+        })
+    })
+    .await;
+    for r in ["r1", "r2"] {
+        assert_eq!(row(&page, r)["stale"], false, "{r} is alive: {page:#}");
+    }
+    assert!(
+        row(&page, "r3")["fields"]["alarms"]
+            .as_str()
+            .is_some_and(|a| a.contains("stale")),
+        "{page:#}"
+    );
+    // The one error the page may log is the 400 of the what-if refused on purpose.
+    let errors = browser.ask("errors", json!({})).await;
+    let unexpected: Vec<&Value> = errors["errors"]
+        .as_array()
+        .expect("errors")
+        .iter()
+        .filter(|e| {
+            !(e["url"]
+                .as_str()
+                .is_some_and(|u| u.contains("/api/capacity?robots=0"))
+                && e["text"].as_str().is_some_and(|t| t.contains("400")))
+        })
+        .collect();
+    assert!(
+        unexpected.is_empty(),
+        "the page logged errors: {unexpected:?}"
+    );
+    drop(browser);
+
+    check_recording(&mut swarm, &mcap);
+}
