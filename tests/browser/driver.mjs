@@ -69,6 +69,13 @@ const ops = {
       return { state: out.dataset.state, ...Object.fromEntries([...out.querySelectorAll("[data-field]")].map((d) => [d.dataset.field, d.dataset.value])) };
     });
   },
+  async viewport({ width, height }) {
+    await page.setViewportSize({ width, height });
+    return page.evaluate(() => ({
+      overflow: document.documentElement.scrollWidth - window.innerWidth,
+      columns: getComputedStyle(document.querySelector("main")).gridTemplateColumns.split(" ").length,
+    }));
+  },
   async screenshot({ path }) {
     await page.screenshot({ path, fullPage: true });
     return { path };

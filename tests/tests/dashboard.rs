@@ -8,6 +8,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use homeward_tests::browser::Browser;
+use homeward_tests::station::{ScratchDir, StationSpec};
 use homeward_tests::swarm::{exclusive, Recorder, Swarm, SwarmSpec};
 use homeward_tests::{free_port, wait_until, Observer};
 use serde_json::{json, Value};
@@ -305,6 +306,17 @@ async fn the_dashboard_shows_the_fleet_live_in_a_real_browser_and_the_run_is_rec
     arrival_on_timeline(&mut browser, &swarm).await;
     what_if_matches_the_queryable(&mut browser, &swarm, &recorder).await;
 
+    // A tablet held upright: one column, nothing wider than the screen (the table scrolls in
+    // its own box); then back to a laptop's width.
+    let tablet = browser
+        .ask("viewport", json!({ "width": 600, "height": 1000 }))
+        .await;
+    assert_eq!(tablet["columns"], 1, "{tablet}");
+    assert!(tablet["overflow"].as_i64() <= Some(0), "{tablet}");
+    let laptop = browser
+        .ask("viewport", json!({ "width": 1280, "height": 1000 }))
+        .await;
+    assert!(laptop["columns"].as_i64() >= Some(2), "{laptop}");
     let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard.png");
     browser
         .ask("screenshot", json!({ "path": shot.display().to_string() }))
@@ -354,4 +366,136 @@ async fn the_dashboard_shows_the_fleet_live_in_a_real_browser_and_the_run_is_rec
     drop(browser);
 
     check_recording(&mut swarm, &mcap);
+}
+
+/// One raw HTTP/1.1 exchange; the status code and the body read so far (a stream is cut after
+/// its headers and first bytes).
+fn http(addr: &str, request: &str) -> (u16, String) {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(5)))
+        .expect("timeout");
+    write!(s, "{request}").expect("write");
+    let mut buf = vec![0u8; 64 * 1024];
+    let mut got = Vec::new();
+    while let Ok(n) = s.read(&mut buf) {
+        if n == 0 {
+            break;
+        }
+        got.extend_from_slice(&buf[..n]);
+        if String::from_utf8_lossy(&got).contains("text/event-stream") {
+            break;
+        }
+    }
+    let text = String::from_utf8_lossy(&got).into_owned();
+    let code = text
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or_else(|| panic!("no status line in {text:?}"));
+    (code, text)
+}
+
+fn get(addr: &str, path: &str, header: &str) -> (u16, String) {
+    http(
+        addr,
+        &format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\n{header}Connection: close\r\n\r\n"),
+    )
+}
+
+/// With a token, nothing is served without it; only GETs are routed; what-if fields that are
+/// not numbers never reach the queryable; a second stream past `max_clients` is refused.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_serves_only_token_holders_and_only_reads() {
+    const TOKEN: &str = "a-fleet-token-of-32-characters-x";
+    let dir = ScratchDir::new("dashboard-token");
+    let addr = format!("127.0.0.1:{}", free_port());
+    let token_set = format!("dashboard.token=\"{TOKEN}\"");
+    let extra = [
+        "--http",
+        addr.as_str(),
+        "--set",
+        token_set.as_str(),
+        "--set",
+        "dashboard.max_clients=1",
+    ];
+    let spec = StationSpec {
+        fleet: "dash",
+        station: "dock",
+        dir: dir.path(),
+        radius: 0.3,
+        delta_t: 100.0,
+        t_ch: 25.0,
+        extra: &extra,
+    };
+    let mut station = spec.spawn(None, 1);
+    wait_until(SHOWN, "the dashboard listening", || {
+        std::net::TcpStream::connect(&addr).ok()
+    })
+    .await;
+    let bearer = format!("Authorization: Bearer {TOKEN}\r\n");
+    assert_eq!(get(&addr, "/", "").0, 401);
+    assert_eq!(
+        get(
+            &addr,
+            "/api/snapshot",
+            "Authorization: Bearer wrong-token-of-the-same-size\r\n"
+        )
+        .0,
+        401
+    );
+    assert_eq!(get(&addr, &format!("/?token={TOKEN}x"), "").0, 401);
+    let (code, page) = get(&addr, &format!("/?token={TOKEN}"), "");
+    assert_eq!(code, 200);
+    assert!(
+        page.contains("content-security-policy: default-src 'self'"),
+        "{page}"
+    );
+    let (code, snap) = get(&addr, "/api/snapshot", &bearer);
+    assert_eq!(code, 200, "{snap}");
+    let body = snap.split_once("\r\n\r\n").map_or("", |(_, b)| b);
+    let v: Value = serde_json::from_str(body).expect("snapshot JSON");
+    assert_eq!(v["frame"]["dashboard"]["unauthorised"], 3);
+
+    let post = format!("POST /api/capacity HTTP/1.1\r\nHost: {addr}\r\n{bearer}Content-Length: 0\r\nConnection: close\r\n\r\n");
+    assert_eq!(http(&addr, &post).0, 405, "the page only reads");
+    for bad in ["robots=8;v0=3", "robots=abc", "delta_t=-5", "t_ch=inf"] {
+        let (code, text) = get(&addr, &format!("/api/capacity?{bad}"), &bearer);
+        assert_eq!(code, 400, "{bad}: {text}");
+    }
+    // No robot seen and no configured battery: the queryable's own refusal comes back.
+    let (code, text) = get(&addr, "/api/capacity?robots=3", &bearer);
+    assert_eq!(code, 400, "{text}");
+    assert!(text.contains("error"), "{text}");
+
+    // One stream at a time: the first is served, the second refused while the first is open.
+    let first = std::net::TcpStream::connect(&addr).expect("connect");
+    {
+        use std::io::{Read, Write};
+        let mut first = &first;
+        write!(
+            first,
+            "GET /api/stream HTTP/1.1\r\nHost: {addr}\r\n{bearer}\r\n"
+        )
+        .expect("write");
+        let mut head = [0u8; 512];
+        first
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .expect("timeout");
+        let n = first.read(&mut head).expect("stream headers");
+        let head = String::from_utf8_lossy(&head[..n]);
+        assert!(
+            head.starts_with("HTTP/1.1 200") && head.contains("text/event-stream"),
+            "{head}"
+        );
+    }
+    assert_eq!(get(&addr, "/api/stream", &bearer).0, 503);
+    drop(first);
+    station.proc.signal("TERM");
+    let exit = station.proc.wait_timeout(Duration::from_secs(20));
+    assert!(
+        exit.is_some_and(|s| s.success()),
+        "station exit {exit:?}: {}",
+        station.proc.log_tail(20)
+    );
 }

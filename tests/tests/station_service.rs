@@ -509,6 +509,13 @@ fn station_run_refuses_bad_config_with_exit_2() {
         (vec!["run", "--station", "a/b"], "station"),
         (vec!["run", "--set", "colour=1"], "colour"),
         (vec!["run", "--listen", "nonsense"], "zenoh.listen"),
+        // The dashboard beyond loopback needs a token; a token must be long enough.
+        (vec!["run", "--http", "0.0.0.0:8080"], "dashboard.listen"),
+        (vec!["run", "--http", "localhost"], "dashboard.listen"),
+        (
+            vec!["run", "--set", "dashboard.token=\"short\""],
+            "dashboard.token",
+        ),
     ] {
         let out = std::process::Command::new(&bin)
             .args(&args)
