@@ -18,6 +18,13 @@ fn page(name: &str) -> String {
     text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
+/// The field names of a serialised struct.
+fn keys(v: serde_json::Value) -> Vec<String> {
+    v.as_object()
+        .map(|o| o.keys().cloned().collect())
+        .unwrap_or_default()
+}
+
 fn missing<'a>(text: &str, names: impl IntoIterator<Item = &'a str>) -> Vec<&'a str> {
     names
         .into_iter()
@@ -140,11 +147,6 @@ fn the_station_page_documents_every_setting_log_field_and_finding() {
     use homeward_station::service::config::StationConfig;
     use homeward_station::service::status::LogStatus;
     let text = page("station.md");
-    let keys = |v: serde_json::Value| -> Vec<String> {
-        v.as_object()
-            .map(|o| o.keys().cloned().collect())
-            .unwrap_or_default()
-    };
     let settings = keys(serde_json::to_value(StationConfig::default()).expect("json"));
     let log = keys(serde_json::to_value(LogStatus::default()).expect("json"));
     let findings: Vec<String> = [
@@ -213,11 +215,6 @@ fn the_dashboard_page_documents_its_settings_rows_alarms_and_topics() {
     use homeward_station::dashboard::board::Row;
     use homeward_station::dashboard::DashboardSettings;
     let text = page("dashboard.md");
-    let keys = |v: serde_json::Value| -> Vec<String> {
-        v.as_object()
-            .map(|o| o.keys().cloned().collect())
-            .unwrap_or_default()
-    };
     let settings = keys(serde_json::to_value(DashboardSettings::default()).expect("json"));
     let row = Row {
         robot: String::new(),

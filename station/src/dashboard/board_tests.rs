@@ -4,15 +4,14 @@ use homeward_agent::config::AgentConfig;
 use homeward_agent::core::AgentCore;
 use homeward_agent::status::StateView;
 use homeward_common::battery::ExponentialBattery;
-use homeward_common::ids::{FleetId, RobotId, StationId};
+use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::keys;
-use homeward_common::occupancy::{OccupancyConfig, OccupancyEvent};
-use homeward_common::peers::PeerTableConfig;
+use homeward_common::occupancy::OccupancyEvent;
 use homeward_common::wire::{self, CommandMode, Discharge, Estimate, Phase};
 
 use super::board::{Binding, Board, BoardConfig};
 use crate::eventlog::LogRecord;
-use crate::service::core::{CoreConfig, StationCore};
+use crate::service::core::StationCore;
 use crate::service::status::{LogStatus, StationStatus};
 
 const FLEET: &str = "f";
@@ -29,23 +28,7 @@ fn cfg() -> BoardConfig {
 }
 
 fn station() -> StationCore {
-    StationCore::new(CoreConfig {
-        fleet: FleetId::new(FLEET).expect("id"),
-        station: StationId::new("s").expect("id"),
-        position: [0.0, 0.0],
-        occupancy: OccupancyConfig::new(0.3, 100.0),
-        t_ch: 25.0,
-        stale_after: 10.0,
-        stats_window: 2,
-        status_separations: 5,
-        fallback_discharge: None,
-        peers: PeerTableConfig {
-            max_age: 10.0,
-            max_future: 1.0,
-            require_liveliness: false,
-            ..PeerTableConfig::default()
-        },
-    })
+    crate::service::core::tests::core_with(None)
 }
 
 /// Feeds one estimate of `robot` at `stamp`, its `T_a` from its own model (5.20) as an honest

@@ -478,4 +478,4 @@ fn same_kind(a: &OccupancyEvent, b: &OccupancyEvent) -> bool {
 
 #[cfg(test)]
 #[path = "core_tests.rs"]
-mod tests;
+pub(crate) mod tests;

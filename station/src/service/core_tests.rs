@@ -22,7 +22,8 @@ fn core() -> StationCore {
     core_with(None)
 }
 
-fn core_with(members: Option<&[&str]>) -> StationCore {
+/// A station `s` of fleet `f` at (1, 1), radius 0.3, δ_t 100 s (the board's tests use it too).
+pub(crate) fn core_with(members: Option<&[&str]>) -> StationCore {
     core_for(members, PeerTableConfig::default().max_robots)
 }
 
