@@ -84,7 +84,8 @@ const ops = {
     return page.evaluate(() => {
       const nav = performance.getEntriesByType("navigation")[0];
       const bytes = performance.getEntriesByType("resource").reduce((a, r) => a + (r.transferSize || 0), nav ? nav.transferSize : 0);
-      return { render_ms: window.homeward.renderMs, frames: window.homeward.frames, load_ms: nav ? nav.loadEventEnd - nav.startTime : null, load_bytes: bytes };
+      const h = window.homeward;
+      return { render_ms: h.renderMs, frames: h.frames, first_frame_ms: h.firstFrameMs ?? null, load_ms: nav ? nav.loadEventEnd - nav.startTime : null, load_bytes: bytes };
     });
   },
   async errors() {

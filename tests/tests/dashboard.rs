@@ -456,6 +456,12 @@ async fn the_dashboard_serves_only_token_holders_and_only_reads() {
     let body = snap.split_once("\r\n\r\n").map_or("", |(_, b)| b);
     let v: Value = serde_json::from_str(body).expect("snapshot JSON");
     assert_eq!(v["frame"]["dashboard"]["unauthorised"], 3);
+    let (code, text) = get(&addr, "/api/status", &bearer);
+    assert_eq!(code, 200, "{text}");
+    assert!(
+        text.contains("\"agents\":{}"),
+        "no agent in this fleet: {text}"
+    );
 
     let post = format!("POST /api/capacity HTTP/1.1\r\nHost: {addr}\r\n{bearer}Content-Length: 0\r\nConnection: close\r\n\r\n");
     assert_eq!(http(&addr, &post).0, 405, "the page only reads");

@@ -373,6 +373,16 @@ impl Board {
         }
     }
 
+    /// The station's last status and every agent's, as published (for `/api/status`).
+    pub fn statuses(&self) -> serde_json::Value {
+        let agents: BTreeMap<&str, &AgentStatus> = self
+            .agents
+            .iter()
+            .map(|(k, e)| (k.as_str(), &e.status))
+            .collect();
+        serde_json::json!({ "station": self.station, "agents": agents })
+    }
+
     /// The frame with the history behind it.
     pub fn snapshot(&self, now: f64) -> Snapshot {
         Snapshot {

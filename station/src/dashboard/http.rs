@@ -66,6 +66,7 @@ pub async fn serve(
             get(|| async { asset("image/svg+xml", FAVICON) }),
         )
         .route("/api/snapshot", get(snapshot))
+        .route("/api/status", get(statuses))
         .route("/api/stream", get(stream_events))
         .route("/api/capacity", get(what_if))
         .layer(middleware::from_fn_with_state(app.clone(), guard))
@@ -152,6 +153,11 @@ async fn snapshot(State(app): State<App>) -> Response {
         "intervals": snap.intervals,
     });
     json(body.to_string())
+}
+
+async fn statuses(State(app): State<App>) -> Response {
+    let body = app.shared.board().statuses().to_string();
+    json(body)
 }
 
 /// The live stream: `frame` once per station status, `event` per durable event.

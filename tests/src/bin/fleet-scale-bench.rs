@@ -611,14 +611,12 @@ async fn measure_dashboard(swarm: &mut Swarm, secs: f64) -> anyhow::Result<()> {
     tokio::time::sleep(span).await;
     let closed = 100.0 * (cpu(pid) - c0) / t0.elapsed().as_secs_f64();
     let mut browser = homeward_tests::browser::Browser::launch().await;
-    let opened = Instant::now();
     browser
         .ask(
             "open",
             serde_json::json!({ "url": format!("http://{addr}/") }),
         )
         .await;
-    let first_frame = opened.elapsed().as_secs_f64();
     let (b0, snapshot_bytes) = stream_bytes(&addr)?;
     let (c1, t1) = (cpu(pid), Instant::now());
     tokio::time::sleep(span).await;
@@ -637,9 +635,12 @@ async fn measure_dashboard(swarm: &mut Swarm, secs: f64) -> anyhow::Result<()> {
         "  stream: {:.0} bytes/s to the page; snapshot {snapshot_bytes} bytes",
         rate
     );
+    let ms = |v: &serde_json::Value| v.as_f64().map_or("-".to_owned(), |m| format!("{m:.0}"));
     println!(
-        "  page: load {} ms, {} bytes transferred, first frame drawn {first_frame:.2} s after opening",
-        perf["load_ms"], perf["load_bytes"]
+        "  page: loaded in {} ms ({} bytes), first live frame drawn {} ms after navigation started",
+        ms(&perf["load_ms"]),
+        perf["load_bytes"],
+        ms(&perf["first_frame_ms"])
     );
     println!(
         "  render per frame over {n} frames: p50 {p50:.1} ms, p99 {p99:.1} ms, max {max:.1} ms"

@@ -7,6 +7,7 @@ const api = (path) =>
   token ? path + (path.includes("?") ? "&" : "?") + "token=" + encodeURIComponent(token) : path;
 
 const HISTORY = 600; // samples kept per robot by the page
+const PLOT_POINTS = 120; // points drawn per line
 const COLOURS = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#000000", "#F0E442"];
 const DASHES = ["", "6 3", "2 2", "8 3 2 3"];
 const SVG = "http://www.w3.org/2000/svg";
@@ -64,10 +65,19 @@ function onFrame(f) {
     if (h.length > HISTORY) h.splice(0, h.length - HISTORY);
   }
   for (const iv of f.intervals) mergeInterval(iv);
-  const t = performance.now();
-  render();
-  state.renderMs.push(performance.now() - t);
-  if (state.renderMs.length > 1000) state.renderMs.shift();
+  // One redraw per display frame at most: frames that arrive while one is pending are folded
+  // into it (a slow tablet draws less often, it never falls behind).
+  if (!state.pending) {
+    state.pending = true;
+    requestAnimationFrame(() => {
+      state.pending = false;
+      const t = performance.now();
+      render();
+      state.firstFrameMs ??= performance.now(); // since the navigation started
+      state.renderMs.push(performance.now() - t);
+      if (state.renderMs.length > 1000) state.renderMs.shift();
+    });
+  }
 }
 
 function render() {
@@ -203,7 +213,10 @@ function renderVoltages(f) {
   legend.replaceChildren();
   for (const [robot, h] of series) {
     const c = colourOf(robot);
-    const pts = (k) => h.map((s) => `${x(s.t).toFixed(1)},${y(s[k]).toFixed(1)}`).join(" ");
+    // At most PLOT_POINTS points a line: more than the plot has pixels for is wasted work.
+    const step = Math.max(1, Math.ceil(h.length / PLOT_POINTS));
+    const shown = h.filter((_, i) => i % step === 0 || i === h.length - 1);
+    const pts = (k) => shown.map((s) => `${x(s.t).toFixed(1)},${y(s[k]).toFixed(1)}`).join(" ");
     el("polyline", { points: pts("v"), fill: "none", stroke: c.stroke, "stroke-width": 1.5, "stroke-dasharray": c.dash, "data-robot": robot }, svg);
     el("polyline", { points: pts("v_m"), fill: "none", stroke: c.stroke, "stroke-width": 1, "stroke-dasharray": "3 3", opacity: 0.7 }, svg);
     if (series.length <= 16) {
