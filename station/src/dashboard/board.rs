@@ -28,6 +28,8 @@ pub struct BoardConfig {
     pub stale_after_s: f64,
     /// V: a margin `V − V_lb` below this is an alarm.
     pub low_margin_v: f64,
+    /// Agents the board follows at once (the station's `max_robots`).
+    pub max_agents: usize,
 }
 
 /// Why an agent status was not taken.
@@ -41,6 +43,8 @@ pub enum StatusRefusal {
     OtherFleet(String),
     #[error("status schema {0}, this dashboard reads {1}")]
     Schema(u16, u16),
+    #[error("{0} agents followed already, none of them stale")]
+    TableFull(usize),
 }
 
 impl StatusRefusal {
@@ -51,6 +55,7 @@ impl StatusRefusal {
             StatusRefusal::WrongRobot { .. } => "wrong_robot",
             StatusRefusal::OtherFleet(_) => "other_fleet",
             StatusRefusal::Schema(..) => "schema",
+            StatusRefusal::TableFull(_) => "table_full",
         }
     }
 }
@@ -275,10 +280,14 @@ impl Board {
                 inside: status.robot,
             });
         }
-        let bound = self.cfg.timeline_len.max(1) * 4;
-        if !self.agents.contains_key(robot) && self.agents.len() >= bound {
-            // Statuses only come from members (the ACL), but the table stays bounded anyway.
-            self.agents.retain(|_, e| now - e.received < 60.0);
+        if !self.agents.contains_key(robot) && self.agents.len() >= self.cfg.max_agents {
+            // Statuses only come from members (the ACL), but the table stays bounded anyway:
+            // a newcomer takes the place of stale agents, or is refused.
+            let stale_after = self.cfg.stale_after_s;
+            self.agents.retain(|_, e| now - e.received <= stale_after);
+            if self.agents.len() >= self.cfg.max_agents {
+                return Err(StatusRefusal::TableFull(self.agents.len()));
+            }
         }
         let stamp = status.now;
         self.agents.insert(

@@ -24,6 +24,7 @@ fn cfg() -> BoardConfig {
         timeline_len: 4,
         stale_after_s: 3.0,
         low_margin_v: 0.05,
+        max_agents: 2,
     }
 }
 
@@ -250,4 +251,22 @@ fn statuses_that_lie_are_refused() {
         "other_fleet"
     );
     assert!(board.frame(0.0).rows.is_empty(), "nothing refused is shown");
+}
+
+#[test]
+fn the_agent_table_stays_bounded_and_stale_agents_make_room() {
+    let mut board = Board::new(cfg(), FLEET);
+    for r in ["r1", "r2"] {
+        board
+            .on_agent_status(0.0, r, &agent_status(r, CommandMode::Passed, 1.0))
+            .expect("room");
+    }
+    let r3 = agent_status("r3", CommandMode::Passed, 1.0);
+    let e = board.on_agent_status(1.0, "r3", &r3).expect_err("full");
+    assert_eq!(e.reason(), "table_full");
+    // r1 and r2 go silent past stale_after_s: the newcomer takes their place.
+    board
+        .on_agent_status(3.5, "r3", &r3)
+        .expect("stale agents make room");
+    assert_eq!(board.frame(3.5).rows.len(), 1);
 }

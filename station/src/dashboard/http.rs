@@ -111,16 +111,18 @@ fn carries_token(req: &Request, token: &str) -> bool {
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "));
-    let query = req
-        .uri()
-        .query()
-        .unwrap_or("")
-        .split('&')
-        .find_map(|kv| kv.strip_prefix("token="));
-    [bearer, query]
-        .into_iter()
-        .flatten()
-        .any(|given| same(given.as_bytes(), token.as_bytes()))
+    // Percent-decoded: the page passes its token through `encodeURIComponent`.
+    let query = Query::<TokenQuery>::try_from_uri(req.uri())
+        .ok()
+        .and_then(|q| q.0.token);
+    let matches = |given: &str| same(given.as_bytes(), token.as_bytes());
+    bearer.is_some_and(matches) || query.as_deref().is_some_and(matches)
+}
+
+/// The `token` of a request's query (other parameters are the route's).
+#[derive(Debug, Deserialize)]
+struct TokenQuery {
+    token: Option<String>,
 }
 
 /// Compares without stopping at the first difference (the time does not tell the prefix).
@@ -137,7 +139,11 @@ async fn index() -> Response {
 }
 
 fn json(body: String) -> Response {
-    ([(header::CONTENT_TYPE, "application/json")], body).into_response()
+    json_with(StatusCode::OK, body)
+}
+
+fn json_with(status: StatusCode, body: String) -> Response {
+    (status, [(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
 
 async fn snapshot(State(app): State<App>) -> Response {
@@ -284,13 +290,7 @@ async fn what_if(State(app): State<App>, Query(form): Query<WhatIfForm>) -> Resp
     counters.what_ifs.fetch_add(1, Ordering::Relaxed);
     let refuse = |status: StatusCode, message: String| {
         counters.what_if_errors.fetch_add(1, Ordering::Relaxed);
-        let body = serde_json::json!({ "error": message });
-        (
-            status,
-            [(header::CONTENT_TYPE, "application/json")],
-            body.to_string(),
-        )
-            .into_response()
+        json_with(status, serde_json::json!({ "error": message }).to_string())
     };
     let params = match form.parameters() {
         Ok(p) => p,
@@ -312,12 +312,7 @@ async fn what_if(State(app): State<App>, Query(form): Query<WhatIfForm>) -> Resp
             Err(e) => {
                 let text = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
                 counters.what_if_errors.fetch_add(1, Ordering::Relaxed);
-                (
-                    StatusCode::BAD_REQUEST,
-                    [(header::CONTENT_TYPE, "application/json")],
-                    text,
-                )
-                    .into_response()
+                json_with(StatusCode::BAD_REQUEST, text)
             }
         },
         _ => refuse(
@@ -354,6 +349,36 @@ mod tests {
         assert!(form("", "", "-1").parameters().is_err());
         assert_eq!(form("", "", "0").parameters().as_deref(), Ok("t_ch=0.0"));
         assert!(form("", "NaN", "").parameters().is_err());
+    }
+
+    fn request(uri: &str, bearer: Option<&str>) -> Request {
+        let mut r = Request::builder().uri(uri);
+        if let Some(b) = bearer {
+            r = r.header(header::AUTHORIZATION, format!("Bearer {b}"));
+        }
+        r.body(axum::body::Body::empty()).expect("request")
+    }
+
+    #[test]
+    fn a_token_is_read_percent_decoded_from_the_query_or_as_a_bearer() {
+        // A base64 token, as `openssl rand -base64` makes, has `+`, `/` and `=`.
+        let token = "ab+cd/ef=gh+ij/kl==";
+        let encoded = "ab%2Bcd%2Fef%3Dgh%2Bij%2Fkl%3D%3D";
+        assert!(carries_token(
+            &request(&format!("/?token={encoded}"), None),
+            token
+        ));
+        assert!(carries_token(
+            &request(&format!("/api/capacity?robots=3&token={encoded}"), None),
+            token
+        ));
+        assert!(carries_token(&request("/", Some(token)), token));
+        assert!(!carries_token(&request("/", None), token));
+        assert!(
+            !carries_token(&request(&format!("/?token={token}"), None), token),
+            "`+` is a space"
+        );
+        assert!(!carries_token(&request("/?token=ab", Some("ab")), token));
     }
 
     #[test]

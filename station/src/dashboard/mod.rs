@@ -184,9 +184,10 @@ impl FeedSender {
 pub fn restored_board(
     settings: &DashboardSettings,
     fleet: &FleetId,
+    max_robots: usize,
     records: &[LogRecord],
 ) -> Board {
-    let mut board = Board::new(board_config(settings), fleet.as_str());
+    let mut board = Board::new(board_config(settings, max_robots), fleet.as_str());
     let skip = records.len().saturating_sub(TIMELINE_LEN);
     for r in &records[skip..] {
         board.on_event(r);
@@ -197,12 +198,13 @@ pub fn restored_board(
 /// Past intervals and separations a board keeps.
 const TIMELINE_LEN: usize = 200;
 
-fn board_config(s: &DashboardSettings) -> BoardConfig {
+fn board_config(s: &DashboardSettings, max_robots: usize) -> BoardConfig {
     BoardConfig {
         history_points: s.history_points,
         timeline_len: TIMELINE_LEN,
         stale_after_s: s.stale_after_s,
         low_margin_v: s.low_margin_v,
+        max_agents: max_robots,
     }
 }
 

@@ -57,7 +57,12 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
     }
     let mut journal = Journal::new(log, &opened);
     let board = cfg.dashboard.enabled().then(|| {
-        crate::dashboard::restored_board(&cfg.dashboard, &fleet, &opened.recovered.records)
+        crate::dashboard::restored_board(
+            &cfg.dashboard,
+            &fleet,
+            cfg.max_robots,
+            &opened.recovered.records,
+        )
     });
     drop(opened);
 
