@@ -9,6 +9,7 @@ use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::agent::{AgentParams, Gains};
 pub use homeward_common::battery::BatterySettings;
 use homeward_common::battery::ExponentialBattery;
+use homeward_common::estimator::EstimatorSettings;
 use homeward_common::homing::{
     HomingError, HomingGains, HomingParams, ReturnNominal, ReturnPolicy, RobotModel,
 };
@@ -52,6 +53,12 @@ pub struct AgentConfig {
     pub status: StatusSettings,
     /// The robot's energy model and the coordination parameters.
     pub model: ModelSettings,
+    /// The online battery estimator (FW1): fit `model.battery` from the robot's own voltage
+    /// trace and step with the fit (docs/estimator.md). Default off.
+    pub estimator: EstimatorSettings,
+    /// Where the estimator's fit is kept across restarts (`estimator-<robot>.json`; the
+    /// systemd unit's `StateDirectory`). Default none: the fit starts over at each start.
+    pub state_dir: Option<std::path::PathBuf>,
     /// The charging station.
     pub station: StationSettings,
     /// FW2 (`mode = "path"`).
@@ -78,6 +85,8 @@ impl Default for AgentConfig {
             peers: PeerSettings::default(),
             status: StatusSettings::default(),
             model: ModelSettings::default(),
+            estimator: EstimatorSettings::default(),
+            state_dir: None,
             station: StationSettings::default(),
             path: PathSettings::default(),
             zenoh: ZenohSettings::default(),
@@ -602,6 +611,18 @@ impl DaemonConfig for AgentConfig {
 impl Validate for AgentConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         self.clock.validate("clock")?;
+        self.estimator.validate().map_err(|e| {
+            ConfigError::invalid(
+                format!("estimator.{}", e.name),
+                format!("{} (got {})", e.why, e.value),
+            )
+        })?;
+        if self.estimator.enabled && self.mode != Mode::Voltage {
+            return Err(ConfigError::invalid(
+                "estimator.enabled",
+                "the estimator fits FW1's voltage model: it needs mode = \"voltage\"".to_owned(),
+            ));
+        }
         let c = &self.control;
         rate("control.rate_hz", c.rate_hz)?;
         positive("control.telemetry_timeout_s", c.telemetry_timeout_s)?;

@@ -58,6 +58,59 @@ pub trait Port {
     }
 }
 
+/// How often the estimator's fit is written to the state directory (and at shutdown).
+const STATE_SAVE_PERIOD: Duration = Duration::from_secs(60);
+
+/// The estimator's state file, when the estimator is on and a state directory is set.
+pub fn state_file(cfg: &AgentConfig) -> Option<std::path::PathBuf> {
+    let dir = cfg.state_dir.as_ref().filter(|_| cfg.estimator.enabled)?;
+    Some(dir.join(format!("estimator-{}.json", cfg.robot)))
+}
+
+/// Write the fit atomically (a temporary file renamed over the old one); a failure is
+/// counted and logged, never fatal: the fit only starts over at the next start.
+pub fn save_state(core: &mut AgentCore, path: &std::path::Path) {
+    let Some(text) = core.estimator_state() else {
+        return;
+    };
+    let tmp = path.with_extension("json.tmp");
+    let written = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path));
+    match written {
+        Ok(()) => core.state_file.saved += 1,
+        Err(e) => {
+            core.state_file.save_errors += 1;
+            let n = core.state_file.save_errors;
+            if homeward_transport::logging::worth_logging(n) {
+                tracing::warn!(path = %path.display(), error = %e, count = n, "cannot save the battery fit");
+            }
+        }
+    }
+}
+
+/// Resume the fit from the state file if there is one; a refused file is counted and left
+/// for inspection (the fit starts from its prior).
+pub fn restore_state(core: &mut AgentCore, path: &std::path::Path) {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return,
+        Err(e) => {
+            core.state_file.refused += 1;
+            tracing::warn!(path = %path.display(), error = %e, "cannot read the battery fit; starting from the prior");
+            return;
+        }
+    };
+    match core.restore_estimator(&text) {
+        Ok(()) => {
+            core.state_file.restored += 1;
+            tracing::info!(path = %path.display(), "battery fit restored");
+        }
+        Err(e) => {
+            core.state_file.refused += 1;
+            tracing::warn!(path = %path.display(), error = %e, "battery fit refused; starting from the prior");
+        }
+    }
+}
+
 fn interval(period: Duration) -> tokio::time::Interval {
     let mut i = tokio::time::interval(period);
     i.set_missed_tick_behavior(MissedTickBehavior::Skip);
@@ -82,10 +135,17 @@ pub async fn run_loop<P: Port, C: Clock>(
     let mut gossip = interval(period(cfg.gossip.rate_hz));
     let mut status = interval(period(cfg.status.rate_hz));
     let mut prune = interval(PRUNE_PERIOD);
+    let state = state_file(&cfg);
+    let mut save = interval(STATE_SAVE_PERIOD);
     loop {
         tokio::select! {
             biased;
-            _ = shutdown.recv() => return Ok(()),
+            _ = shutdown.recv() => {
+                if let Some(path) = &state {
+                    save_state(core, path);
+                }
+                return Ok(());
+            }
             ev = port.next() => {
                 let received = Instant::now();
                 let now = clock.now();
@@ -121,6 +181,11 @@ pub async fn run_loop<P: Port, C: Clock>(
                 port.status(&core.status(clock.now(), started.elapsed().as_secs_f64())).await;
             }
             _ = prune.tick() => core.prune(clock.now()),
+            _ = save.tick(), if state.is_some() => {
+                if let Some(path) = &state {
+                    save_state(core, path);
+                }
+            }
         }
     }
 }
@@ -334,6 +399,9 @@ async fn check_duplicate_id(session: &Session, alive_key: &str) -> anyhow::Resul
 pub async fn run(cfg: AgentConfig, session: Session, mut shutdown: Shutdown) -> anyhow::Result<()> {
     let incarnation: u64 = rand::random();
     let mut core = AgentCore::new(&cfg, incarnation).context("building the agent")?;
+    if let Some(path) = state_file(&cfg) {
+        restore_state(&mut core, &path);
+    }
     let alive_key = keys::alive_agent(&cfg.fleet, &cfg.robot);
     check_duplicate_id(&session, &alive_key).await?;
     let mut port = ZenohPort::declare(&session, &cfg).await?;

@@ -55,6 +55,13 @@ pub struct Status {
     pub suspicions: BTreeMap<String, u64>,
     /// Robot ids claimed by two processes (including ours).
     pub duplicates: Vec<DuplicateView>,
+    /// FW1 with `[estimator] enabled`: configured, fitted and conservative models, the fit's
+    /// figures and its counters.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<homeward_common::estimator::EstimatorReport>,
+    /// Persisting the fit: saves and failures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator_state: Option<StateFileCounters>,
     /// FW2 (`mode = "path"` only; absent in voltage mode).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<PathView>,
@@ -74,6 +81,19 @@ pub enum AlarmKind {
     DuplicateId,
     /// A peer is quarantined as implausible.
     PeerQuarantined,
+    /// The battery estimator's fit piles up at an end of its `k_e` range: the battery may be
+    /// outside the prior (`estimator.k_e_range`); the conservative model is that end's.
+    BatteryOutOfRange,
+}
+
+/// Saves of the estimator's state file.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StateFileCounters {
+    pub saved: u64,
+    pub save_errors: u64,
+    /// At start: the file was restored (1), or refused (and why is in the log).
+    pub restored: u64,
+    pub refused: u64,
 }
 
 /// One alarm.

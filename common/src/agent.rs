@@ -344,11 +344,40 @@ struct Assembly {
     active_upper: bool,
 }
 
+/// V, `battery`'s voltage on reaching the region's edge from distance `d` on the straight
+/// return at `speed` ([`AgentParams::arrival_voltage`] with another model).
+fn arrival_voltage(
+    battery: &ExponentialBattery,
+    p: &AgentParams,
+    v: f64,
+    d: f64,
+    speed: f64,
+) -> f64 {
+    battery.discharge(v, (d - p.station.radius).max(0.0) / speed)
+}
+
+/// What the energy row (5.31) and the short-of-energy test use when they differ from the
+/// arrival-time model: the online estimator's conservative side.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reserve {
+    /// The conservative model.
+    pub battery: ExponentialBattery,
+    /// V, subtracted from the (estimated) voltage: the bound the estimate is known within.
+    pub voltage_margin: f64,
+}
+
 /// The FW1 safety layer of one robot, with reusable scratch space.
 #[derive(Debug, Clone)]
 pub struct Agent {
     id: String,
     params: AgentParams,
+    /// The model of the energy row (5.31) and the short-of-energy test when it differs from
+    /// `params.battery` (which predicts arrival times): the online estimator's conservative
+    /// side, while the arrival times use its best fit.
+    reserve: Option<Reserve>,
+    /// s, the fleet's shortest full discharge `min_j T_j(V0, V_lb)` (5.19), when known: the
+    /// `V_m` jump on entering the station targets it (see [`Agent::set_fleet_discharge`]).
+    fleet_discharge: Option<f64>,
     filter: SafetyFilter,
     rows: Vec<Row>,
     values: Vec<(Barrier, RowClass)>,
@@ -369,6 +398,8 @@ impl Agent {
         Ok(Self {
             id: id.into(),
             params,
+            reserve: None,
+            fleet_discharge: None,
             filter: SafetyFilter::new(FilterSettings::default()),
             rows: Vec::with_capacity(16),
             values: Vec::with_capacity(16),
@@ -393,6 +424,65 @@ impl Agent {
         Ok(())
     }
 
+    /// Replace the battery model (e.g. with the online estimator's conservative fit),
+    /// validated against `V_lb` and the `V_m` guard; an invalid model leaves the old one.
+    pub fn set_battery(&mut self, battery: ExponentialBattery) -> Result<(), StepError> {
+        if battery == self.params.battery {
+            return Ok(());
+        }
+        let mut p = self.params.clone();
+        p.battery = battery;
+        p.validate()?;
+        self.params = p;
+        Ok(())
+    }
+
+    /// Use `reserve` for the energy row and the short-of-energy test (`None`: the arrival-time
+    /// model), validated against `V_lb`; an invalid model leaves the old one.
+    pub fn set_reserve(&mut self, reserve: Option<Reserve>) -> Result<(), StepError> {
+        if let Some(r) = reserve {
+            r.battery.check_lower_bound(self.params.v_lb)?;
+            finite("reserve.voltage_margin", r.voltage_margin)?;
+            if r.voltage_margin < 0.0 {
+                return Err(StepError::NotPositive {
+                    name: "reserve.voltage_margin",
+                    value: r.voltage_margin,
+                });
+            }
+        }
+        self.reserve = reserve;
+        Ok(())
+    }
+
+    /// The fleet's shortest full discharge time `T_A(V0, V_lb)` (s; `None`: unknown). On entering
+    /// the station `V_m` then jumps not to `V_lb` (Theorem 5) but to the `V_m` whose discharge
+    /// from `V0` takes as long, `V0 − k_b + k_b e^{−k_e T_A}` (`V_lb` for the neediest robot):
+    /// every robot's cycle is then `T_ch + T_A`, the period (5.41) assumes, and Theorem 5's
+    /// argument (separations carry over from one cycle to the next) holds for a heterogeneous
+    /// fleet too. For a homogeneous fleet both jumps are the same.
+    pub fn set_fleet_discharge(&mut self, t_a_full: Option<f64>) {
+        self.fleet_discharge = t_a_full.filter(|t| t.is_finite() && *t > 0.0);
+    }
+
+    /// V, the `V_m` a robot takes on entering the station.
+    pub fn entry_v_m(&self) -> f64 {
+        let p = &self.params;
+        let floor = p.v_m_floor();
+        self.fleet_discharge.map_or(floor, |t| {
+            p.battery
+                .discharge(p.battery.v0(), t)
+                .clamp(floor, p.v_m_max.max(floor))
+        })
+    }
+
+    /// What the energy row uses: the reserve, or the arrival-time model with no margin.
+    pub fn reserve(&self) -> Reserve {
+        self.reserve.unwrap_or(Reserve {
+            battery: self.params.battery,
+            voltage_margin: 0.0,
+        })
+    }
+
     /// The QP of the last filtered step (objective and rows with their stage masks), for
     /// benchmarks and inspection; `None` before the first step outside the station.
     pub fn last_problem(&self) -> Option<(Objective, &[Row])> {
@@ -410,6 +500,9 @@ impl Agent {
         finite("position.y", s.position.y)?;
         positive("voltage", s.voltage)?;
         self.params.battery.check_voltage("voltage", s.voltage)?;
+        let r = self.reserve();
+        r.battery
+            .check_voltage("voltage", s.voltage - r.voltage_margin)?;
         positive("v_m", s.v_m)?;
         self.params.battery.check_voltage("v_m", s.v_m)?;
         finite("u_nom.x", input.u_nom.x)?;
@@ -433,9 +526,18 @@ impl Agent {
             return Ok(self.inside_station(input, distance));
         }
         let battery = p.battery;
+        let reserve = self.reserve();
+        let v_safe = s.voltage - reserve.voltage_margin;
         let own_t_a = battery.arrival_time(s.voltage, s.v_m);
         let b = Barriers {
-            energy: energy_barrier(&battery, &p.station, p.v_r, s.position, s.voltage, s.v_m)?,
+            energy: energy_barrier(
+                &reserve.battery,
+                &p.station,
+                p.v_r,
+                s.position,
+                v_safe,
+                s.v_m,
+            )?,
             lower: lower_bound_barrier(s.v_m, p.v_m_floor(), p.gains.k_p),
             upper: upper_bound_barrier(s.v_m, p.v_m_max, p.gains.k_p),
         };
@@ -444,7 +546,7 @@ impl Agent {
         // robot is then outside the safe set too). Under (5.6) the discharge depends on time
         // only, so the fastest straight return brings it home with the most charge left.
         // Short of the conservative bound only, the QP's recovering barrier decides.
-        let shortfall = p.v_lb - p.arrival_voltage(s.voltage, distance, p.v_r);
+        let shortfall = p.v_lb - arrival_voltage(&reserve.battery, p, v_safe, distance, p.v_r);
         let delta_t = input.delta_t.unwrap_or(p.delta_t);
         let assembly = self.assemble(input, own_t_a, delta_t, &b);
         let ret = self.fallback_point(s.position, &b.lower);
@@ -634,8 +736,11 @@ impl Agent {
                 solves: out.solves,
                 iterations: out.iterations,
                 delta_t: input.delta_t.unwrap_or(p.delta_t),
-                arrival_voltage: matches!(out.resolution, Resolution::Fallback { .. })
-                    .then(|| p.straight_arrival_voltage(s.voltage, distance)),
+                arrival_voltage: matches!(out.resolution, Resolution::Fallback { .. }).then(|| {
+                    let (r, speed) = (self.reserve(), p.fallback_speed());
+                    let v_safe = s.voltage - r.voltage_margin;
+                    arrival_voltage(&r.battery, p, v_safe, distance, speed)
+                }),
             },
         }
     }
@@ -648,7 +753,7 @@ impl Agent {
         let v_m = if s.phase == Phase::Charging {
             s.v_m
         } else {
-            p.v_m_floor()
+            self.entry_v_m()
         };
         let charged = s.voltage >= p.battery.v0() - p.charged_tolerance;
         let (command, action) = if charged {

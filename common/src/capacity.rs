@@ -96,6 +96,20 @@ pub fn check_delta_t(delta_t: f64) -> Result<f64, CapacityError> {
 // The formulas
 // ---------------------------------------------------------------------------------------------
 
+/// Keep this share of `δ_t,cr` when the configured `δ_t` is more than the robots in view can
+/// keep: the largest separation the station can still serve, with room for gossip delays.
+pub const OVER_CAPACITY_SHARE: f64 = 0.95;
+
+/// s, the separation to keep: `δ_t`, or [`OVER_CAPACITY_SHARE`] of `δ_t,cr` when `δ_t` is more
+/// than the fleet can keep (energy first).
+pub fn separation_kept(delta_t: f64, delta_t_cr: f64) -> f64 {
+    if delta_t > delta_t_cr {
+        OVER_CAPACITY_SHARE * delta_t_cr
+    } else {
+        delta_t
+    }
+}
+
 /// Maximum separation for `robots` robots (5.38): `δ_t,cr = (T_a,full + T_ch) / N`.
 /// With a heterogeneous fleet pass the fastest discharger's `T_a,full` (Remark 9, errata).
 /// `robots` must be at least 1.

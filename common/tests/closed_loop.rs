@@ -236,6 +236,65 @@ mod invariants {
             }
             prop_assert!(arrived, "never came back");
         }
+
+        /// With the online estimator, against a battery that is not the configured one (either
+        /// direction, up to +15 % on `k_e` and ±10 % on `k_b`), with measurement noise and a
+        /// load sag: the true voltage never falls below `V_lb` before the robot is home.
+        #[test]
+        fn with_the_estimator_a_mismatched_battery_never_goes_below_v_lb(
+            k_e_err in -0.1f64..0.15,
+            k_b_err in -0.1f64..0.1,
+            noise in 0.0f64..0.02,
+            sag in 0.0f64..0.1,
+            angle in 0.0f64..std::f64::consts::TAU,
+            target_angle in 0.0f64..std::f64::consts::TAU,
+            seed in 0u64..1000,
+        ) {
+            use homeward_common::estimator::{BatteryEstimator, EstimatorSettings};
+            use rand::Rng;
+            use rand_chacha::rand_core::SeedableRng;
+            let params: AgentParams = table_5_1_params(100.0);
+            let mut agent = Agent::new("e", params.clone()).expect("valid");
+            let settings = EstimatorSettings { enabled: true, ..EstimatorSettings::default() };
+            let mut est = BatteryEstimator::new(settings, params.battery, params.v_lb).expect("valid");
+            let truth = ExponentialBattery::new(8.1, 1.1911 * (1.0 + k_b_err), 0.0012 * (1.0 + k_e_err))
+                .expect("valid");
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut state = OwnState {
+                position: Vec2::new(1.0 * angle.cos(), 1.0 * angle.sin()),
+                voltage: 8.1,
+                v_m: params.v_m_floor(),
+                phase: Phase::Mission,
+            };
+            let mut v_true = 8.1;
+            let mut load = 0.0;
+            let target = 2.8 * Vec2::new(target_angle.cos(), target_angle.sin());
+            let mut arrived = false;
+            for _ in 0..40_000 {
+                let u1: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
+                let u2: f64 = rng.gen();
+                let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                let measured = v_true - sag * load + noise * g;
+                let r = est.observe(DT, measured, load, true);
+                agent.set_battery(r.model).expect("the fit is a valid model");
+                agent.set_reserve(Some(r.reserve)).expect("the bound is a valid model");
+                state.voltage = r.voltage;
+                let out = agent
+                    .step(&StepInput { state, peers: &[], u_nom: away(state.position, target), dt: DT, delta_t: None })
+                    .expect("valid input");
+                prop_assert!(v_true >= 7.2, "true V {} below V_lb", v_true);
+                if out.diagnostics.action != Action::Filtered {
+                    arrived = true;
+                    break;
+                }
+                state.position += out.command * DT;
+                load = out.command.norm();
+                v_true = truth.discharge(v_true, DT);
+                state.v_m = out.v_m;
+                state.phase = out.phase;
+            }
+            prop_assert!(arrived, "never came back");
+        }
     }
 
     #[test]

@@ -113,6 +113,15 @@ pub struct ScenarioSummary {
     /// Every such error, s, run by run (for Figure 5.9).
     pub separation_errors: Vec<f64>,
     pub separation_error_stats: ErrorStats,
+    /// Pairs whose later arrival is that robot's third or later, and those of them more than
+    /// 1 % of the run's own `δ_t` short.
+    #[serde(default)]
+    pub late_pairs: usize,
+    #[serde(default)]
+    pub late_below_tolerance: usize,
+    /// Least `(ΔT − δ_t)/δ_t` over those pairs, any run.
+    #[serde(default)]
+    pub late_min_relative_error: Option<f64>,
     /// Times two robots were inside at once, summed over runs.
     pub station_overlaps: u64,
     pub queueing: u64,
@@ -143,6 +152,10 @@ impl ScenarioSummary {
         let robot_steps: u64 = runs.iter().map(|(r, _)| r.robot_steps).sum();
         let wall: f64 = runs.iter().map(|(_, w)| w).sum();
         let delta_t_cr = runs.first().map_or(f64::NAN, |(r, _)| r.delta_t_cr);
+        let late: Vec<f64> = runs
+            .iter()
+            .flat_map(|(r, _)| r.late_separation_errors.iter().map(|e| e / r.delta_t))
+            .collect();
         Self {
             scenario: scenario.name.clone(),
             robots: scenario.robots,
@@ -161,6 +174,9 @@ impl ScenarioSummary {
             separations_below_tolerance: errors.iter().filter(|e| **e < tol).count(),
             separation_error_stats: ErrorStats::of(errors.iter().copied()),
             separation_errors: errors,
+            late_pairs: late.len(),
+            late_below_tolerance: late.iter().filter(|e| **e < -0.01).count(),
+            late_min_relative_error: late.iter().copied().min_by(f64::total_cmp),
             station_overlaps: runs.iter().map(|(r, _)| r.station_overlaps).sum(),
             queueing: runs.iter().map(|(r, _)| r.queueing).sum(),
             fallbacks: runs.iter().map(|(r, _)| r.fallbacks).sum(),

@@ -11,6 +11,8 @@ use super::mission::{random_point, Mission, Obstacle, WorldView};
 use super::plant::{BatteryPlant, Body, Dock, Kinematics};
 use super::scenario::{Scenario, ScenarioError};
 use homeward_common::agent::{Agent, OwnState, PeerView, Relaxation, StepError, StepInput};
+use homeward_common::capacity::{exponential_delta_t_cr, separation_kept};
+use homeward_common::estimator::BatteryEstimator;
 use homeward_common::filter::Resolution;
 use homeward_common::occupancy::{ArrivalTracker, OccupancyConfig, OccupancyEvent, Separation};
 use homeward_common::wire::Phase;
@@ -67,6 +69,9 @@ pub struct RunSummary {
     pub delta_t: f64,
     /// s, `δ_t,cr` of the robots' model (5.38).
     pub delta_t_cr: f64,
+    /// s, `δ_t,cr` of the true fleet, aged (when `δ_t` was set from it).
+    #[serde(default)]
+    pub delta_t_cr_true: Option<f64>,
     /// s, simulated time.
     pub duration: f64,
     pub steps: u64,
@@ -91,6 +96,10 @@ pub struct RunSummary {
     pub separation_errors: Vec<f64>,
     /// s, the least of `separation_errors`.
     pub min_separation_error: Option<f64>,
+    /// s, `ΔT − δ_t` of the pairs whose later arrival is that robot's third or later (after
+    /// the second cycle).
+    #[serde(default)]
+    pub late_separation_errors: Vec<f64>,
     /// Times a robot entered while another was inside.
     pub station_overlaps: u64,
     /// Robots that waited at the edge while another was inside.
@@ -143,6 +152,10 @@ struct Robot {
     state: OwnState,
     /// Last measured voltage.
     measured: f64,
+    /// The online battery estimator, when the scenario enables it.
+    estimator: Option<BatteryEstimator>,
+    /// m/s, the speed commanded in the last step (the load the measured voltage sags with).
+    load: f64,
     /// Last step's diagnostics for the record.
     h_s: Option<f64>,
     h_c: f64,
@@ -247,8 +260,16 @@ impl Fleet {
     pub fn new(scenario: &Scenario, seed: u64) -> Result<Self, SimError> {
         scenario.validate()?;
         let s = scenario.clone();
-        let params = s.agent_params()?;
-        let truth = s.truth()?;
+        let mut params = s.agent_params()?;
+        let truths = s.truths(&mut stream(seed, 3))?;
+        let delta_t_cr_true = if s.delta_t_true_share > 0.0 {
+            let cr = s.true_delta_t_cr(&truths)?;
+            params.delta_t = s.delta_t_true_share * cr;
+            Some(cr)
+        } else {
+            None
+        };
+        let delta_t = params.delta_t;
         let mut placement = stream(seed, 0);
         let obstacles = place_obstacles(&s, &mut placement)?;
         let poses = place_robots(&s, &obstacles, &mut placement)?;
@@ -268,16 +289,28 @@ impl Fleet {
                 Kinematics::Unicycle { .. } => *heading,
             };
             let v_m = initial_v_m[k];
-            let battery = BatteryPlant::full(truth, s.truth.noise_std);
+            let battery = BatteryPlant::full(truths[k], s.truth.noise_std);
+            let estimator = s
+                .estimator
+                .enabled
+                .then(|| BatteryEstimator::new(s.estimator, params.battery, params.v_lb))
+                .transpose()
+                .map_err(|e| SimError::Step {
+                    robot: k,
+                    time: 0.0,
+                    source: e.into(),
+                })?;
             robots.push(Robot {
                 agent,
                 body: Body::new(*p, heading, s.body.kinematics, s.agent.u_max),
                 measured: battery.voltage,
+                estimator,
+                load: 0.0,
                 battery,
                 dock: Dock::Free,
                 state: OwnState {
                     position: *p,
-                    voltage: truth.v0(),
+                    voltage: truths[k].v0(),
                     v_m,
                     phase: Phase::Mission,
                 },
@@ -302,14 +335,15 @@ impl Fleet {
             scenario: s.name.clone(),
             seed,
             robots: n,
-            delta_t: s.delta_t,
+            delta_t,
             delta_t_cr,
+            delta_t_cr_true,
             charges: vec![0; n],
             obstacles: obstacles.clone(),
             ..RunSummary::default()
         };
         Ok(Self {
-            tracker: ArrivalTracker::new(OccupancyConfig::new(station.radius, s.delta_t)),
+            tracker: ArrivalTracker::new(OccupancyConfig::new(station.radius, delta_t)),
             gossip: Gossip::new(s.gossip, n, stream(seed, 2)),
             noise: stream(seed, 1),
             seed,
@@ -360,11 +394,23 @@ impl Fleet {
         let dt = self.scenario.dt;
         let n = self.robots.len();
         // Measure, publish, deliver.
+        let sag = self.scenario.truth.sag;
         for (k, r) in self.robots.iter_mut().enumerate() {
-            r.measured = r.battery.measure(&mut self.noise);
+            r.measured = r.battery.measure(&mut self.noise) - sag * r.load;
             r.state.voltage = r.measured;
+            if let Some(e) = r.estimator.as_mut() {
+                // At the station the agent decides on the raw reading whether it is charged;
+                // the fit takes the discharge from the moment the agent leaves.
+                let discharging = r.state.phase != Phase::Charging;
+                let reading = e.observe(dt, r.measured, r.load, discharging);
+                r.state.voltage = reading.voltage;
+                // A model the agent refuses (it cannot be: the estimator keeps the floor
+                // below V_lb and V0 configured) leaves the last one in force.
+                let _ = r.agent.set_battery(reading.model);
+                let _ = r.agent.set_reserve(Some(reading.reserve));
+            }
             r.state.position = r.body.position;
-            let t_a = r.agent.arrival_time(r.measured, r.state.v_m);
+            let t_a = r.agent.arrival_time(r.state.voltage, r.state.v_m);
             self.gossip.publish(
                 k,
                 Estimate {
@@ -396,6 +442,24 @@ impl Fleet {
                 .nominal(k, &world)
                 .map_err(|source| SimError::Mission { robot: k, source })?;
         }
+        // With the estimator the models change: the separation they can keep (as each agent
+        // daemon computes it from its peers' gossiped models; here from every robot's, without
+        // gossip's delay) and the cycle every robot matches on entering the station, the
+        // neediest robot's discharge from V0 to its V_m floor.
+        let (delta_t, cycle) = if self.scenario.estimator.enabled {
+            let v_lb = self.scenario.battery.v_lb;
+            let (mut fastest, mut cycle) = (f64::INFINITY, f64::INFINITY);
+            for r in &self.robots {
+                let p = r.agent.params();
+                fastest = fastest.min(p.battery.full_discharge_time(v_lb));
+                cycle = cycle.min(p.battery.full_discharge_time(p.v_m_floor()));
+            }
+            let robots = u32::try_from(n).unwrap_or(u32::MAX);
+            let cr = exponential_delta_t_cr(fastest, self.scenario.station.t_ch, robots);
+            (Some(separation_kept(self.summary.delta_t, cr)), Some(cycle))
+        } else {
+            (None, None)
+        };
         // Agent steps.
         let steady = self.cycles() >= 1;
         let mut peers: Vec<PeerView<'_>> = Vec::with_capacity(n);
@@ -408,6 +472,9 @@ impl Fleet {
                 phase,
             }));
             let r = &mut self.robots[k];
+            if cycle.is_some() {
+                r.agent.set_fleet_discharge(cycle);
+            }
             let out = r
                 .agent
                 .step(&StepInput {
@@ -415,7 +482,7 @@ impl Fleet {
                     peers: &peers,
                     u_nom: self.nominal[k],
                     dt,
-                    delta_t: None,
+                    delta_t,
                 })
                 .map_err(|source| SimError::Step {
                     robot: k,
@@ -490,8 +557,10 @@ impl Fleet {
             }
             let inside = station.contains(p);
             let was_free = r.dock == Dock::Free;
+            r.load = self.commands[k].norm();
             if r.dock.update(t1, inside, t_ch) {
                 r.battery.swap();
+                r.battery.age(self.scenario.truth.ageing);
                 self.summary.charges[k] += 1;
             }
             if was_free && r.dock.holding() {
@@ -645,6 +714,7 @@ impl Fleet {
         s.separations = self.tracker.separations().to_vec();
         s.separation_errors = self.tracker.steady_errors().collect();
         s.min_separation_error = s.separation_errors.iter().copied().min_by(f64::total_cmp);
+        s.late_separation_errors = late_errors(&s.arrivals, &s.separations, &self.ids);
         s.station_overlaps = self.tracker.overlaps();
         s.queueing = self.tracker.queueing();
         let m = self.mission.stats();
@@ -656,6 +726,24 @@ impl Fleet {
     }
 }
 
+/// Errors of the separations whose later arrival is that robot's third or later.
+fn late_errors(arrivals: &[Arrival], separations: &[Separation], ids: &[String]) -> Vec<f64> {
+    separations
+        .iter()
+        .filter(|p| {
+            let Some(k) = ids.iter().position(|id| *id == p.later) else {
+                return false;
+            };
+            let before = arrivals
+                .iter()
+                .filter(|a| a.robot == k && a.t <= p.t + 1e-9)
+                .count();
+            before >= 3
+        })
+        .map(|p| p.error)
+        .collect()
+}
+
 impl Default for RunSummary {
     fn default() -> Self {
         Self {
@@ -664,6 +752,7 @@ impl Default for RunSummary {
             robots: 0,
             delta_t: 0.0,
             delta_t_cr: 0.0,
+            delta_t_cr_true: None,
             duration: 0.0,
             steps: 0,
             robot_steps: 0,
@@ -677,6 +766,7 @@ impl Default for RunSummary {
             separations: Vec::new(),
             separation_errors: Vec::new(),
             min_separation_error: None,
+            late_separation_errors: Vec::new(),
             station_overlaps: 0,
             queueing: 0,
             fallbacks: 0,

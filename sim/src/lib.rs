@@ -21,6 +21,7 @@
 //! * [`plots`]: the campaigns' SVG figures.
 //! * [`robot`]: one simulated robot behind the robot I/O keys (telemetry, nominal, command).
 
+pub mod battery_campaign;
 pub mod campaign;
 pub mod exploration;
 pub mod explore;

@@ -37,6 +37,9 @@ enum Command {
     /// FW2 campaign (thesis section 6.7): ES-CBF vs the threshold baseline in generated mazes;
     /// runs.jsonl, summary.json, area and energy-on-arrival plots.
     Explore(Box<cli::explore::ExploreArgs>),
+    /// FW1 with true batteries unlike the model (mismatch, spread, noise, ageing, sag), the
+    /// online estimator off and on, side by side.
+    BatteryCampaign(Box<cli::battery::BatteryArgs>),
 }
 
 fn main() -> ExitCode {
@@ -62,6 +65,10 @@ fn main() -> ExitCode {
         Command::Explore(args) => {
             homeward_transport::logging::init_tool();
             cli::explore::run(&args)
+        }
+        Command::BatteryCampaign(args) => {
+            homeward_transport::logging::init_tool();
+            cli::battery::run(&args)
         }
     }
 }

@@ -126,6 +126,16 @@ impl BatteryPlant {
         self.voltage = self.truth.v0();
     }
 
+    /// Capacity fade at a charge: the true `k_e` grows by the share `ageing`.
+    pub fn age(&mut self, ageing: f64) {
+        if ageing > 0.0 {
+            let t = self.truth;
+            if let Ok(b) = ExponentialBattery::new(t.v0(), t.k_b(), t.k_e() * (1.0 + ageing)) {
+                self.truth = b;
+            }
+        }
+    }
+
     /// A measurement: the true voltage plus noise drawn from `rng` (Box–Muller).
     pub fn measure(&self, rng: &mut ChaCha8Rng) -> f64 {
         if self.noise_std <= 0.0 {

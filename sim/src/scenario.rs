@@ -7,8 +7,12 @@ use super::mission::{Arena, CollisionAvoidance, MissionConfig, MissionKind, Rand
 use super::plant::Kinematics;
 use homeward_common::agent::{AgentParams, Gains};
 use homeward_common::battery::ExponentialBattery;
-use homeward_common::capacity::{CapacityError, ExponentialCapacity, Verdict};
+use homeward_common::capacity::{
+    CapacityError, ExponentialCapacity, HeterogeneousCapacity, RobotDischarge, Verdict,
+};
 use homeward_common::cbf::ChargingStation;
+use homeward_common::estimator::EstimatorSettings;
+use homeward_common::ids::RobotId;
 pub use homeward_common::site::StationSite;
 use homeward_common::Vec2;
 use serde::{Deserialize, Serialize};
@@ -49,15 +53,34 @@ pub struct TruthConfig {
     pub k_b_mismatch: f64,
     /// V, standard deviation of the Gaussian voltage-measurement noise. Default 0.
     pub noise_std: f64,
+    /// Per-robot spread of the `k_e` mismatch: each robot's is `k_e_mismatch` plus a seeded
+    /// draw, uniform in `±k_e_spread`. Default 0.
+    pub k_e_spread: f64,
+    /// Per-robot spread of the `k_b` mismatch, as `k_e_spread`. Default 0.
+    pub k_b_spread: f64,
+    /// V per m/s: the measured voltage sags by this much per m/s of the robot's speed (the
+    /// battery's own voltage does not). Default 0.
+    pub sag: f64,
+    /// Relative growth of the true `k_e` at every charge (capacity fade). Default 0.
+    pub ageing: f64,
+}
+
+impl TruthConfig {
+    /// Batteries exactly as the model says.
+    pub const EXACT: Self = Self {
+        k_e_mismatch: 0.0,
+        k_b_mismatch: 0.0,
+        noise_std: 0.0,
+        k_e_spread: 0.0,
+        k_b_spread: 0.0,
+        sag: 0.0,
+        ageing: 0.0,
+    };
 }
 
 impl Default for TruthConfig {
     fn default() -> Self {
-        Self {
-            k_e_mismatch: 0.0,
-            k_b_mismatch: 0.0,
-            noise_std: 0.0,
-        }
+        Self::EXACT
     }
 }
 
@@ -187,6 +210,12 @@ pub struct Scenario {
     pub gossip: GossipConfig,
     /// Initial `V_m`: `{ type = "schedule" }` (default) or `{ type = "spread" }`.
     pub initial_v_m: InitialVm,
+    /// The online battery estimator of every robot (off by default: the thesis's robots know
+    /// their model).
+    pub estimator: EstimatorSettings,
+    /// When positive, `δ_t` is this share of the *true* fleet's `δ_t,cr` (Remark 9, each
+    /// robot's drawn battery aged by `cycles` charges) instead of `delta_t`. Default 0.
+    pub delta_t_true_share: f64,
 }
 
 impl Default for Scenario {
@@ -209,6 +238,8 @@ impl Default for Scenario {
             mission: MissionConfig::default(),
             gossip: GossipConfig::default(),
             initial_v_m: InitialVm::Schedule,
+            estimator: EstimatorSettings::default(),
+            delta_t_true_share: 0.0,
         }
     }
 }
@@ -236,6 +267,14 @@ pub enum ScenarioError {
     NoCycles,
     #[error("`gossip.drop_rate` = {0} must lie in [0, 1)")]
     DropRate(f64),
+    #[error("`{name}` = {value} must be at most {most}")]
+    TooLarge {
+        name: &'static str,
+        value: f64,
+        most: f64,
+    },
+    #[error(transparent)]
+    Estimator(homeward_common::estimator::SettingsError),
     #[error("`truth.{name}` = {value} must be above -1 (the true parameter must stay positive)")]
     Mismatch { name: &'static str, value: f64 },
     #[error("the station (radius {radius} m at ({x}, {y})) must lie inside the arena")]
@@ -349,6 +388,54 @@ impl Scenario {
         .map_err(ScenarioError::Truth)
     }
 
+    /// The true battery of each robot for `seed`: the mismatch plus each robot's seeded draw
+    /// within the spreads (as of the first charge; `ageing` acts from there).
+    pub fn truths(
+        &self,
+        rng: &mut impl rand::Rng,
+    ) -> Result<Vec<ExponentialBattery>, ScenarioError> {
+        let b = self.battery;
+        let t = self.truth;
+        let mut draw = |spread: f64| {
+            if spread > 0.0 {
+                rng.gen_range(-spread..=spread)
+            } else {
+                0.0
+            }
+        };
+        (0..self.robots)
+            .map(|_| {
+                let k_e = b.k_e * (1.0 + t.k_e_mismatch + draw(t.k_e_spread));
+                let k_b = b.k_b * (1.0 + t.k_b_mismatch + draw(t.k_b_spread));
+                ExponentialBattery::new(b.v0, k_b, k_e).map_err(ScenarioError::Truth)
+            })
+            .collect()
+    }
+
+    /// s, `δ_t,cr` (5.38) of a fleet of true batteries (Remark 9), each aged by `cycles`
+    /// charges: the separation the true fleet can keep to its last charge.
+    pub fn true_delta_t_cr(&self, truths: &[ExponentialBattery]) -> Result<f64, ScenarioError> {
+        let age = (1.0 + self.truth.ageing).powi(self.cycles as i32);
+        let robots = truths
+            .iter()
+            .enumerate()
+            .map(|(k, b)| {
+                Ok(RobotDischarge {
+                    id: RobotId::new(format!("r{k}")).expect("a valid id"),
+                    battery: ExponentialBattery::new(b.v0(), b.k_b(), b.k_e() * age)
+                        .map_err(ScenarioError::Truth)?,
+                })
+            })
+            .collect::<Result<Vec<_>, ScenarioError>>()?;
+        let c = HeterogeneousCapacity::new(
+            self.battery.v0,
+            self.battery.v_lb,
+            self.station.t_ch,
+            robots,
+        )?;
+        Ok(c.delta_t_cr())
+    }
+
     pub fn charging_station(&self) -> ChargingStation {
         ChargingStation {
             center: Vec2::new(self.station.center[0], self.station.center[1]),
@@ -426,9 +513,30 @@ impl Scenario {
         positive("delta_t", self.delta_t)?;
         non_negative("station.t_ch", self.station.t_ch)?;
         non_negative("truth.noise_std", self.truth.noise_std)?;
+        non_negative("truth.sag", self.truth.sag)?;
+        non_negative("delta_t_true_share", self.delta_t_true_share)?;
+        for (name, value, most) in [
+            ("truth.k_e_spread", self.truth.k_e_spread, 0.5),
+            ("truth.k_b_spread", self.truth.k_b_spread, 0.5),
+            ("truth.ageing", self.truth.ageing, 0.1),
+        ] {
+            non_negative(name, value)?;
+            if value > most {
+                return Err(ScenarioError::TooLarge { name, value, most });
+            }
+        }
+        self.estimator
+            .validate()
+            .map_err(ScenarioError::Estimator)?;
         for (name, value) in [
-            ("k_e_mismatch", self.truth.k_e_mismatch),
-            ("k_b_mismatch", self.truth.k_b_mismatch),
+            (
+                "k_e_mismatch",
+                self.truth.k_e_mismatch - self.truth.k_e_spread,
+            ),
+            (
+                "k_b_mismatch",
+                self.truth.k_b_mismatch - self.truth.k_b_spread,
+            ),
         ] {
             if !(value.is_finite() && value > -1.0) {
                 return Err(ScenarioError::Mismatch { name, value });

@@ -90,6 +90,7 @@ fn the_deploy_agent_example_mentions_every_field() {
         ("path", "delta_m"),
         ("zenoh", "lease_ms"),
         ("zenoh", "config_file"),
+        ("", "state_dir"),
     ] {
         all.push((s.to_owned(), k.to_owned()));
     }

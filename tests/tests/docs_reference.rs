@@ -258,3 +258,46 @@ fn the_dashboard_page_documents_its_settings_rows_alarms_and_topics() {
         );
     }
 }
+
+#[test]
+fn the_estimator_page_documents_every_setting_with_its_default_and_the_report() {
+    let text = page("estimator.md");
+    let defaults = serde_json::to_value(homeward_common::estimator::EstimatorSettings::default())
+        .expect("serialises");
+    let obj = defaults.as_object().expect("a table");
+    let mut absent = Vec::new();
+    for (name, value) in obj {
+        // Rust's `Display` of 5.0 is `5`, as the table writes it.
+        let shown = value
+            .as_f64()
+            .map_or_else(|| value.to_string(), |f| f.to_string());
+        let head = format!("| `{name}` |");
+        // The row is `| name | meaning | default |`: the default is its third cell.
+        let default = text
+            .find(&head)
+            .and_then(|i| text[i + head.len()..].split('|').nth(1))
+            .map(str::trim);
+        if default != Some(shown.as_str()) {
+            absent.push(format!("{name} = {shown}"));
+        }
+    }
+    assert!(
+        absent.is_empty(),
+        "docs/estimator.md misses settings {absent:?}"
+    );
+    let settings = homeward_common::estimator::EstimatorSettings {
+        enabled: true,
+        ..Default::default()
+    };
+    let battery =
+        homeward_common::battery::ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid");
+    let e =
+        homeward_common::estimator::BatteryEstimator::new(settings, battery, 7.2).expect("valid");
+    let report = serde_json::to_value(e.report()).expect("serialises");
+    let fields = keys(report);
+    let undocumented = missing(&text, fields.iter().map(String::as_str));
+    assert!(
+        undocumented.is_empty(),
+        "docs/estimator.md misses report fields {undocumented:?}"
+    );
+}

@@ -31,7 +31,8 @@ use homeward_transport::logging::worth_logging;
 use homeward_transport::InboxStats;
 
 use crate::config::{AgentConfig, Mode, TelemetryLossPolicy};
-use crate::status::{ControlCounters, GossipCounters};
+use crate::status::{ControlCounters, GossipCounters, StateFileCounters};
+use homeward_common::estimator::{BatteryEstimator, RestoreError};
 use input::{InputReject, InputRules, Needs, NominalGate, TelemetryGate};
 use path::PathMode;
 use voltage::VoltageMode;
@@ -69,6 +70,8 @@ pub struct AgentCore {
     gossip: GossipCounters,
     step_us_total: f64,
     latencies: VecDeque<f64>,
+    /// Saves of the estimator's state file (the daemon reports them here).
+    pub state_file: StateFileCounters,
     gossip_latencies: VecDeque<f64>,
 }
 
@@ -100,13 +103,18 @@ impl AgentCore {
             Mode::Voltage => {
                 let agent = Agent::new(cfg.robot.as_str(), params.clone())
                     .map_err(|e| ConfigError::invalid("model", e.to_string()))?;
-                let v = VoltageMode::new(
+                let mut v = VoltageMode::new(
                     agent,
                     cfg.initial_v_m(&params),
                     cfg.station.t_ch,
                     cfg.fleet_s(1.0 / cfg.control.rate_hz),
                     cfg.fleet_s(cfg.control.telemetry_timeout_s),
                 );
+                if cfg.estimator.enabled {
+                    let e = BatteryEstimator::new(cfg.estimator, params.battery, params.v_lb)
+                        .map_err(|e| ConfigError::invalid("model.battery", e.to_string()))?;
+                    v = v.with_estimator(e);
+                }
                 let needs = Needs::Voltage {
                     floor: params.battery.floor(),
                     max: cfg.voltage_max(),
@@ -138,6 +146,7 @@ impl AgentCore {
             control: ControlCounters::default(),
             step_us_total: 0.0,
             latencies: VecDeque::with_capacity(LATENCY_WINDOW),
+            state_file: StateFileCounters::default(),
             gossip_latencies: VecDeque::with_capacity(LATENCY_WINDOW),
         })
     }
@@ -163,6 +172,27 @@ impl AgentCore {
             Framework::Voltage(v) => Some(v),
             Framework::Path(_) => None,
         }
+    }
+
+    /// The estimator's fit to persist (`None` without an estimator).
+    pub fn estimator_state(&self) -> Option<String> {
+        self.voltage()
+            .and_then(|v| v.estimator())
+            .map(BatteryEstimator::save)
+    }
+
+    /// Resume the estimator from a saved fit; on a refusal the fit starts from its prior.
+    pub fn restore_estimator(&mut self, saved: &str) -> Result<(), RestoreError> {
+        let cfg = &self.cfg;
+        let Framework::Voltage(v) = &mut self.framework else {
+            return Ok(());
+        };
+        let Some(e) = v.estimator_mut() else {
+            return Ok(());
+        };
+        let params = cfg.agent_params().map_err(|_| RestoreError::PriorChanged)?;
+        *e = BatteryEstimator::restore(cfg.estimator, params.battery, params.v_lb, saved)?;
+        Ok(())
     }
 
     /// The FW2 part, in path mode.

@@ -59,6 +59,14 @@ impl AgentCore {
                 .and_then(|l| l.out.as_ref())
                 .map(|o| o.diagnostics.clone()),
             capacity: self.capacity_view(),
+            estimator: self
+                .voltage()
+                .and_then(|v| v.estimator())
+                .map(|e| e.report()),
+            estimator_state: self
+                .voltage()
+                .and_then(|v| v.estimator())
+                .map(|_| self.state_file),
             control,
             gossip,
             peers: self.peers_view(now),
@@ -178,6 +186,16 @@ impl AgentCore {
             });
         }
         if let Some(v) = self.voltage() {
+            if let Some(r) = v.estimator().map(|e| e.report()).filter(|r| r.at_edge) {
+                alarms.push(Alarm {
+                    kind: AlarmKind::BatteryOutOfRange,
+                    since: now,
+                    message: format!(
+                        "the battery fit piles up at an end of its k_e range [{:.3e}, {:.3e}] 1/s: the battery may be outside the prior; stepping with that end",
+                        r.k_e_interval[0], r.k_e_interval[1]
+                    ),
+                });
+            }
             if let Some(o) = &v.over_capacity {
                 alarms.push(Alarm {
                     kind: AlarmKind::OverCapacity,

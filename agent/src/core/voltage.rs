@@ -7,15 +7,15 @@ use std::time::Instant;
 use homeward_common::agent::{
     Action, Agent, AgentParams, OwnState, PeerView, StepInput, StepOutput,
 };
+use homeward_common::battery::ExponentialBattery;
+use homeward_common::estimator::BatteryEstimator;
 use homeward_common::filter::{FallbackReason, Resolution};
 use homeward_common::ids::RobotId;
 use homeward_common::peers::FleetCapacity;
 use homeward_common::wire::{CommandMode, Discharge, Estimate, Phase, Telemetry};
 use homeward_common::Vec2;
 
-/// Keep this share of `δ_t,cr` when the configured `δ_t` is more than the robots in view can
-/// keep: the largest separation the station can still serve, with room for gossip delays.
-pub const OVER_CAPACITY_SHARE: f64 = 0.95;
+pub use homeward_common::capacity::OVER_CAPACITY_SHARE;
 
 /// The state the last step used and what it decided.
 #[derive(Debug, Clone)]
@@ -74,6 +74,10 @@ pub struct VoltageMode {
     pub over_capacity: Option<OverCapacity>,
     /// s (fleet), since when the commands are fallbacks (`None`: not now).
     pub fallback_since: Option<f64>,
+    /// The online battery estimator (`[estimator] enabled`).
+    estimator: Option<BatteryEstimator>,
+    /// Model updates the agent refused (it keeps the last valid one).
+    pub model_refused: u64,
 }
 
 impl VoltageMode {
@@ -100,7 +104,47 @@ impl VoltageMode {
             capacity: None,
             over_capacity: None,
             fallback_since: None,
+            estimator: None,
+            model_refused: 0,
         }
+    }
+
+    /// Fit the battery online with `estimator` (its configured model is this agent's).
+    pub fn with_estimator(mut self, estimator: BatteryEstimator) -> Self {
+        self.estimator = Some(estimator);
+        self
+    }
+
+    pub fn estimator(&self) -> Option<&BatteryEstimator> {
+        self.estimator.as_ref()
+    }
+
+    pub fn estimator_mut(&mut self) -> Option<&mut BatteryEstimator> {
+        self.estimator.as_mut()
+    }
+
+    /// Pass one raw voltage through the estimator: the voltage to step with, and the models
+    /// (arrival times, energy row) installed in the agent.
+    fn estimate_battery(&mut self, dt: f64, measured: f64) -> f64 {
+        let Some(e) = self.estimator.as_mut() else {
+            return measured;
+        };
+        let load = self.last.as_ref().map_or(0.0, |l| l.command.norm());
+        let discharging = self.own.phase != Phase::Charging;
+        let r = e.observe(dt, measured, load, discharging);
+        let ok = self.agent.set_battery(r.model).is_ok()
+            && self.agent.set_reserve(Some(r.reserve)).is_ok();
+        if ok {
+            self.params.battery = r.model;
+        } else {
+            self.model_refused += 1;
+        }
+        r.voltage
+    }
+
+    /// The battery model arrival times are predicted with (the configured one, or the fit).
+    pub fn battery(&self) -> ExponentialBattery {
+        self.params.battery
     }
 
     pub fn params(&self) -> &AgentParams {
@@ -130,11 +174,7 @@ impl VoltageMode {
     fn separation(&mut self, now: f64, capacity: FleetCapacity) -> f64 {
         let delta_t = self.params.delta_t;
         let over = delta_t > capacity.delta_t_cr;
-        let kept = if over {
-            OVER_CAPACITY_SHARE * capacity.delta_t_cr
-        } else {
-            delta_t
-        };
+        let kept = homeward_common::capacity::separation_kept(delta_t, capacity.delta_t_cr);
         match (&mut self.over_capacity, over) {
             (None, true) => {
                 tracing::error!(
@@ -179,13 +219,24 @@ impl VoltageMode {
         peers: &[PeerView<'_>],
         capacity: FleetCapacity,
     ) -> Decision {
-        let voltage = t.voltage.unwrap_or(self.own.voltage);
         let position = Vec2::new(t.position[0], t.position[1]);
         let dt = self.last.as_ref().map_or(self.first_dt, |l| {
             (t.stamp - l.stamp).clamp(1e-6, self.max_dt)
         });
+        let voltage = match t.voltage {
+            Some(v) => self.estimate_battery(dt, v),
+            None => self.own.voltage,
+        };
         self.own.position = position;
         self.own.voltage = voltage;
+        if self.estimator.is_some() {
+            // Every robot's cycle matched to the neediest's (Agent::set_fleet_discharge).
+            let d = capacity.neediest_discharge;
+            let cycle = ExponentialBattery::new(d.v0, d.k_b, d.k_e)
+                .ok()
+                .map(|b| b.full_discharge_time(d.v_lb + self.params.v_lb_margin));
+            self.agent.set_fleet_discharge(cycle);
+        }
         let delta_t = self.separation(now, capacity);
         let state = self.own;
         let t0 = Instant::now();

@@ -66,10 +66,10 @@ impl Sums {
         let pb = r / (slope.1 * slope.1);
         let (a00, a01, a11) = (self.m0, self.m1, self.m2 + pb);
         let det = a00 * a11 - a01 * a01;
-        if !(det > 0.0) {
+        if det.is_nan() || det <= 0.0 {
             return (f64::NAN, f64::INFINITY);
         }
-        let (c00, c01, c11) = (a11 / det, -a01 / det, a00 / det);
+        let (c00, c01) = (a11 / det, -a01 / det);
         let (r0, r1) = (self.my, self.mys + pb * slope.0);
         let a = c00 * r0 + c01 * r1;
         // Var(a) = r (C N C)_00 for the weights' own sums N.
@@ -172,7 +172,7 @@ mod tests {
             f.step(0.1, v, 1e-4, (0.0, 1e-2), 10.0, 5.0);
             v -= 2e-3 * 0.1;
         }
-        let (a, sd) = f.estimate().unwrap();
+        let (a, sd) = f.estimate().expect("started");
         assert!((a - (v + 2e-4)).abs() < 1e-5, "{a} vs {v}");
         assert!(sd < 3e-3 && sd > 5e-4, "sd {sd}");
     }
@@ -183,15 +183,18 @@ mod tests {
         for _ in 0..100 {
             f.step(0.1, 8.0, 1e-4, SLOPE, 10.0, 5.0);
         }
-        let (v, _) = f.estimate().unwrap();
-        assert_eq!(f.step(0.1, 9.0, 1e-4, SLOPE, 10.0, 5.0), Correction::HighRefused);
-        assert!((f.estimate().unwrap().0 - v).abs() < 1e-3);
+        let (v, _) = f.estimate().expect("started");
+        assert_eq!(
+            f.step(0.1, 9.0, 1e-4, SLOPE, 10.0, 5.0),
+            Correction::HighRefused
+        );
+        assert!((f.estimate().expect("started").0 - v).abs() < 1e-3);
         for k in 1..LOW_RUN {
             let c = f.step(0.1, 7.0, 1e-4, SLOPE, 10.0, 5.0);
             assert_eq!(c, Correction::LowOutlier, "{k}");
         }
         let c = f.step(0.1, 7.0, 1e-4, SLOPE, 10.0, 5.0);
         assert_eq!(c, Correction::Restarted);
-        assert_eq!(f.estimate().unwrap().0, 7.0);
+        assert_eq!(f.estimate().expect("started").0, 7.0);
     }
 }

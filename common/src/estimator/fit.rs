@@ -123,6 +123,8 @@ pub struct DischargeFit {
 }
 
 /// 3×3 symmetric positive-definite solve and inverse by Cholesky; `None` if not SPD.
+// Triangular index arithmetic reads best as indices.
+#[allow(clippy::needless_range_loop)]
 fn cholesky3(a: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     let mut l = [[0.0; 3]; 3];
     for i in 0..3 {
@@ -132,7 +134,7 @@ fn cholesky3(a: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
                 s -= l[i][k] * l[j][k];
             }
             if i == j {
-                if !(s > 0.0) {
+                if s.is_nan() || s <= 0.0 {
                     return None;
                 }
                 l[i][i] = s.sqrt();
@@ -144,6 +146,7 @@ fn cholesky3(a: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     Some(l)
 }
 
+#[allow(clippy::needless_range_loop)]
 fn solve_lower(l: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
     let mut x = [0.0; 3];
     for i in 0..3 {
@@ -156,6 +159,7 @@ fn solve_lower(l: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
     x
 }
 
+#[allow(clippy::needless_range_loop)]
 fn solve_upper(l: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
     let mut x = [0.0; 3];
     for i in (0..3).rev() {
@@ -221,6 +225,14 @@ impl DischargeFit {
 
     pub fn prior(&self) -> &FitPrior {
         &self.prior
+    }
+
+    /// The ratio of two neighbouring `k_e` of the grid.
+    pub fn grid_ratio(&self) -> f64 {
+        match self.grid.as_slice() {
+            [a, b, ..] => b.k_e / a.k_e,
+            _ => 1.0,
+        }
     }
 
     /// Samples in every sortie so far, and completed sorties.
@@ -427,12 +439,13 @@ impl DischargeFit {
             .max_by(|a, b| a.weight.total_cmp(&b.weight))
     }
 
-    /// Indices of the grid points inside the central credible interval of mass `mass`.
-    pub fn credible(&self, mass: f64) -> std::ops::RangeInclusive<usize> {
+    /// First and last index of the grid points inside the central credible interval of mass
+    /// `mass` (`None` before any posterior).
+    pub fn credible(&self, mass: f64) -> Option<(usize, usize)> {
         let tail = 0.5 * (1.0 - mass);
         let n = self.posterior.len();
         if n == 0 {
-            return 1..=0;
+            return None;
         }
         let mut cum = 0.0;
         let mut lo = 0;
@@ -452,7 +465,7 @@ impl DischargeFit {
                 break;
             }
         }
-        lo..=hi.max(lo)
+        Some((lo, hi.max(lo)))
     }
 
     /// Posterior mean of `k_e` (1/s) and its standard deviation.
@@ -469,8 +482,9 @@ impl DischargeFit {
     /// Whether the posterior piles up at an end of the grid (the truth may lie outside it).
     pub fn at_edge(&self, mass: f64) -> bool {
         let n = self.posterior.len();
-        let r = self.credible(mass);
-        n > 0 && (*r.start() == 0 || *r.end() == n - 1) && self.posterior_is_informed()
+        self.credible(mass)
+            .is_some_and(|(lo, hi)| lo == 0 || hi == n - 1)
+            && self.posterior_is_informed()
     }
 
     /// True once the data, not the prior, shape the posterior over the grid.

@@ -16,6 +16,7 @@ mod tests;
 
 use serde::{Deserialize, Serialize};
 
+use crate::agent::Reserve;
 use crate::battery::{BatteryError, ExponentialBattery};
 use filter::{Correction, VoltageLevel};
 use fit::{DischargeFit, FitPrior};
@@ -45,7 +46,7 @@ pub struct EstimatorSettings {
     pub noise_std: f64,
     /// V, the least noise the fit assumes. Default 0.001.
     pub noise_floor: f64,
-    /// Weight the past charges keep at each new charge, in (0, 1]. Default 0.7.
+    /// Weight the past charges keep at each new charge, in (0, 1]. Default 0.5.
     pub forgetting: f64,
     /// Points of the `k_e` grid, 9..=401. Default 81.
     pub grid_points: usize,
@@ -59,7 +60,7 @@ pub struct EstimatorSettings {
     pub gate_sigmas: f64,
     /// Relative growth of `k_e` per charge the conservative model allows for, times the mean
     /// age of the evidence in charges (an ageing battery discharges faster than its past).
-    /// Default 0.01.
+    /// Default 0.005.
     pub ageing_allowance: f64,
     /// Samples between two refits of the posterior. Default 10.
     pub refit_every: u32,
@@ -75,13 +76,13 @@ impl Default for EstimatorSettings {
             sag_std: 0.2,
             noise_std: 0.02,
             noise_floor: 0.001,
-            forgetting: 0.7,
+            forgetting: 0.5,
             grid_points: 81,
             credible_mass: 0.99,
             bound_sigmas: 2.58,
             window_s: 10.0,
             gate_sigmas: 5.0,
-            ageing_allowance: 0.01,
+            ageing_allowance: 0.005,
             refit_every: 10,
         }
     }
@@ -106,20 +107,80 @@ impl EstimatorSettings {
                 Err(SettingsError { name, value, why })
             }
         };
-        check("k_e_range", self.k_e_range, self.k_e_range > 0.0 && self.k_e_range <= 2.0, "must lie in (0, 2]")?;
-        check("k_b_std", self.k_b_std, self.k_b_std > 0.0, "must be positive")?;
+        check(
+            "k_e_range",
+            self.k_e_range,
+            self.k_e_range > 0.0 && self.k_e_range <= 2.0,
+            "must lie in (0, 2]",
+        )?;
+        check(
+            "k_b_std",
+            self.k_b_std,
+            self.k_b_std > 0.0,
+            "must be positive",
+        )?;
         check("v0_std", self.v0_std, self.v0_std > 0.0, "must be positive")?;
-        check("sag_std", self.sag_std, self.sag_std > 0.0, "must be positive")?;
-        check("noise_floor", self.noise_floor, self.noise_floor > 0.0, "must be positive")?;
-        check("noise_std", self.noise_std, self.noise_std >= self.noise_floor, "must be at least noise_floor")?;
-        check("forgetting", self.forgetting, self.forgetting > 0.0 && self.forgetting <= 1.0, "must lie in (0, 1]")?;
+        check(
+            "sag_std",
+            self.sag_std,
+            self.sag_std > 0.0,
+            "must be positive",
+        )?;
+        check(
+            "noise_floor",
+            self.noise_floor,
+            self.noise_floor > 0.0,
+            "must be positive",
+        )?;
+        check(
+            "noise_std",
+            self.noise_std,
+            self.noise_std >= self.noise_floor,
+            "must be at least noise_floor",
+        )?;
+        check(
+            "forgetting",
+            self.forgetting,
+            self.forgetting > 0.0 && self.forgetting <= 1.0,
+            "must lie in (0, 1]",
+        )?;
         let g = self.grid_points as f64;
-        check("grid_points", g, (9..=401).contains(&self.grid_points), "must lie in 9..=401")?;
-        check("credible_mass", self.credible_mass, self.credible_mass > 0.5 && self.credible_mass < 1.0, "must lie in (0.5, 1)")?;
-        check("bound_sigmas", self.bound_sigmas, self.bound_sigmas >= 0.0, "must be >= 0")?;
-        check("window_s", self.window_s, self.window_s > 0.0, "must be positive")?;
-        check("gate_sigmas", self.gate_sigmas, self.gate_sigmas >= 2.0, "must be >= 2")?;
-        check("ageing_allowance", self.ageing_allowance, self.ageing_allowance >= 0.0, "must be >= 0")?;
+        check(
+            "grid_points",
+            g,
+            (9..=401).contains(&self.grid_points),
+            "must lie in 9..=401",
+        )?;
+        check(
+            "credible_mass",
+            self.credible_mass,
+            self.credible_mass > 0.5 && self.credible_mass < 1.0,
+            "must lie in (0.5, 1)",
+        )?;
+        check(
+            "bound_sigmas",
+            self.bound_sigmas,
+            self.bound_sigmas >= 0.0,
+            "must be >= 0",
+        )?;
+        check(
+            "window_s",
+            self.window_s,
+            self.window_s > 0.0,
+            "must be positive",
+        )?;
+        check(
+            "gate_sigmas",
+            self.gate_sigmas,
+            self.gate_sigmas >= 2.0,
+            "must be >= 2",
+        )?;
+        check(
+            "ageing_allowance",
+            self.ageing_allowance,
+            self.ageing_allowance >= 0.0,
+            "must be >= 0",
+        )?;
         let r = f64::from(self.refit_every);
         check("refit_every", r, self.refit_every >= 1, "must be >= 1")
     }
@@ -144,10 +205,12 @@ impl EstimatorSettings {
 /// What the agent steps with.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reading {
-    /// V, the voltage to step with: while discharging, the filter's lower bound `V̂ − z √P`.
+    /// V, the voltage to step with: while discharging, the estimate `V̂` of the local fit.
     pub voltage: f64,
-    /// The model to step with: the conservative side of the fit.
+    /// The model arrival times are predicted (and gossiped) with: the fit's posterior mean.
     pub model: ExponentialBattery,
+    /// The energy row's model (the fit's conservative side) and voltage margin `z sd(V̂)`.
+    pub reserve: Reserve,
 }
 
 /// Counters of what the estimator refused or corrected.
@@ -166,7 +229,9 @@ pub struct EstimatorCounters {
 pub struct EstimatorReport {
     /// The configured model `{v0, k_b, k_e}`.
     pub configured: crate::battery::BatterySettings,
-    /// The conservative model the agent steps with.
+    /// The posterior-mean model arrival times are predicted with.
+    pub fitted: crate::battery::BatterySettings,
+    /// The conservative model of the energy row.
     pub conservative: crate::battery::BatterySettings,
     /// 1/s, posterior mean and standard deviation of `k_e`, and its credible interval.
     pub k_e: f64,
@@ -216,10 +281,12 @@ pub struct BatteryEstimator {
     v_lb: f64,
     fit: DischargeFit,
     filter: VoltageLevel,
+    best: ExponentialBattery,
     conservative: ExponentialBattery,
     discharging: bool,
     since_refit: u32,
-    last_bound: Option<f64>,
+    /// V, the last estimate and its margin.
+    last: Option<(f64, f64)>,
     pub counters: EstimatorCounters,
 }
 
@@ -251,13 +318,14 @@ impl BatteryEstimator {
             v_lb,
             fit,
             filter: VoltageLevel::default(),
+            best: configured,
             conservative: configured,
             discharging: false,
             since_refit: 0,
-            last_bound: None,
+            last: None,
             counters: EstimatorCounters::default(),
         };
-        e.conservative = e.pick_conservative(configured.v0());
+        e.update_models(configured.v0());
         e
     }
 
@@ -299,9 +367,40 @@ impl BatteryEstimator {
         &self.fit
     }
 
-    /// The conservative model as of the last refit.
+    /// The posterior-mean model (arrival times).
     pub fn model(&self) -> ExponentialBattery {
+        self.best
+    }
+
+    /// The conservative model (the energy row).
+    pub fn reserve(&self) -> ExponentialBattery {
         self.conservative
+    }
+
+    fn reading(&self, voltage: f64, voltage_margin: f64) -> Reading {
+        Reading {
+            voltage,
+            model: self.best,
+            reserve: Reserve {
+                battery: self.conservative,
+                voltage_margin,
+            },
+        }
+    }
+
+    fn update_models(&mut self, v_now: f64) {
+        self.conservative = self.pick_conservative(v_now);
+        self.best = self.pick_mean();
+    }
+
+    /// The posterior mean of `k_e` and of the floor; the configured `V0`.
+    fn pick_mean(&self) -> ExponentialBattery {
+        let v0 = self.configured.v0();
+        let post = self.fit.posterior();
+        let (k_e, _) = self.fit.k_e_mean();
+        let floor: f64 = post.iter().map(|g| g.weight * g.floor(v0).0).sum();
+        let floor = floor.min(self.v_lb - FLOOR_GUARD);
+        ExponentialBattery::new(v0, v0 - floor, k_e).unwrap_or(self.configured)
     }
 
     /// One sample: `measured` V under load `load` (m/s, the speed the robot moves at), `dt`
@@ -312,23 +411,17 @@ impl BatteryEstimator {
                 self.fit.end_sortie();
                 self.filter.reset();
                 self.since_refit = 0;
-                self.conservative = self.pick_conservative(self.configured.v0());
+                self.update_models(self.configured.v0());
             }
             self.discharging = false;
-            self.last_bound = None;
-            return Reading {
-                voltage: measured,
-                model: self.conservative,
-            };
+            self.last = None;
+            return self.reading(measured, 0.0);
         }
         self.discharging = true;
         if !(measured.is_finite() && load.is_finite() && dt.is_finite() && dt >= 0.0) {
             self.counters.invalid += 1;
-            let voltage = self.last_bound.unwrap_or(measured);
-            return Reading {
-                voltage,
-                model: self.conservative,
-            };
+            let (v, margin) = self.last.unwrap_or((measured, 0.0));
+            return self.reading(v, margin);
         }
         let load = load.abs();
         self.counters.samples += 1;
@@ -349,22 +442,23 @@ impl BatteryEstimator {
         // Only what the voltage fit accepts reaches the model fit (a refused spike would
         // inflate its noise level; a restart is a new level, not a sample of the old curve).
         // A refused sample still advances the discharge time.
-        let y = if correction == Correction::Accepted { measured } else { f64::NAN };
+        let y = if correction == Correction::Accepted {
+            measured
+        } else {
+            f64::NAN
+        };
         self.fit.observe(dt, y, load);
         self.since_refit += 1;
         if self.since_refit >= self.settings.refit_every {
             self.since_refit = 0;
             self.fit.refit();
             let v_now = self.filter.estimate().map_or(measured, |(v, _)| v);
-            self.conservative = self.pick_conservative(v_now);
+            self.update_models(v_now);
         }
         let (v, sd) = self.filter.estimate().expect("the filter has a state");
-        let bound = v - self.settings.bound_sigmas * sd;
-        self.last_bound = Some(bound);
-        Reading {
-            voltage: bound,
-            model: self.conservative,
-        }
+        let margin = self.settings.bound_sigmas * sd;
+        self.last = Some((v, margin));
+        self.reading(v, margin)
     }
 
     /// The most probable model `(floor, k_e)` and the lower bound of the sag, for the voltage.
@@ -389,7 +483,17 @@ impl BatteryEstimator {
         let post = self.fit.posterior();
         let ageing = 1.0 + self.settings.ageing_allowance * self.fit.evidence_age();
         let mut best: Option<(f64, f64, f64)> = None;
-        for g in &post[self.fit.credible(self.settings.credible_mass)] {
+        // One grid point more on each side: the posterior of a long trace can collapse onto
+        // the grid point nearest the truth, which may lie half a step away.
+        let (lo, hi) = self
+            .fit
+            .credible(self.settings.credible_mass)
+            .unwrap_or((0, post.len().saturating_sub(1)));
+        let (lo, hi) = (
+            lo.saturating_sub(1),
+            (hi + 1).min(post.len().saturating_sub(1)),
+        );
+        for g in post.get(lo..=hi).unwrap_or(&[]) {
             // The floor's uncertainty given the voltage now is that of k_b: the present
             // charge's V0 is pinned by its own samples (or is the configured one).
             let (mu, _) = g.floor(v0);
@@ -409,10 +513,12 @@ impl BatteryEstimator {
     pub fn report(&self) -> EstimatorReport {
         let (k_e, k_e_std) = self.fit.k_e_mean();
         let post = self.fit.posterior();
+        // From the lower edge of the lowest grid cell to the upper edge of the highest.
+        let half = self.fit.grid_ratio().sqrt();
         let range = self.fit.credible(self.settings.credible_mass);
-        let interval = match (post.get(*range.start()), post.get(*range.end())) {
-            (Some(a), Some(b)) => [a.k_e, b.k_e],
-            _ => [f64::NAN, f64::NAN],
+        let interval = match range.and_then(|(lo, hi)| Some((post.get(lo)?, post.get(hi)?))) {
+            Some((a, b)) => [a.k_e / half, b.k_e * half],
+            None => [f64::NAN, f64::NAN],
         };
         let (k_b, floor, sag) = self.fit.map().map_or((f64::NAN, f64::NAN, f64::NAN), |g| {
             (g.theta[1], g.floor(self.configured.v0()).0, g.theta[2])
@@ -420,6 +526,7 @@ impl BatteryEstimator {
         let est = self.filter.estimate();
         EstimatorReport {
             configured: self.configured.into(),
+            fitted: self.best.into(),
             conservative: self.conservative.into(),
             k_e,
             k_e_std,
@@ -430,7 +537,7 @@ impl BatteryEstimator {
             noise_std: self.fit.noise_std(),
             voltage: est.map(|e| e.0),
             voltage_std: est.map(|e| e.1),
-            voltage_bound: self.last_bound,
+            voltage_bound: self.last.map(|(v, m)| v - m),
             samples: self.fit.samples(),
             charges: self.fit.sorties(),
             at_edge: self.fit.at_edge(self.settings.credible_mass),

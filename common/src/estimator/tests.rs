@@ -50,9 +50,10 @@ impl Trace {
                 }
                 let y = v - self.sag * load + self.noise * gauss(&mut self.rng);
                 let r = e.observe(dt, y, load, true);
-                least = least.min(v - r.voltage);
+                let bound = r.voltage - r.reserve.voltage_margin;
+                least = least.min(v - bound);
                 samples += 1;
-                if r.voltage > v {
+                if bound > v {
                     above += 1;
                 }
                 v = self.truth.discharge(v, dt);
@@ -91,7 +92,7 @@ fn default_settings_are_valid_and_bad_ones_are_named() {
 #[test]
 fn before_any_data_the_model_is_more_pessimistic_than_the_configured_one() {
     let e = BatteryEstimator::new(on(), table_5_1(), V_LB).expect("valid");
-    let c = e.model();
+    let c = e.reserve();
     assert!(c.full_discharge_time(V_LB) < table_5_1().full_discharge_time(V_LB));
     assert_eq!(c.v0(), 8.1);
 }
@@ -105,21 +106,38 @@ fn recovers_known_parameters_from_a_noisy_sagging_trace() {
     let (least, above) = t.run(&mut e, 3, 7.25, 0.1);
     let r = e.report();
     let rel = |a: f64, b: f64| (a - b).abs() / b;
-    assert!(rel(r.k_e, truth.k_e()) < 0.02, "k_e {} vs {}", r.k_e, truth.k_e());
-    assert!(rel(r.k_b, truth.k_b()) < 0.03, "k_b {} vs {}", r.k_b, truth.k_b());
+    assert!(
+        rel(r.k_e, truth.k_e()) < 0.02,
+        "k_e {} vs {}",
+        r.k_e,
+        truth.k_e()
+    );
+    assert!(
+        rel(r.k_b, truth.k_b()) < 0.03,
+        "k_b {} vs {}",
+        r.k_b,
+        truth.k_b()
+    );
     assert!((r.sag - 0.05).abs() < 0.01, "sag {}", r.sag);
     assert!((r.noise_std - 0.01).abs() < 0.002, "noise {}", r.noise_std);
     assert!(r.k_e_interval[0] <= truth.k_e() && truth.k_e() <= r.k_e_interval[1]);
     assert!(!r.at_edge);
     // The conservative model reaches V_lb no later than the truth, by little.
     let (tc, tt) = (
-        e.model().full_discharge_time(V_LB),
+        e.reserve().full_discharge_time(V_LB),
         truth.full_discharge_time(V_LB),
     );
-    assert!(tc <= tt && tc > 0.97 * tt, "conservative {tc} s, truth {tt} s");
+    assert!(
+        tc <= tt && tc > 0.97 * tt,
+        "conservative {tc} s, truth {tt} s"
+    );
     // The bound the agent steps with is a one-sided 99.5 % bound: above the true voltage in
     // few samples, and then by less than the noise.
-    assert!(above < 0.01, "bound above the truth in {:.2} % of samples", 100.0 * above);
+    assert!(
+        above < 0.01,
+        "bound above the truth in {:.2} % of samples",
+        100.0 * above
+    );
     assert!(least > -0.005, "least margin {least}");
     assert_eq!(r.charges, 3);
 }
@@ -143,7 +161,7 @@ fn the_conservative_side_covers_the_truth_at_the_stated_rate() {
         let mut t = trace(truth, 0.01, 0.0, seed);
         let mut e = BatteryEstimator::new(on(), table_5_1(), V_LB).expect("valid");
         t.run(&mut e, 1, 7.5, 0.5);
-        if e.model().full_discharge_time(V_LB) > truth.full_discharge_time(V_LB) {
+        if e.reserve().full_discharge_time(V_LB) > truth.full_discharge_time(V_LB) {
             misses += 1;
         }
         let [lo, hi] = e.report().k_e_interval;
@@ -151,8 +169,14 @@ fn the_conservative_side_covers_the_truth_at_the_stated_rate() {
             covered_k_e += 1;
         }
     }
-    assert!(misses <= 6, "{misses} of 200 conservative models were optimistic");
-    assert!(covered_k_e >= 190, "k_e interval covered the truth {covered_k_e} of 200 times");
+    assert!(
+        misses <= 6,
+        "{misses} of 200 conservative models were optimistic"
+    );
+    assert!(
+        covered_k_e >= 190,
+        "k_e interval covered the truth {covered_k_e} of 200 times"
+    );
 }
 
 #[test]
@@ -167,10 +191,18 @@ fn an_ageing_battery_is_followed() {
         trace(truth, 0.01, 0.0, seed).run(&mut e, 1, v_end, 0.5);
     }
     let r = e.report();
-    assert!((r.k_e - truth.k_e()).abs() / truth.k_e() < 0.03, "{} vs {}", r.k_e, truth.k_e());
-    let c = e.model();
+    assert!(
+        (r.k_e - truth.k_e()).abs() / truth.k_e() < 0.03,
+        "{} vs {}",
+        r.k_e,
+        truth.k_e()
+    );
+    let c = e.reserve();
     let v = 7.6;
-    assert!(c.arrival_time(v, V_LB) <= truth.arrival_time(v, V_LB), "{c:?} vs {truth:?}");
+    assert!(
+        c.arrival_time(v, V_LB) <= truth.arrival_time(v, V_LB),
+        "{c:?} vs {truth:?}"
+    );
 }
 
 #[test]
@@ -181,14 +213,15 @@ fn spikes_do_not_move_the_bound_and_bad_samples_are_counted() {
     let mut last = 0.0;
     for k in 0..600 {
         let y = if k == 300 { 12.0 } else { v };
-        last = e.observe(0.1, y, 0.0, true).voltage;
+        let r = e.observe(0.1, y, 0.0, true);
+        last = r.voltage - r.reserve.voltage_margin;
         v = b.discharge(v, 0.1);
     }
     assert!(last < v, "bound {last} above the truth {v}");
     assert!(v - last < 0.02, "bound {last} far below the truth {v}");
     assert_eq!(e.counters.high_refused, 1);
     let r = e.observe(0.1, f64::NAN, 0.0, true);
-    assert_eq!(r.voltage, last);
+    assert_eq!(r.voltage - r.reserve.voltage_margin, last);
     assert_eq!(e.counters.invalid, 1);
 }
 
@@ -199,6 +232,9 @@ fn the_fit_survives_a_restart_and_refuses_another_prior() {
     trace(truth, 0.01, 0.0, 3).run(&mut e, 2, 7.3, 0.5);
     let saved = e.save();
     let back = BatteryEstimator::restore(on(), table_5_1(), V_LB, &saved).expect("restores");
+    // The restored fit refits once more (its noise level moves by a hair).
+    let (a, b) = (back.model().k_e(), e.model().k_e());
+    assert!((a - b).abs() < 1e-6 * b, "{a} vs {b}");
     let (a, b) = (back.report().k_e, e.report().k_e);
     assert!((a - b).abs() < 1e-6 * b, "{a} vs {b}");
     let other = EstimatorSettings {

@@ -17,6 +17,8 @@ pub struct FleetCapacity {
     pub delta_t_cr: f64,
     /// The robot with the smallest `T_a,full` (5.19); `None` for ourselves (also on ties).
     pub neediest: Option<RobotId>,
+    /// That robot's discharge model.
+    pub neediest_discharge: Discharge,
 }
 
 impl PeerTable {
@@ -26,12 +28,14 @@ impl PeerTable {
         let mut robots = 1usize;
         let mut fastest = t_a_full(own);
         let mut neediest = None;
+        let mut neediest_discharge = *own;
         for (robot, entry) in self.peers_in_view(now) {
             robots += 1;
             let t = t_a_full(&entry.estimate.discharge);
             if t < fastest {
                 fastest = t;
                 neediest = Some(robot.clone());
+                neediest_discharge = entry.estimate.discharge;
             }
         }
         let n = u32::try_from(robots).unwrap_or(u32::MAX);
@@ -39,6 +43,7 @@ impl PeerTable {
             robots,
             delta_t_cr: exponential_delta_t_cr(fastest, t_ch, n),
             neediest,
+            neediest_discharge,
         }
     }
 }

@@ -1,5 +1,6 @@
 //! The subcommands of `homeward-sim`, one module each.
 
+pub mod battery;
 pub mod demo;
 pub mod explore;
 pub mod robot;

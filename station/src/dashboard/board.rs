@@ -203,7 +203,7 @@ pub struct Board {
 }
 
 /// Every alarm a row can carry.
-pub const ALARMS: [&str; 9] = [
+pub const ALARMS: [&str; 10] = [
     "below_floor",
     "low_margin",
     "stale",
@@ -213,6 +213,7 @@ pub const ALARMS: [&str; 9] = [
     "over_capacity",
     "input_lost",
     "peer_quarantined",
+    "battery_out_of_range",
 ];
 
 /// Share of `δ_t` a predicted gap may fall short by before it is drawn as a conflict (the
@@ -493,6 +494,7 @@ impl Board {
                 AlarmKind::InputLost => "input_lost",
                 AlarmKind::DuplicateId => "duplicate_id",
                 AlarmKind::PeerQuarantined => "peer_quarantined",
+                AlarmKind::BatteryOutOfRange => "battery_out_of_range",
             });
         }
         alarms
