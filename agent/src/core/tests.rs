@@ -326,3 +326,73 @@ fn a_hijacked_incarnation_cannot_lock_the_real_robot_out() {
     assert_eq!(entry.estimate.seq, 11, "the real stream goes on");
     assert_eq!(c.status(10.2, 0.0).rejected["estimate"]["seq_jump"], 1);
 }
+
+#[test]
+fn with_the_estimator_the_core_fits_its_battery_reports_it_and_restores_it() {
+    let sets = ["estimator.enabled=true"];
+    let mut c = core(&sets);
+    // A battery 8 % faster than the configured model, sampled at 10 Hz for 200 s.
+    let truth = ExponentialBattery::new(8.1, 1.1911, 0.0012 * 1.08).expect("valid");
+    let mut v = 8.1;
+    for k in 0..2000 {
+        let t = 10.0 + 0.1 * f64::from(k);
+        c.on_nominal(t, &nominal(t, [0.05, 0.0]));
+        c.on_telemetry(t, &telemetry(t, [1.0, 0.0], v));
+        v = truth.discharge(v, 0.1);
+    }
+    let status = c.status(210.0, 0.0);
+    let report = status.estimator.expect("reported with the estimator on");
+    assert_eq!(report.samples, 2000);
+    assert_eq!(report.configured.k_e, 0.0012);
+    // The energy row's model is more pessimistic than the one arrival times use.
+    let (fitted, conservative) = (report.fitted, report.conservative);
+    let t = |b: homeward_common::battery::BatterySettings| {
+        b.build().expect("valid").full_discharge_time(7.2)
+    };
+    assert!(
+        t(conservative) < t(fitted),
+        "{conservative:?} vs {fitted:?}"
+    );
+    assert!(!status
+        .alarms
+        .iter()
+        .any(|a| a.kind == AlarmKind::BatteryOutOfRange));
+    // The gossiped model is the fitted one, and T_a is consistent with it.
+    let e = c.estimate().expect("an estimate");
+    assert_eq!(e.discharge.k_e, fitted.k_e);
+    let b =
+        ExponentialBattery::new(e.discharge.v0, e.discharge.k_b, e.discharge.k_e).expect("valid");
+    assert!((b.arrival_time(e.voltage, e.v_m) - e.t_a).abs() < 1e-6);
+    // The fit survives a restart; another prior is refused and the fit starts over.
+    let saved = c.estimator_state().expect("a state to save");
+    let mut again = core(&sets);
+    again.restore_estimator(&saved).expect("restores");
+    let back = again.status(0.0, 0.0).estimator.expect("reported");
+    assert_eq!(back.samples, 2000);
+    let mut other = core(&["estimator.enabled=true", "estimator.k_e_range=0.2"]);
+    assert!(other.restore_estimator(&saved).is_err());
+    assert_eq!(
+        other.status(0.0, 0.0).estimator.expect("reported").samples,
+        0
+    );
+}
+
+#[test]
+fn the_estimator_needs_voltage_mode_and_valid_settings() {
+    let bad = Loader::new(ENV_PREFIX)
+        .overrides([
+            Override::parse_assignment("--set", "estimator.forgetting=0").expect("assignment"),
+        ])
+        .load::<AgentConfig>();
+    let err = bad.expect_err("forgetting 0 is refused").to_string();
+    assert!(err.contains("estimator.forgetting"), "{err}");
+    let bad = Loader::new(ENV_PREFIX)
+        .overrides(
+            ["estimator.enabled=true", "mode=\"path\""]
+                .iter()
+                .map(|s| Override::parse_assignment("--set", s).expect("assignment")),
+        )
+        .load::<AgentConfig>();
+    let err = bad.expect_err("path mode is refused").to_string();
+    assert!(err.contains("estimator.enabled"), "{err}");
+}
