@@ -9,6 +9,7 @@ use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::agent::{AgentParams, Gains};
 pub use homeward_common::battery::BatterySettings;
 use homeward_common::battery::ExponentialBattery;
+use homeward_common::estimator::power::PowerFitSettings;
 use homeward_common::estimator::EstimatorSettings;
 use homeward_common::homing::{
     HomingError, HomingGains, HomingParams, ReturnNominal, ReturnPolicy, RobotModel,
@@ -59,6 +60,9 @@ pub struct AgentConfig {
     /// Where the estimator's fit is kept across restarts (`estimator-<robot>.json`; the
     /// systemd unit's `StateDirectory`). Default none: the fit starts over at each start.
     pub state_dir: Option<std::path::PathBuf>,
+    /// The online fit of the power model (6.5) from the telemetry's `power` (FW2), and
+    /// Lemma 12 re-checked with it (docs/estimator.md). Default off.
+    pub power_fit: PowerFitSettings,
     /// The charging station.
     pub station: StationSettings,
     /// FW2 (`mode = "path"`).
@@ -87,6 +91,7 @@ impl Default for AgentConfig {
             model: ModelSettings::default(),
             estimator: EstimatorSettings::default(),
             state_dir: None,
+            power_fit: PowerFitSettings::default(),
             station: StationSettings::default(),
             path: PathSettings::default(),
             zenoh: ZenohSettings::default(),
@@ -611,12 +616,20 @@ impl DaemonConfig for AgentConfig {
 impl Validate for AgentConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         self.clock.validate("clock")?;
-        self.estimator.validate().map_err(|e| {
-            ConfigError::invalid(
-                format!("estimator.{}", e.name),
-                format!("{} (got {})", e.why, e.value),
-            )
-        })?;
+        for settings in [self.estimator.validate(), self.power_fit.validate()] {
+            settings.map_err(|e| {
+                ConfigError::invalid(
+                    format!("{}.{}", e.section, e.name),
+                    format!("{} (got {})", e.why, e.value),
+                )
+            })?;
+        }
+        if self.power_fit.enabled && self.mode != Mode::Path {
+            return Err(ConfigError::invalid(
+                "power_fit.enabled",
+                "the power fit is FW2's: it needs mode = \"path\"".to_owned(),
+            ));
+        }
         if self.estimator.enabled && self.mode != Mode::Voltage {
             return Err(ConfigError::invalid(
                 "estimator.enabled",

@@ -84,6 +84,12 @@ pub enum AlarmKind {
     /// The battery estimator's fit piles up at an end of its `k_e` range: the battery may be
     /// outside the prior (`estimator.k_e_range`); the conservative model is that end's.
     BatteryOutOfRange,
+    /// FW2: with the fitted power model Lemma 12 no longer holds (`v_r > sqrt(m0/m2)` or
+    /// `sqrt(m0/m2) > u_max`, beyond the fit's credible bounds).
+    PowerModelUnstable,
+    /// FW2: the return costs more per metre than the configured model prices it, beyond the
+    /// fit's credible bounds: the reserve is priced low.
+    ReturnUnderpriced,
 }
 
 /// Saves of the estimator's state file.
@@ -170,6 +176,9 @@ pub struct PathView {
     /// Lemma 12: `v_r`, `v_star` = sqrt(m0/m2), `u_max`, `disturbance_margin` Δ_p* (6.28) W,
     /// `per_metre` P(v_r)/v_r J/m.
     pub stability: ReturnStability,
+    /// The online fit of (6.5) and Lemma 12 with it (`[power_fit]`; absent when off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub power_fit: Option<homeward_common::estimator::power::PowerReport>,
 }
 
 /// Planner paths by Algorithm 2's answer.
@@ -246,7 +255,7 @@ pub struct ControlCounters {
     pub fallbacks: u64,
     /// Of those, steps short of energy (the straight return at `v_r` would arrive below `V_lb`).
     pub short_of_energy: u64,
-    /// Steps by relaxation: `none`, `coordination`, `upper_guard`.
+    /// Steps by relaxation: `none`, `balanced`, `coordination`, `upper_guard`.
     pub relaxations: BTreeMap<String, u64>,
     /// µs, the core's step time: last, worst, mean.
     pub qp_us_last: f64,

@@ -6,8 +6,8 @@
 
 use crate::battery::{BatteryError, ExponentialBattery};
 use crate::cbf::{
-    compose, energy_barrier, lower_bound_barrier, pair_barrier, upper_bound_barrier, Barrier,
-    CbfError, ChargingStation, Composition, TieBreak,
+    compose, energy_barrier, lower_bound_barrier, pair_barrier, shared_slack, upper_bound_barrier,
+    Barrier, CbfError, ChargingStation, Composition, TieBreak,
 };
 use crate::filter::{
     FallbackReason, FilterOutcome, FilterSettings, Objective, Resolution, Row, RowClass,
@@ -170,8 +170,7 @@ impl AgentParams {
     /// V, the model's voltage on reaching the region's edge from distance `d` on the straight
     /// return at `speed`: (5.6) over `(D − δ)/speed`.
     pub fn arrival_voltage(&self, voltage: f64, d: f64, speed: f64) -> f64 {
-        let t = (d - self.station.radius).max(0.0) / speed;
-        self.battery.discharge(voltage, t)
+        arrival_voltage(&self.battery, self, voltage, d, speed)
     }
 
     /// V, [`Self::arrival_voltage`] at [`Self::fallback_speed`]: what the fallback delivers.
@@ -230,9 +229,20 @@ pub struct OwnState {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PeerView<'a> {
     pub id: &'a str,
-    /// s, `T_aj(now) = T_aj,reported − (now − t_reported)`.
+    /// s, `T_aj(now) = T_aj,reported − (now − t_reported)`. For a charging peer, its arrival:
+    /// `t_arrived − now` (≤ 0), with `t_arrived` no earlier than the true arrival (the stamp of
+    /// its first charging estimate seen); positive when that arrival was not seen.
     pub t_a: f64,
     pub phase: Phase,
+}
+
+/// Whether a peer takes part in the spacing (5.26): every peer out of the station, and one
+/// that arrived less than `δ_t` ago, so that the next robot keeps `δ_t` from that arrival.
+/// The thesis leaves charging robots out; then the robot next in line can be pushed closer
+/// than `δ_t` to the one that has just arrived by those behind it, and with robots whose
+/// cycles differ that shortfall travels down the line instead of closing.
+fn counts_for_spacing(peer: &PeerView<'_>, delta_t: f64) -> bool {
+    peer.phase != Phase::Charging || (peer.t_a <= 0.0 && -peer.t_a < delta_t)
 }
 
 /// One step's inputs.
@@ -270,6 +280,11 @@ pub struct StepOutput {
 pub enum Relaxation {
     /// Nothing dropped.
     None,
+    /// The composition (5.33) had no solution (a robot squeezed between peers, or pushed
+    /// against a `V_m` bound): every pairwise condition (5.26), each with its own `h`, was
+    /// relaxed by the least common slack that makes them feasible
+    /// ([`shared_slack`](crate::cbf::shared_slack)).
+    Balanced,
     /// The pairwise coordination rows were dropped (the `V_m` bounds kept).
     Coordination,
     /// Coordination and the `V_m` upper guard were dropped (the energy row and the floor
@@ -337,6 +352,8 @@ struct Barriers {
 #[derive(Debug, Clone)]
 struct Assembly {
     comp: Composition,
+    /// The `η` the floor's level and the upper guard leave, for the balanced stage.
+    eta_range: (f64, f64),
     nearest: Option<(f64, String)>,
     considered: usize,
     active_pairs: usize,
@@ -375,21 +392,25 @@ pub struct Agent {
     /// `params.battery` (which predicts arrival times): the online estimator's conservative
     /// side, while the arrival times use its best fit.
     reserve: Option<Reserve>,
-    /// s, the fleet's shortest full discharge `min_j T_j(V0, V_lb)` (5.19), when known: the
-    /// `V_m` jump on entering the station targets it (see [`Agent::set_fleet_discharge`]).
+    /// s, the fleet's shortest discharge from `V0` to a `V_m` floor, when known: the `V_m` jump
+    /// on entering the station targets it (see [`Agent::set_fleet_discharge`]).
     fleet_discharge: Option<f64>,
     filter: SafetyFilter,
     rows: Vec<Row>,
     values: Vec<(Barrier, RowClass)>,
+    /// Scratch: the pairwise barriers of the step, for the balanced stage.
+    pairs: Vec<Barrier>,
     objective: Option<Objective>,
 }
 
 /// Relaxation stages (bit `s` of a row's mask: the row is in stage `s`). Stage 0 is the full
-/// problem; stage 1 drops the pairwise rows; stage 2 also drops the upper guard `h_U`. The
-/// energy row (5.31) and the floor on `V_m` are in every stage: coordination is the only thing
-/// ever given up (docs/energy-guarantee.md).
-const EVERY_STAGE: u8 = 0b111;
-const STAGES: u8 = 3;
+/// problem; stage 1 balances the pairwise rows with a shared slack ([`Relaxation::Balanced`]);
+/// stage 2 drops them; stage 3 also drops the upper guard `h_U`. The energy row (5.31) and
+/// the floor on `V_m` are in every stage: coordination is the only thing ever given up
+/// (docs/energy-guarantee.md).
+const EVERY_STAGE: u8 = 0b1111;
+const STAGES: u8 = 4;
+const BALANCED: u8 = 0b0010;
 
 impl Agent {
     /// A validated agent for robot `id`.
@@ -403,6 +424,7 @@ impl Agent {
             filter: SafetyFilter::new(FilterSettings::default()),
             rows: Vec::with_capacity(16),
             values: Vec::with_capacity(16),
+            pairs: Vec::with_capacity(16),
             objective: None,
         })
     }
@@ -424,8 +446,8 @@ impl Agent {
         Ok(())
     }
 
-    /// Replace the battery model (e.g. with the online estimator's conservative fit),
-    /// validated against `V_lb` and the `V_m` guard; an invalid model leaves the old one.
+    /// Replace the arrival-time model (e.g. with the online estimator's best fit), validated
+    /// against `V_lb` and the `V_m` guard; an invalid model leaves the old one.
     pub fn set_battery(&mut self, battery: ExponentialBattery) -> Result<(), StepError> {
         if battery == self.params.battery {
             return Ok(());
@@ -454,9 +476,10 @@ impl Agent {
         Ok(())
     }
 
-    /// The fleet's shortest full discharge time `T_A(V0, V_lb)` (s; `None`: unknown). On entering
+    /// The fleet's shortest discharge time `T_A` from `V0` to its `V_m` floor
+    /// `V_lb + v_lb_margin` ((5.19) with that floor; s; `None`: unknown). On entering
     /// the station `V_m` then jumps not to `V_lb` (Theorem 5) but to the `V_m` whose discharge
-    /// from `V0` takes as long, `V0 − k_b + k_b e^{−k_e T_A}` (`V_lb` for the neediest robot):
+    /// from `V0` takes as long, `V0 − k_b + k_b e^{−k_e T_A}` (its floor for the neediest robot):
     /// every robot's cycle is then `T_ch + T_A`, the period (5.41) assumes, and Theorem 5's
     /// argument (separations carry over from one cycle to the next) holds for a heterogeneous
     /// fleet too. For a homogeneous fleet both jumps are the same.
@@ -561,10 +584,32 @@ impl Agent {
                 iterations: 0,
             }
         } else {
-            let objective = self.objective.expect("assemble sets the objective");
-            self.filter.filter(&objective, &self.rows, STAGES, ret)
+            self.solve(&assembly, ret)
         };
         Ok(self.finish(input, out, own_t_a, distance, &b, assembly))
+    }
+
+    /// The staged filter. Stage 1's rows are built only when stage 0 has no solution (the
+    /// shared slack needs a search, and most steps never get there).
+    fn solve(&mut self, a: &Assembly, ret: [f64; 3]) -> FilterOutcome {
+        let objective = self.objective.expect("assemble sets the objective");
+        let first = self.filter.filter_stages(&objective, &self.rows, 0..1, ret);
+        if !matches!(first.resolution, Resolution::Fallback { .. }) {
+            return first;
+        }
+        // Without pairs there is nothing to balance: straight to dropping coordination.
+        let from = if self.push_balanced_rows(a.eta_range) {
+            1
+        } else {
+            2
+        };
+        let mut out = self
+            .filter
+            .filter_stages(&objective, &self.rows, from..STAGES, ret);
+        out.solves += first.solves;
+        out.iterations += first.iterations;
+        out.last_solve = out.last_solve.or(first.last_solve);
+        out
     }
 
     /// The straight return at the fastest admissible speed (Theorem 4 holds at any speed
@@ -594,7 +639,11 @@ impl Agent {
         self.values.clear();
         let mut nearest: Option<(f64, String)> = None;
         let mut considered = 0;
-        for peer in input.peers.iter().filter(|q| q.phase != Phase::Charging) {
+        for peer in input
+            .peers
+            .iter()
+            .filter(|q| counts_for_spacing(q, delta_t))
+        {
             considered += 1;
             let b = pair_barrier(
                 &p.battery,
@@ -625,6 +674,7 @@ impl Agent {
         });
         let mut a = Assembly {
             comp,
+            eta_range: (f64::NEG_INFINITY, f64::INFINITY),
             nearest,
             considered,
             active_pairs: 0,
@@ -642,39 +692,70 @@ impl Agent {
                     a: b.gain,
                     rhs: b.rhs_with(g.beta_c, comp.h),
                     class: *class,
-                    stages: 0b001,
+                    stages: 0b0001,
                 });
             }
         }
         // The floor is in every stage: whatever the pairwise rows ask, V_m never goes below
         // V_lb + margin (the min-composition alone protects h_L only while h_ci ≥ 0, which a
-        // peer can break). In stage 0 as its level over the step, V_m + η dt ≥ V_f — exact for
-        // the integrator (5.21), and binding only next to the floor, so coordination keeps
-        // the room the thesis gives it; in the relaxed stages as h_L's own row (5.29)–(5.30).
-        self.rows.push(Row {
+        // peer can break). In stages 0–1 as its level over the step, V_m + η dt ≥ V_f — exact
+        // for the integrator (5.21), and binding only next to the floor, so coordination keeps
+        // the room the thesis gives it; once coordination is dropped as h_L's own row
+        // (5.29)–(5.30).
+        let floor = Row {
             a: [0.0, 0.0, 1.0],
             rhs: (p.v_m_floor() - v_m) / input.dt,
             class: RowClass::VmLower,
-            stages: 0b001,
-        });
+            stages: 0b0011,
+        };
+        let guard = Row {
+            a: upper.gain,
+            rhs: upper.rhs(g.beta_l),
+            class: RowClass::VmUpper,
+            stages: 0b0110,
+        };
+        self.rows.push(floor);
         self.rows.push(Row {
             a: lower.gain,
             rhs: lower.rhs(g.beta_l),
             class: RowClass::VmLower,
-            stages: 0b110,
+            stages: 0b1100,
         });
-        self.rows.push(Row {
-            a: upper.gain,
-            rhs: upper.rhs(g.beta_l),
-            class: RowClass::VmUpper,
-            stages: 0b010,
-        });
+        self.rows.push(guard);
         self.objective = Some(Objective {
             weights: [1.0, 1.0, g.w_eta],
             nominal: [input.u_nom.x, input.u_nom.y, 0.0],
             speed_limit: p.u_max.map(|max| SpeedLimit { max, axes: [0, 1] }),
         });
+        a.eta_range = (floor.rhs, guard.rhs / guard.a[2]);
         a
+    }
+
+    /// Stage 1's rows: each pairwise condition (5.26) with its own `h`, relaxed by the least
+    /// common slack that some `η ∈ [lo, hi]` (the floor and the upper guard) satisfies, plus a
+    /// hair so the feasible set is not a single point. `false` (no rows) without pairs.
+    fn push_balanced_rows(&mut self, (lo, hi): (f64, f64)) -> bool {
+        let beta = self.params.gains.beta_c;
+        self.pairs.clear();
+        self.pairs.extend(
+            self.values
+                .iter()
+                .filter(|(_, c)| *c == RowClass::Coordination)
+                .map(|(b, _)| *b),
+        );
+        let Some(slack) = shared_slack(&self.pairs, beta, lo, hi) else {
+            return false;
+        };
+        let slack = slack + 1e-3 * slack + 1e-12;
+        for b in &self.pairs {
+            self.rows.push(Row {
+                a: b.gain,
+                rhs: b.rhs(beta) - slack,
+                class: RowClass::Coordination,
+                stages: BALANCED,
+            });
+        }
+        true
     }
 
     /// The step's output from the filter's outcome.
@@ -691,7 +772,8 @@ impl Agent {
         let p = &self.params;
         let s = input.state;
         let relaxation = match out.resolution {
-            Resolution::Relaxed { stage: 1 } => Relaxation::Coordination,
+            Resolution::Relaxed { stage: 1 } => Relaxation::Balanced,
+            Resolution::Relaxed { stage: 2 } => Relaxation::Coordination,
             Resolution::Relaxed { .. } => Relaxation::UpperGuard,
             _ => Relaxation::None,
         };

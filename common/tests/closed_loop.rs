@@ -181,6 +181,81 @@ fn two_close_arrival_times_separate_by_delta_t() {
     assert!(t < 600.0, "took {t} s");
 }
 
+/// Three robots 15 s short of `δ_t` in a line, the last at its `V_m` floor (it cannot arrive
+/// later): the middle one is squeezed, so the composition (5.33) has no solution for it. The
+/// balanced stage lets it pass its deficit to the first, which has room ahead: the line opens
+/// to `δ_t` instead of freezing.
+#[test]
+fn a_squeezed_line_opens_to_delta_t() {
+    use homeward_common::agent::Relaxation;
+    let delta_t = 165.0;
+    let params = table_5_1_params(delta_t);
+    let (bat, floor) = (params.battery, params.v_m_floor());
+    let t_c = bat.full_discharge_time(floor);
+    let names = ["a", "b", "c"];
+    let mut robots: Vec<Robot> = (0..3)
+        .map(|k| {
+            let t = t_c - (2 - k) as f64 * (delta_t - 15.0);
+            let v_m = bat.discharge(bat.v0(), t).max(floor);
+            let x = Vec2::new(1.5 * (k as f64 - 1.0), 1.0);
+            Robot::new(names[k], x, v_m, delta_t)
+        })
+        .collect();
+    let mut balanced = 0;
+    let mut opened_at = None;
+    for k in 0..6_000 {
+        let snapshot: Vec<(f64, Phase)> = robots.iter().map(|r| (r.t_a, r.state.phase)).collect();
+        for (i, r) in robots.iter_mut().enumerate() {
+            let peers: Vec<PeerView<'_>> = (0..3)
+                .filter(|j| *j != i)
+                .map(|j| PeerView {
+                    id: names[j],
+                    t_a: snapshot[j].0,
+                    phase: snapshot[j].1,
+                })
+                .collect();
+            let out = r.step(Vec2::zeros(), &peers);
+            balanced += usize::from(out.diagnostics.relaxation == Relaxation::Balanced);
+            assert!(r.state.v_m >= floor - 1e-12, "V_m below its floor");
+        }
+        let gaps = [robots[1].t_a - robots[0].t_a, robots[2].t_a - robots[1].t_a];
+        if gaps.iter().all(|g| *g >= 0.99 * delta_t) {
+            opened_at = Some(k as f64 * DT);
+            break;
+        }
+    }
+    assert!(balanced > 0, "the squeeze never reached the balanced stage");
+    let t = opened_at.expect("the line opened");
+    assert!(t < 400.0, "took {t} s");
+}
+
+/// A robot next in line keeps `δ_t` from a peer that has just arrived (the thesis leaves
+/// charging robots out); one that arrived `δ_t` ago no longer counts.
+#[test]
+fn the_next_robot_keeps_delta_t_from_the_last_arrival() {
+    let delta_t = 165.0;
+    let params = table_5_1_params(delta_t);
+    let bat = params.battery;
+    // Own arrival 140 s ahead, the peer arrived 10 s ago: 15 s short.
+    let v_m = bat.discharge(8.1, 140.0);
+    let mut r = Robot::new("b", Vec2::new(1.5, 0.0), v_m, delta_t);
+    let recent = [PeerView {
+        id: "a",
+        t_a: -10.0,
+        phase: Phase::Charging,
+    }];
+    let out = r.step(Vec2::zeros(), &recent);
+    assert_eq!(out.diagnostics.peers_considered, 1);
+    assert!(out.eta < 0.0, "must arrive later: η = {}", out.eta);
+    let old = [PeerView {
+        id: "a",
+        t_a: -(delta_t + 1.0),
+        phase: Phase::Charging,
+    }];
+    let out = r.step(Vec2::zeros(), &old);
+    assert_eq!(out.diagnostics.peers_considered, 0);
+}
+
 mod invariants {
     use super::*;
     use homeward_common::agent::{AgentParams, StepError};

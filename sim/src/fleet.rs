@@ -108,9 +108,9 @@ pub struct RunSummary {
     pub fallbacks: u64,
     /// Agent steps solved only after relaxing rows.
     pub relaxations: u64,
-    /// Relaxations by how far they went: `[coordination dropped, also h_U]` (the floor `h_L`
-    /// and the energy row are never dropped).
-    pub relaxation_stages: [u64; 2],
+    /// Relaxations by how far they went: `[pairs balanced, coordination dropped, also h_U]`
+    /// (the floor `h_L` and the energy row are never dropped).
+    pub relaxation_stages: [u64; 3],
     /// Relaxations while the robot was returning (energy row binding).
     pub relaxations_returning: u64,
     /// Agent steps whose QP modified the nominal command.
@@ -497,8 +497,9 @@ impl Fleet {
             }
             let stage = match d.relaxation {
                 Relaxation::None => None,
-                Relaxation::Coordination => Some(0),
-                Relaxation::UpperGuard => Some(1),
+                Relaxation::Balanced => Some(0),
+                Relaxation::Coordination => Some(1),
+                Relaxation::UpperGuard => Some(2),
             };
             if let Some(stage) = stage {
                 self.summary.relaxations += 1;
@@ -771,7 +772,7 @@ impl Default for RunSummary {
             queueing: 0,
             fallbacks: 0,
             relaxations: 0,
-            relaxation_stages: [0; 2],
+            relaxation_stages: [0; 3],
             relaxations_returning: 0,
             modified: 0,
             mission_modified: 0,

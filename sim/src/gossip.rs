@@ -81,6 +81,10 @@ pub struct Gossip {
     in_flight: Vec<VecDeque<(f64, Estimate)>>,
     /// Per (receiver, sender): the latest delivered estimate.
     latest: Vec<Option<Estimate>>,
+    /// Per (receiver, sender): when the sender arrived at the station, as the receiver saw it
+    /// (the `sent` of the first charging estimate after one that was not; never earlier than
+    /// the true arrival, so a separation kept from it is kept from the arrival).
+    arrived: Vec<Option<f64>>,
     last_publish: Vec<f64>,
     rng: ChaCha8Rng,
 }
@@ -93,6 +97,7 @@ impl Gossip {
             n,
             in_flight: vec![VecDeque::new(); n * n],
             latest: vec![None; n * n],
+            arrived: vec![None; n * n],
             last_publish: vec![f64::NEG_INFINITY; n],
             rng,
         }
@@ -111,7 +116,7 @@ impl Gossip {
             }
             let k = receiver * self.n + sender;
             if self.cfg.delay <= 0.0 {
-                self.latest[k] = Some(estimate);
+                receive(&mut self.latest[k], &mut self.arrived[k], estimate);
             } else {
                 self.in_flight[k].push_back((now + self.cfg.delay, estimate));
             }
@@ -123,18 +128,21 @@ impl Gossip {
         if self.cfg.delay <= 0.0 {
             return;
         }
-        for (queue, latest) in self.in_flight.iter_mut().zip(self.latest.iter_mut()) {
+        let slots = self.latest.iter_mut().zip(self.arrived.iter_mut());
+        for (queue, (latest, arrived)) in self.in_flight.iter_mut().zip(slots) {
             while let Some((at, est)) = queue.front().copied() {
                 if at > now + 1e-9 {
                     break;
                 }
                 queue.pop_front();
-                *latest = Some(est);
+                receive(latest, arrived, est);
             }
         }
     }
 
-    /// What `receiver` knows at `now`: `(sender, aged T_a, phase)` for every fresh estimate.
+    /// What `receiver` knows at `now`: `(sender, aged T_a, phase)` for every fresh estimate;
+    /// for a charging sender `T_a` is its arrival, `arrived − now` (≤ 0), as the agent's
+    /// [`PeerView`](homeward_common::agent::PeerView) takes it.
     pub fn view(
         &self,
         receiver: usize,
@@ -145,9 +153,27 @@ impl Gossip {
             .filter_map(move |s| {
                 self.latest[receiver * self.n + s]
                     .filter(|e| now - e.sent <= self.cfg.max_age)
-                    .map(|e| (s, e.aged(now), e.phase))
+                    .map(|e| {
+                        let k = receiver * self.n + s;
+                        match (e.phase, self.arrived[k]) {
+                            (Phase::Charging, Some(at)) => (s, at - now, e.phase),
+                            _ => (s, e.aged(now), e.phase),
+                        }
+                    })
             })
     }
+}
+
+/// A delivered estimate replaces the last; a charging one after one that was not marks the
+/// arrival.
+fn receive(latest: &mut Option<Estimate>, arrived: &mut Option<f64>, est: Estimate) {
+    let was_charging = latest.is_some_and(|l| l.phase == Phase::Charging);
+    if est.phase != Phase::Charging {
+        *arrived = None;
+    } else if !was_charging {
+        *arrived = Some(est.sent);
+    }
+    *latest = Some(est);
 }
 
 #[cfg(test)]
@@ -188,6 +214,36 @@ mod tests {
         assert_eq!(
             g.view(1, 1.5).collect::<Vec<_>>(),
             vec![(0, 99.5, Phase::Mission)]
+        );
+    }
+
+    #[test]
+    fn a_charging_sender_is_seen_as_arrived_at_its_first_charging_estimate() {
+        let cfg = GossipConfig {
+            delay: 0.5,
+            ..GossipConfig::default()
+        };
+        let mut g = Gossip::new(cfg, 2, ChaCha8Rng::seed_from_u64(1));
+        let charging = |sent: f64| Estimate {
+            sent,
+            t_a: 900.0,
+            phase: Phase::Charging,
+        };
+        g.publish(0, est(9.0, 1.0));
+        g.publish(0, charging(10.0));
+        g.publish(0, charging(11.0));
+        g.deliver(11.5);
+        // Arrived at 10 s (as sent), seen at 12 s.
+        assert_eq!(
+            g.view(1, 12.0).collect::<Vec<_>>(),
+            vec![(0, -2.0, Phase::Charging)]
+        );
+        // Out again: its own T_a.
+        g.publish(0, est(12.0, 1100.0));
+        g.deliver(12.5);
+        assert_eq!(
+            g.view(1, 12.5).collect::<Vec<_>>(),
+            vec![(0, 1099.5, Phase::Mission)]
         );
     }
 

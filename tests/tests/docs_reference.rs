@@ -259,11 +259,8 @@ fn the_dashboard_page_documents_its_settings_rows_alarms_and_topics() {
     }
 }
 
-#[test]
-fn the_estimator_page_documents_every_setting_with_its_default_and_the_report() {
-    let text = page("estimator.md");
-    let defaults = serde_json::to_value(homeward_common::estimator::EstimatorSettings::default())
-        .expect("serialises");
+/// The `| \`name\` | meaning | default |` rows of `text` that do not show `defaults`' value.
+fn settings_table_misses(text: &str, defaults: serde_json::Value) -> Vec<String> {
     let obj = defaults.as_object().expect("a table");
     let mut absent = Vec::new();
     for (name, value) in obj {
@@ -281,6 +278,15 @@ fn the_estimator_page_documents_every_setting_with_its_default_and_the_report() 
             absent.push(format!("{name} = {shown}"));
         }
     }
+    absent
+}
+
+#[test]
+fn the_estimator_page_documents_every_setting_with_its_default_and_the_report() {
+    let text = page("estimator.md");
+    let defaults = serde_json::to_value(homeward_common::estimator::EstimatorSettings::default())
+        .expect("serialises");
+    let absent = settings_table_misses(&text, defaults);
     assert!(
         absent.is_empty(),
         "docs/estimator.md misses settings {absent:?}"
@@ -299,5 +305,26 @@ fn the_estimator_page_documents_every_setting_with_its_default_and_the_report() 
     assert!(
         undocumented.is_empty(),
         "docs/estimator.md misses report fields {undocumented:?}"
+    );
+}
+
+#[test]
+fn the_estimator_page_documents_the_power_fit() {
+    use homeward_common::estimator::power::{PowerFit, PowerFitSettings};
+    let text = page("estimator.md");
+    let section = &text[text.find("## FW2: the power model").expect("the section")..];
+    let defaults = serde_json::to_value(PowerFitSettings::default()).expect("serialises");
+    let absent = settings_table_misses(section, defaults);
+    assert!(
+        absent.is_empty(),
+        "the power fit misses settings {absent:?}"
+    );
+    let prior = homeward_common::power::UnicyclePower::scout_mini_with_payload().linear();
+    let fit = PowerFit::new(prior, PowerFitSettings::default()).expect("valid");
+    let fields = keys(serde_json::to_value(fit.report(0.5, 1.0)).expect("serialises"));
+    let undocumented = missing(section, fields.iter().map(String::as_str));
+    assert!(
+        undocumented.is_empty(),
+        "the power fit misses report fields {undocumented:?}"
     );
 }

@@ -259,6 +259,7 @@ impl AgentCore {
                 let relax = v.last().and_then(|l| l.out.as_ref()).map_or("none", |o| {
                     match o.diagnostics.relaxation {
                         homeward_common::agent::Relaxation::None => "none",
+                        homeward_common::agent::Relaxation::Balanced => "balanced",
                         homeward_common::agent::Relaxation::Coordination => "coordination",
                         homeward_common::agent::Relaxation::UpperGuard => "upper_guard",
                     }

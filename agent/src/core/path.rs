@@ -5,6 +5,7 @@
 
 use std::time::Instant;
 
+use homeward_common::estimator::power::{PowerFit, PowerReport};
 use homeward_common::filter::Resolution;
 use homeward_common::homing::{
     Admission, Homing, HomingInput, HomingParams, HomingStep, RobotModel,
@@ -59,6 +60,8 @@ pub struct PathMode {
     arrivals: u64,
     energy_on_arrival: Option<f64>,
     min_h_e: Option<f64>,
+    /// The online fit of (6.5), when `[power_fit]` is enabled.
+    power_fit: Option<PowerFit>,
 }
 
 fn mode_of(resolution: Resolution) -> CommandMode {
@@ -85,6 +88,12 @@ impl PathMode {
         // The first path starts at the robot: reset on the first telemetry.
         let homing = Homing::new(params, cfg.path.policy, params.station.center)
             .map_err(|e| ConfigError::invalid("path", e.to_string()))?;
+        let power_fit = cfg
+            .power_fit
+            .enabled
+            .then(|| PowerFit::new(params.robot.linear(), cfg.power_fit))
+            .transpose()
+            .map_err(|e| ConfigError::invalid(format!("power_fit.{}", e.name), e.to_string()))?;
         let map = match params.robot {
             RobotModel::Unicycle { reserve, .. } => Some(HandleMap {
                 handle: reserve.handle,
@@ -110,6 +119,7 @@ impl PathMode {
             arrivals: 0,
             energy_on_arrival: None,
             min_h_e: None,
+            power_fit,
         })
     }
 
@@ -199,6 +209,7 @@ impl PathMode {
         // E counts up from the last charge: a drop is a charge.
         let charged = self.sensed.is_some_and(|s| energy < s.energy - 1e-9);
         let power = t.power.unwrap_or_else(|| self.model_power());
+        self.fit_power(t, dt);
         let sensed = Sensed {
             stamp: t.stamp,
             position: Vec2::new(t.position[0], t.position[1]),
@@ -269,6 +280,31 @@ impl PathMode {
         }
     }
 
+    /// Feeds the power fit with the reported power and the command in force since the last
+    /// sample (the robot's own power only: none is modelled in its place, none while docked).
+    fn fit_power(&mut self, t: &Telemetry, dt: f64) {
+        let (Some(fit), Some(power)) = (self.power_fit.as_mut(), t.power) else {
+            return;
+        };
+        let docked = self.sensed.is_some_and(|s| self.homing.arrived(s.position));
+        if docked || self.sensed.is_none() {
+            return;
+        }
+        let (speed, turn) = match self.vw {
+            Some((v, w)) => (v.abs(), Some(w)),
+            None => (self.command.norm(), None),
+        };
+        if let Err(skip) = fit.observe(dt, speed, turn, power) {
+            tracing::trace!(reason = skip.as_str(), "power sample left out of the fit");
+        }
+    }
+
+    /// The power fit's figures and Lemma 12 with it, when the fit is on.
+    pub fn power_report(&self) -> Option<PowerReport> {
+        let s = self.stability;
+        self.power_fit.as_ref().map(|f| f.report(s.v_r, s.u_max))
+    }
+
     /// The last known position of the controlled point.
     pub fn known_position(&self) -> Option<Vec2> {
         self.sensed.map(|s| s.position)
@@ -321,6 +357,7 @@ impl PathMode {
             arrivals: self.arrivals,
             energy_on_arrival: self.energy_on_arrival,
             stability: self.stability,
+            power_fit: self.power_report(),
         }
     }
 }
@@ -341,6 +378,71 @@ mod tests {
             .load()
             .expect("valid path config");
         PathMode::new(&cfg).expect("path mode")
+    }
+
+    fn with(settings: &[&str]) -> PathMode {
+        let base = ["mode=path", "model.u_max=1.0", "path.e_nom=2000"];
+        let cfg: AgentConfig = Loader::new(ENV_PREFIX)
+            .overrides(
+                base.iter()
+                    .chain(settings)
+                    .map(|s| Override::parse_assignment("--set", s).expect("assignment")),
+            )
+            .load()
+            .expect("valid path config");
+        PathMode::new(&cfg).expect("path mode")
+    }
+
+    /// The robot reports the power of a drag four times the configured one while the core
+    /// commands it (`sqrt(m0/m2)` 0.87 → 0.44 m/s): the fit finds Lemma 12 broken at its
+    /// `v_r` = 0.5 m/s and the return underpriced.
+    #[test]
+    fn the_power_fit_learns_from_the_reported_power() {
+        use homeward_common::estimator::power::Lemma12;
+        let mut p = with(&["power_fit.enabled=true", "path.v_r=0.5"]);
+        let configured = p.params().robot.linear();
+        let heavy = homeward_common::power::PowerModel {
+            m2: 4.0 * configured.m2,
+            ..configured
+        };
+        // Far from the station, straight ahead at speeds the mission varies.
+        let mut stamp = 0.0;
+        for k in 0..3000 {
+            stamp += 0.1;
+            let v = 0.05 + 0.3 * (1.0 + (0.01 * f64::from(k)).sin());
+            let commanded = p.view().command;
+            let w = heavy.power(commanded[0].hypot(commanded[1]));
+            let t = Telemetry {
+                stamp,
+                position: [5.0, 0.0],
+                heading: None,
+                voltage: None,
+                energy: Some(1.0),
+                power: Some(w),
+            };
+            p.step(&t, 0.1, Vec2::new(v, 0.0));
+        }
+        let r = p.power_report().expect("the fit is on");
+        assert!(r.samples > 2000, "{r:?}");
+        assert!((r.fitted.m2 / heavy.m2 - 1.0).abs() < 0.1, "{r:?}");
+        assert_eq!(r.lemma_12, Lemma12::Broken, "{r:?}");
+        assert!(r.underpriced);
+        assert!(p.view().power_fit.is_some());
+        // Off by default: no fit, no report.
+        assert!(robot_io().power_report().is_none());
+    }
+
+    #[test]
+    fn the_power_fit_needs_path_mode() {
+        let cfg: Result<AgentConfig, _> = Loader::new(ENV_PREFIX)
+            .overrides(
+                ["power_fit.enabled=true"]
+                    .iter()
+                    .map(|s| Override::parse_assignment("--set", s).expect("assignment")),
+            )
+            .load();
+        let e = cfg.expect_err("refused in voltage mode");
+        assert!(e.to_string().contains("power_fit.enabled"), "{e}");
     }
 
     fn telemetry(position: [f64; 2], energy: Option<f64>) -> Telemetry {

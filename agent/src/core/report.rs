@@ -7,6 +7,7 @@ use crate::status::{
     Alarm, AlarmKind, CapacityView, DuplicateView, GossipCounters, PeerLine, PeersView,
     QuarantineView, StateView, Status, STATUS_SCHEMA,
 };
+use homeward_common::estimator::power::Lemma12;
 
 fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
     if sorted.is_empty() {
@@ -184,6 +185,31 @@ impl AgentCore {
                         .map_or("stopped", |c| c.mode.as_str())
                 ),
             });
+        }
+        if let Some((r, s)) = self
+            .path()
+            .and_then(|p| p.power_report().map(|r| (r, p.stability())))
+        {
+            if r.lemma_12 == Lemma12::Broken {
+                alarms.push(Alarm {
+                    kind: AlarmKind::PowerModelUnstable,
+                    since: now,
+                    message: format!(
+                        "with the fitted power model Lemma 12 fails: sqrt(m0/m2) in [{:.3}, {:.3}] m/s against v_r {} m/s and u_max {} m/s",
+                        r.v_star_bounds[0], r.v_star_bounds[1], s.v_r, s.u_max
+                    ),
+                });
+            }
+            if r.underpriced {
+                alarms.push(Alarm {
+                    kind: AlarmKind::ReturnUnderpriced,
+                    since: now,
+                    message: format!(
+                        "the return costs {:.1} J/m (at least {:.1}) by the fit, {:.1} J/m as configured: the reserve is priced low",
+                        r.per_metre, r.per_metre_bounds[0], r.per_metre_configured
+                    ),
+                });
+            }
         }
         if let Some(v) = self.voltage() {
             if let Some(r) = v.estimator().map(|e| e.report()).filter(|r| r.at_edge) {

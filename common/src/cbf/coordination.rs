@@ -57,6 +57,45 @@ pub fn pair_barrier(
     }
 }
 
+/// The least common slack `s ≥ 0` that makes every pairwise condition
+/// `ḣ_k ≥ −β h_k − s` feasible for one `η ∈ [lo, hi]`, with `ḣ_k = g_k η` (the pair
+/// barriers' `η` gains; their drift is zero): `s = max(0, −max_η min_k (g_k η + β h_k))`.
+/// The maximiser balances the worst pair on each side, so a robot squeezed between peers
+/// shares the deficit with its neighbours instead of freezing; they then feel it and pass it
+/// on, until a gap with room absorbs it. `None` without pairs, or with an empty interval.
+pub fn shared_slack(pairs: &[Barrier], beta: f64, lo: f64, hi: f64) -> Option<f64> {
+    // Written so that a NaN bound refuses too.
+    if pairs.is_empty() || lo.partial_cmp(&hi).is_none_or(|o| o.is_gt()) {
+        return None;
+    }
+    let worst = |eta: f64| {
+        pairs
+            .iter()
+            .map(|b| b.gain[2] * eta + beta * b.h)
+            .fold(f64::INFINITY, f64::min)
+    };
+    // No pair short at the η nearest zero: no slack (the common case, without a search).
+    if worst(0.0_f64.clamp(lo, hi)) >= 0.0 {
+        return Some(0.0);
+    }
+    // The minimum of lines is concave: a ternary search finds its maximum (flat parts of a
+    // concave function lie only at the top).
+    let (mut a, mut b) = (lo, hi);
+    // (2/3)^60 of the interval: far below what the rows' tolerance can tell apart. The slack
+    // is the value at the point found, so those rows are feasible there whatever the rest.
+    for _ in 0..60 {
+        let m1 = a + (b - a) / 3.0;
+        let m2 = b - (b - a) / 3.0;
+        if worst(m1) < worst(m2) {
+            a = m1;
+        } else {
+            b = m2;
+        }
+    }
+    let best = worst(0.5 * (a + b)).max(worst(lo)).max(worst(hi));
+    best.is_finite().then(|| (-best).max(0.0))
+}
+
 /// `h_L = k_p ln(V_m / V_lb)` (5.28); `ḣ_L = k_p η / V_m` (5.29).
 pub fn lower_bound_barrier(v_m: f64, v_lb: f64, k_p: f64) -> Barrier {
     Barrier {
@@ -171,6 +210,37 @@ mod tests {
         assert_eq!(upper_bound_barrier(7.9, 7.9, 1.0).h, 0.0);
         assert!(lower_bound_barrier(7.5, 7.2, 1.0).gain[2] > 0.0);
         assert!(upper_bound_barrier(7.5, 7.9, 1.0).gain[2] < 0.0);
+    }
+
+    fn pair(h: f64, g: f64) -> Barrier {
+        Barrier {
+            h,
+            drift: 0.0,
+            gain: [0.0, 0.0, g],
+        }
+    }
+
+    #[test]
+    fn shared_slack_balances_a_squeeze() {
+        let beta = 0.05;
+        // Behind and ahead both short by the same amount, equal gains: no η helps one without
+        // hurting the other, so the slack is the deficit itself (at η = 0).
+        let squeeze = [pair(-0.04, 2.0), pair(-0.04, -2.0)];
+        let s = shared_slack(&squeeze, beta, -1.0, 1.0).expect("pairs");
+        assert!((s - beta * 0.04).abs() < 1e-9, "{s}");
+        // One side short, the other with room: the balance point spends half the room,
+        // g η = β (h_a − h_b) / 2, and the slack is the mean deficit.
+        let lopsided = [pair(-0.04, 2.0), pair(0.02, -2.0)];
+        let s = shared_slack(&lopsided, beta, -1.0, 1.0).expect("pairs");
+        assert!((s - beta * 0.01).abs() < 1e-9, "{s}");
+        // Room enough: no slack.
+        let roomy = [pair(-0.01, 2.0), pair(0.5, -2.0)];
+        assert_eq!(shared_slack(&roomy, beta, -1.0, 1.0), Some(0.0));
+        // A bound on η can make it larger: pushed against the floor (η ≥ 0).
+        let floored = shared_slack(&[pair(-0.04, -2.0)], beta, 0.0, 1.0).expect("pairs");
+        assert!((floored - beta * 0.04).abs() < 1e-9, "{floored}");
+        assert_eq!(shared_slack(&[], beta, -1.0, 1.0), None);
+        assert_eq!(shared_slack(&squeeze, beta, 1.0, -1.0), None);
     }
 
     #[test]

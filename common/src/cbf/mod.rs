@@ -8,7 +8,8 @@ pub mod coordination;
 pub mod energy;
 
 pub use coordination::{
-    compose, lower_bound_barrier, pair_barrier, upper_bound_barrier, Composition, TieBreak,
+    compose, lower_bound_barrier, pair_barrier, shared_slack, upper_bound_barrier, Composition,
+    TieBreak,
 };
 pub use energy::{energy_barrier, ChargingStation};
 

@@ -10,7 +10,10 @@
 
 pub mod filter;
 pub mod fit;
+pub mod power;
 
+#[cfg(test)]
+mod power_tests;
 #[cfg(test)]
 mod tests;
 
@@ -88,24 +91,43 @@ impl Default for EstimatorSettings {
     }
 }
 
-/// A setting out of range, named.
+/// A setting out of range, named with its section (`estimator`, `power_fit`).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("estimator.{name} = {value}: {why}")]
+#[error("{section}.{name} = {value}: {why}")]
 pub struct SettingsError {
+    pub section: &'static str,
     pub name: &'static str,
     pub value: f64,
     pub why: &'static str,
+}
+
+impl SettingsError {
+    /// `Ok` when `ok` holds and `value` is finite; the named error otherwise.
+    pub(crate) fn check(
+        section: &'static str,
+        name: &'static str,
+        value: f64,
+        ok: bool,
+        why: &'static str,
+    ) -> Result<(), SettingsError> {
+        if ok && value.is_finite() {
+            Ok(())
+        } else {
+            Err(SettingsError {
+                section,
+                name,
+                value,
+                why,
+            })
+        }
+    }
 }
 
 impl EstimatorSettings {
     /// Check every setting; the error names the first bad one.
     pub fn validate(&self) -> Result<(), SettingsError> {
         let check = |name, value: f64, ok: bool, why| {
-            if ok && value.is_finite() {
-                Ok(())
-            } else {
-                Err(SettingsError { name, value, why })
-            }
+            SettingsError::check("estimator", name, value, ok, why)
         };
         check(
             "k_e_range",

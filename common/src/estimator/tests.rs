@@ -18,7 +18,7 @@ fn on() -> EstimatorSettings {
     }
 }
 
-fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+pub(super) fn gauss(rng: &mut ChaCha8Rng) -> f64 {
     let u1: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
     let u2: f64 = rng.gen();
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()

@@ -239,6 +239,19 @@ impl<S: StageSolver> SafetyFilter<S> {
         stages: u8,
         fallback: [f64; DIM],
     ) -> FilterOutcome {
+        self.filter_stages(objective, rows, 0..stages, fallback)
+    }
+
+    /// Run the filter over the stages `stages` only (a caller that builds a later stage's rows
+    /// only when the earlier ones failed); the nominal command may pass through only when the
+    /// range starts at stage 0.
+    pub fn filter_stages(
+        &mut self,
+        objective: &Objective,
+        rows: &[Row],
+        stages: std::ops::Range<u8>,
+        fallback: [f64; DIM],
+    ) -> FilterOutcome {
         let data_finite = objective
             .weights
             .iter()
@@ -263,16 +276,21 @@ impl<S: StageSolver> SafetyFilter<S> {
         if !data_finite {
             return out;
         }
-        if self.accepts(objective, rows, 0, &objective.nominal) {
+        if stages.start == 0 && self.accepts(objective, rows, 0, &objective.nominal) {
             out.z = objective.nominal;
             out.resolution = Resolution::PassedThrough;
             return out;
         }
         let mut reason = FallbackReason::Infeasible;
-        for stage in 0..stages {
+        for stage in stages {
             self.scratch.clear();
             self.scratch
                 .extend(rows.iter().filter(|r| r.in_stage(stage)).copied());
+            if axis_bounds_conflict(objective, &self.scratch, self.settings.row_tol) {
+                // Two rows on one variable alone contradict each other (a squeeze between
+                // peers): no solver could return a point the acceptance test passes.
+                continue;
+            }
             let (z, report) = self.solver.solve_stage(objective, &self.scratch);
             out.solves += 1;
             out.iterations += report.iterations;
@@ -295,6 +313,40 @@ impl<S: StageSolver> SafetyFilter<S> {
         out.resolution = Resolution::Fallback { reason };
         out
     }
+}
+
+/// Whether the rows that act on one variable alone bound it to an empty interval by more than
+/// the acceptance tolerance, so that no point could pass [`SafetyFilter::accepts`]: the stage
+/// is skipped without a solve (a squeeze between peers would otherwise cost an interior-point
+/// solve to prove it infeasible).
+fn axis_bounds_conflict(objective: &Objective, rows: &[Row], tol: f64) -> bool {
+    (0..DIM).any(|axis| {
+        // (bound, |rhs|, |gain|) of the tightest lower and upper bound.
+        let (mut lo, mut hi) = ((f64::NEG_INFINITY, 0.0, 1.0), (f64::INFINITY, 0.0, 1.0));
+        for r in rows {
+            let g = r.a[axis];
+            if g == 0.0 || (0..DIM).any(|k| k != axis && r.a[k] != 0.0) {
+                continue;
+            }
+            let bound = (r.rhs / g, r.rhs.abs(), g.abs());
+            if g > 0.0 && bound.0 > lo.0 {
+                lo = bound;
+            } else if g < 0.0 && bound.0 < hi.0 {
+                hi = bound;
+            }
+        }
+        if !(lo.0.is_finite() && hi.0.is_finite() && lo.0 > hi.0) {
+            return false;
+        }
+        // An accepted z may miss a row by tol (1 + |rhs| + |g| ‖z‖); bound ‖z‖ generously.
+        let u = objective.speed_limit.map_or_else(
+            || norm(&objective.nominal),
+            |l| l.max.max(norm(&objective.nominal)),
+        );
+        let z = u + lo.0.abs() + hi.0.abs();
+        let slack = |(_, r, g): (f64, f64, f64)| tol * (1.0 + r + g * z) / g;
+        lo.0 - hi.0 > 2.0 * (slack(lo) + slack(hi))
+    })
 }
 
 /// Remove the solver's tolerance-sized overshoot of the speed limit.

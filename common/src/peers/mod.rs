@@ -75,7 +75,7 @@ pub use rivals::MAX_RIVALS;
 use crate::agent::PeerView;
 use crate::ids::RobotId;
 use crate::wire::{self, Estimate, Phase};
-use plausibility::Tracking;
+use plausibility::{at_station, Tracking};
 
 /// Whether `seq` runs further ahead of `last_seq` than a sender could have counted in
 /// `elapsed` fleet seconds since `last_seq` arrived: `slack` estimates at once, then
@@ -134,6 +134,9 @@ pub struct PeerEntry {
     quarantine: Option<Quarantine>,
     /// Verdicts that opened a quarantine, all incarnations.
     offences: u32,
+    /// s, fleet time of the robot's arrival at the station, while it charges: the stamp of
+    /// its first charging estimate seen at the station (never earlier than the arrival).
+    arrived: Option<f64>,
 }
 
 impl PeerEntry {
@@ -147,12 +150,19 @@ impl PeerEntry {
             tracking: Tracking::default(),
             quarantine: None,
             offences: 0,
+            arrived: None,
         }
     }
 
     /// Stores the next accepted estimate of this stream, then judges it; a verdict is
     /// counted in `suspected` and quarantines the stream.
     fn accept(&mut self, e: Estimate, now: f64, cfg: &PeerTableConfig, suspected: &mut [u64]) {
+        let was_charging = self.accepted > 0 && self.estimate.phase == Phase::Charging;
+        self.arrived = match (e.phase, self.arrived) {
+            (Phase::Charging, Some(at)) if was_charging => Some(at),
+            (Phase::Charging, _) => at_station(&e, cfg).then_some(e.stamp),
+            _ => None,
+        };
         self.estimate = e;
         self.received_at = now;
         self.accepted += 1;
@@ -539,10 +549,14 @@ impl PeerTable {
     /// to `now`; rival incarnations of a robot id included.
     pub fn view<'a>(&'a self, now: f64, out: &mut Vec<PeerView<'a>>) {
         out.clear();
-        out.extend(self.peers_in_view(now).map(|(robot, entry)| PeerView {
-            id: robot.as_str(),
-            t_a: entry.estimate.t_a_at(now),
-            phase: entry.estimate.phase,
+        out.extend(self.peers_in_view(now).map(|(robot, entry)| {
+            PeerView {
+                id: robot.as_str(),
+                t_a: entry
+                    .arrived
+                    .map_or(entry.estimate.t_a_at(now), |at| at - now),
+                phase: entry.estimate.phase,
+            }
         }));
     }
 

@@ -154,6 +154,16 @@ fn reachable(e: &Estimate, cfg: &PeerTableConfig) -> bool {
     e.t_a >= drive - cfg.t_a_tolerance
 }
 
+/// Whether a charging estimate places the robot at the station (always, when the site is not
+/// configured): only then does it count as an arrival the next robot keeps `δ_t` from.
+pub(super) fn at_station(e: &Estimate, cfg: &PeerTableConfig) -> bool {
+    cfg.station.as_ref().is_none_or(|site| {
+        let d = (e.position[0] - site.center[0]).hypot(e.position[1] - site.center[1]);
+        // 1 % for rounding in the sender's distance test.
+        d <= 1.01 * site.radius
+    })
+}
+
 fn arrival_consistent(e: &Estimate, cfg: &PeerTableConfig) -> bool {
     let Some(b) = model(&e.discharge) else {
         return false;

@@ -203,7 +203,7 @@ pub struct Board {
 }
 
 /// Every alarm a row can carry.
-pub const ALARMS: [&str; 10] = [
+pub const ALARMS: [&str; 12] = [
     "below_floor",
     "low_margin",
     "stale",
@@ -214,6 +214,8 @@ pub const ALARMS: [&str; 10] = [
     "input_lost",
     "peer_quarantined",
     "battery_out_of_range",
+    "power_model_unstable",
+    "return_underpriced",
 ];
 
 /// Share of `δ_t` a predicted gap may fall short by before it is drawn as a conflict (the
@@ -495,6 +497,8 @@ impl Board {
                 AlarmKind::DuplicateId => "duplicate_id",
                 AlarmKind::PeerQuarantined => "peer_quarantined",
                 AlarmKind::BatteryOutOfRange => "battery_out_of_range",
+                AlarmKind::PowerModelUnstable => "power_model_unstable",
+                AlarmKind::ReturnUnderpriced => "return_underpriced",
             });
         }
         alarms

@@ -4,6 +4,7 @@ use super::*;
 use crate::battery::ExponentialBattery;
 use crate::wire::{Discharge, ESTIMATE_SCHEMA_VERSION};
 
+mod arrivals;
 mod bounds;
 mod capacity;
 mod honest;
