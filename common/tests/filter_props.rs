@@ -343,7 +343,8 @@ fn contradictory_rows_are_relaxed_in_stage_order_then_fall_back() {
     let out = f.filter(&objective([0.0; DIM]), &rows, 2, [9.0; DIM]);
     assert_eq!(out.resolution, Resolution::Relaxed { stage: 1 });
     assert!((out.z[0] - 1.0).abs() < 1e-7);
-    assert_eq!(out.solves, 2);
+    // Stage 0's two rows on z0 alone contradict each other: skipped without a solve.
+    assert_eq!(out.solves, 1);
     // Kept in every stage: nothing to relax, the fallback is returned.
     let rows = [
         row([1.0, 0.0, 0.0], 1.0, 0b11),
@@ -357,6 +358,15 @@ fn contradictory_rows_are_relaxed_in_stage_order_then_fall_back() {
         }
     );
     assert_eq!(out.z, [9.0; DIM]);
+    assert_eq!(out.solves, 0, "both stages are contradictory on z0 alone");
+    // Apart by less than the acceptance tolerance they are not taken as contradictory: the
+    // solver is asked.
+    let rows = [
+        row([1.0, 0.0, 0.0], 1.0, 0b11),
+        row([-1.0, 0.0, 0.0], -1.0 + 1e-9, 0b11),
+    ];
+    let out = f.filter(&objective([0.0; DIM]), &rows, 2, [9.0; DIM]);
+    assert!(out.solves >= 1, "{out:?}");
 }
 
 #[test]
