@@ -256,6 +256,36 @@ fn the_next_robot_keeps_delta_t_from_the_last_arrival() {
     assert_eq!(out.diagnostics.peers_considered, 0);
 }
 
+#[test]
+fn the_spacing_guard_widens_the_separation_the_pairs_keep() {
+    let delta_t = 100.0;
+    let bat = table_5_1_params(delta_t).battery;
+    // The peer arrives 101 s after this robot: 1 % more than δ_t, 0.5 % less than δ_t·1.015.
+    let v_m = bat.discharge(8.1, 300.0);
+    let peer = [PeerView {
+        id: "b",
+        t_a: 401.0,
+        phase: Phase::Mission,
+    }];
+    let mut plain = Robot::new("a", Vec2::new(1.5, 0.0), v_m, delta_t);
+    let out = plain.step(Vec2::zeros(), &peer);
+    let h = out.diagnostics.h_c_pair_min.expect("a pair");
+    assert!(h > 0.0, "without a guard the pair has room: h = {h}");
+    let mut guarded = Robot::new("a", Vec2::new(1.5, 0.0), v_m, delta_t);
+    guarded.agent.set_spacing_guard(0.015).expect("in range");
+    let out = guarded.step(Vec2::zeros(), &peer);
+    let h = out.diagnostics.h_c_pair_min.expect("a pair");
+    assert!(h < 0.0, "with the guard it is short: h = {h}");
+    assert!(out.eta > 0.0, "must arrive earlier: η = {}", out.eta);
+    assert_eq!(
+        out.diagnostics.delta_t, delta_t,
+        "the agreed δ_t is reported"
+    );
+    for bad in [-0.01, 0.25, f64::NAN] {
+        assert!(guarded.agent.set_spacing_guard(bad).is_err(), "{bad}");
+    }
+}
+
 mod invariants {
     use super::*;
     use homeward_common::agent::{AgentParams, StepError};

@@ -13,6 +13,10 @@ use serde::Serialize;
 pub struct Condition {
     pub name: &'static str,
     pub truth: TruthConfig,
+    /// Whether the spacing claim (99 % of the pairs within `δ_t − 1 %`) is made under it;
+    /// `false` for a stress condition beyond what the defaults are said to tolerate, where
+    /// only the energy guarantee is claimed.
+    pub spacing_claimed: bool,
 }
 
 const NONE: TruthConfig = TruthConfig::EXACT;
@@ -24,14 +28,16 @@ const SPREAD_5: TruthConfig = TruthConfig {
 };
 
 /// The conditions, in the order the report lists them.
-pub const CONDITIONS: [Condition; 8] = [
+pub const CONDITIONS: [Condition; 9] = [
     Condition {
         name: "exact",
         truth: NONE,
+        spacing_claimed: true,
     },
     Condition {
         name: "spread_5",
         truth: SPREAD_5,
+        spacing_claimed: true,
     },
     Condition {
         name: "spread_10",
@@ -40,6 +46,7 @@ pub const CONDITIONS: [Condition; 8] = [
             k_b_spread: 0.10,
             ..NONE
         },
+        spacing_claimed: true,
     },
     Condition {
         name: "fast_10",
@@ -47,6 +54,7 @@ pub const CONDITIONS: [Condition; 8] = [
             k_e_mismatch: 0.10,
             ..NONE
         },
+        spacing_claimed: true,
     },
     Condition {
         name: "noise_10mv",
@@ -54,6 +62,15 @@ pub const CONDITIONS: [Condition; 8] = [
             noise_std: 0.01,
             ..SPREAD_5
         },
+        spacing_claimed: true,
+    },
+    Condition {
+        name: "noise_20mv",
+        truth: TruthConfig {
+            noise_std: 0.02,
+            ..SPREAD_5
+        },
+        spacing_claimed: false,
     },
     Condition {
         name: "ageing",
@@ -61,6 +78,7 @@ pub const CONDITIONS: [Condition; 8] = [
             ageing: 0.005,
             ..SPREAD_5
         },
+        spacing_claimed: true,
     },
     Condition {
         name: "sag",
@@ -68,6 +86,7 @@ pub const CONDITIONS: [Condition; 8] = [
             sag: 0.1,
             ..SPREAD_5
         },
+        spacing_claimed: true,
     },
     Condition {
         name: "all",
@@ -79,6 +98,7 @@ pub const CONDITIONS: [Condition; 8] = [
             sag: 0.1,
             ..NONE
         },
+        spacing_claimed: true,
     },
 ];
 

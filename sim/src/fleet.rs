@@ -278,12 +278,17 @@ impl Fleet {
         let initial_v_m = s.initial_v_ms()?;
         let mut robots = Vec::with_capacity(n);
         for (k, (p, heading)) in poses.iter().enumerate() {
-            let agent =
-                Agent::new(ids[k].clone(), params.clone()).map_err(|source| SimError::Step {
-                    robot: k,
-                    time: 0.0,
-                    source,
-                })?;
+            let step_error = |source| SimError::Step {
+                robot: k,
+                time: 0.0,
+                source,
+            };
+            let mut agent = Agent::new(ids[k].clone(), params.clone()).map_err(step_error)?;
+            if s.estimator.enabled {
+                agent
+                    .set_spacing_guard(s.estimator.spacing_guard)
+                    .map_err(step_error)?;
+            }
             let heading = match s.body.kinematics {
                 Kinematics::SingleIntegrator => 0.0,
                 Kinematics::Unicycle { .. } => *heading,

@@ -109,8 +109,16 @@ impl VoltageMode {
         }
     }
 
-    /// Fit the battery online with `estimator` (its configured model is this agent's).
+    /// Fit the battery online with `estimator` (its configured model is this agent's); the
+    /// pairwise barriers then keep its `spacing_guard` (validated with its settings).
     pub fn with_estimator(mut self, estimator: BatteryEstimator) -> Self {
+        if self
+            .agent
+            .set_spacing_guard(estimator.settings().spacing_guard)
+            .is_err()
+        {
+            self.model_refused += 1;
+        }
         self.estimator = Some(estimator);
         self
     }

@@ -75,7 +75,9 @@ impl Sums {
         // Var(a) = r (C N C)_00 for the weights' own sums N.
         let u0 = c00 * self.n0 + c01 * self.n1;
         let u1 = c00 * self.n1 + c01 * self.n2;
-        let var = r * (u0 * c00 + u1 * c01);
+        // The data's part, plus the slope prior's: its error e_b enters `a` as c01 pb e_b,
+        // with Var(e_b) = r / pb.
+        let var = r * (u0 * c00 + u1 * c01) + r * c01 * c01 * pb;
         (a, var.max(0.0))
     }
 }
@@ -175,6 +177,68 @@ mod tests {
         let (a, sd) = f.estimate().expect("started");
         assert!((a - (v + 2e-4)).abs() < 1e-5, "{a} vs {v}");
         assert!(sd < 3e-3 && sd > 5e-4, "sd {sd}");
+    }
+
+    /// Gaussian noise of sd `sd` from a small deterministic generator (Box–Muller on an LCG).
+    fn noise(state: &mut u64, sd: f64) -> f64 {
+        let mut uniform = || {
+            *state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((*state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (u1, u2) = (uniform(), uniform());
+        sd * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    /// Runs `trials` fresh filters over `samples` 10 mV-noisy samples of a line of slope
+    /// −6e-4 V/s with `slope` as the prior; returns (share of the trials whose last level lay
+    /// within 2.58 sd of the truth, mean sd).
+    fn coverage(slope: (f64, f64), window: f64, samples: u32, trials: u32) -> (f64, f64) {
+        let (r, rate) = (1e-4, -6e-4);
+        let mut state = 7;
+        let (mut inside, mut sd_sum) = (0u32, 0.0);
+        for _ in 0..trials {
+            let mut f = VoltageLevel::default();
+            let mut v = 7.8;
+            for _ in 0..samples {
+                v += rate * 0.1;
+                f.step(0.1, v + noise(&mut state, 0.01), r, slope, window, 5.0);
+            }
+            let (a, sd) = f.estimate().expect("started");
+            sd_sum += sd;
+            if (a - v).abs() <= 2.58 * sd {
+                inside += 1;
+            }
+        }
+        (
+            f64::from(inside) / f64::from(trials),
+            sd_sum / f64::from(trials),
+        )
+    }
+
+    #[test]
+    fn the_level_bound_covers_the_truth_and_narrows_with_what_is_known() {
+        let free = (0.0, 1e-2);
+        // A long trace: a 30 s window is ~1.7 times narrower than a 10 s one.
+        let (c10, sd10) = coverage(free, 10.0, 3000, 400);
+        let (c30, sd30) = coverage(free, 30.0, 3000, 400);
+        assert!(sd30 < 0.65 * sd10, "sd {sd30} vs {sd10}");
+        // 3 s after a start: a slope the model knows narrows the bound...
+        let (c_free, sd_free) = coverage(free, 30.0, 30, 2000);
+        let (c_known, sd_known) = coverage((-6e-4, 2e-5), 30.0, 30, 2000);
+        assert!(sd_known < 0.6 * sd_free, "sd {sd_known} vs {sd_free}");
+        // ...and a prior one standard deviation off stays covered, its own error in the bound.
+        let (c_off, _) = coverage((-6e-4 - 2e-4, 2e-4), 30.0, 30, 2000);
+        for (name, share) in [
+            ("10 s", c10),
+            ("30 s", c30),
+            ("free start", c_free),
+            ("known start", c_known),
+            ("off start", c_off),
+        ] {
+            assert!(share > 0.97, "{name}: covered in {share}");
+        }
     }
 
     #[test]

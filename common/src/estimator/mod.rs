@@ -28,6 +28,12 @@ use fit::{DischargeFit, FitPrior};
 /// arrival time is finite.
 pub const FLOOR_GUARD: f64 = 0.02;
 
+/// V/s, the least standard deviation of the slope prior of the voltage's local fit.
+pub const SLOPE_SD_FLOOR: f64 = 2e-5;
+
+/// The largest `spacing_guard` (a fifth of `δ_t`; more is a different `δ_t`).
+pub const MAX_SPACING_GUARD: f64 = 0.2;
+
 /// Version of the persisted state's layout.
 pub const STATE_VERSION: u32 = 1;
 
@@ -67,6 +73,11 @@ pub struct EstimatorSettings {
     pub ageing_allowance: f64,
     /// Samples between two refits of the posterior. Default 10.
     pub refit_every: u32,
+    /// Share of `δ_t` added to the separation the pairwise barriers keep while the fit is in
+    /// use: fitted arrival times are predictions, and their error over `δ_t` (and the lag of
+    /// the barriers behind models that keep moving) would otherwise come off the separation.
+    /// Default 0.015.
+    pub spacing_guard: f64,
 }
 
 impl Default for EstimatorSettings {
@@ -83,10 +94,11 @@ impl Default for EstimatorSettings {
             grid_points: 81,
             credible_mass: 0.99,
             bound_sigmas: 2.58,
-            window_s: 10.0,
+            window_s: 30.0,
             gate_sigmas: 5.0,
             ageing_allowance: 0.005,
             refit_every: 10,
+            spacing_guard: 0.015,
         }
     }
 }
@@ -202,6 +214,12 @@ impl EstimatorSettings {
             self.ageing_allowance,
             self.ageing_allowance >= 0.0,
             "must be >= 0",
+        )?;
+        check(
+            "spacing_guard",
+            self.spacing_guard,
+            (0.0..=MAX_SPACING_GUARD).contains(&self.spacing_guard),
+            "must lie in [0, 0.2]",
         )?;
         let r = f64::from(self.refit_every);
         check("refit_every", r, self.refit_every >= 1, "must be >= 1")
@@ -420,6 +438,9 @@ impl BatteryEstimator {
         let v0 = self.configured.v0();
         let post = self.fit.posterior();
         let (k_e, _) = self.fit.k_e_mean();
+        // Aged forward like the conservative side: the evidence is on average this many
+        // charges old, and the pack has been ageing since (docs/estimator.md).
+        let k_e = k_e * (1.0 + self.settings.ageing_allowance * self.fit.evidence_age());
         let floor: f64 = post.iter().map(|g| g.weight * g.floor(v0).0).sum();
         let floor = floor.min(self.v_lb - FLOOR_GUARD);
         ExponentialBattery::new(v0, v0 - floor, k_e).unwrap_or(self.configured)
@@ -451,8 +472,7 @@ impl BatteryEstimator {
         let z = measured + sag_c * load;
         let r = self.fit.noise_std().powi(2);
         let v_now = self.filter.estimate().map_or(z, |(v, _)| v);
-        let rate = -k_e * (v_now - floor);
-        let slope = (rate, rate.abs() + 1e-4);
+        let slope = self.slope_prior(v_now, floor, k_e);
         let s = &self.settings;
         let correction = self.filter.step(dt, z, r, slope, s.window_s, s.gate_sigmas);
         match correction {
@@ -481,6 +501,26 @@ impl BatteryEstimator {
         let margin = self.settings.bound_sigmas * sd;
         self.last = Some((v, margin));
         self.reading(v, margin)
+    }
+
+    /// The prior `(mean, sd)` of `dV/dt` at `v_now` from the model: `−k_e (V − floor)`, its
+    /// spread from the posterior's of `k_e` and of the floor, the ageing the conservative
+    /// model allows for, and [`SLOPE_SD_FLOOR`] for what the model does not describe.
+    fn slope_prior(&self, v_now: f64, floor: f64, k_e: f64) -> (f64, f64) {
+        let above = (v_now - floor).max(0.0);
+        let rate = -k_e * above;
+        let (k_mean, k_sd) = self.fit.k_e_mean();
+        let floor_sd = self
+            .fit
+            .map()
+            .map_or(f64::INFINITY, |g| g.cov[1][1].max(0.0).sqrt());
+        let ageing = self.settings.ageing_allowance * self.fit.evidence_age() * k_mean;
+        let sd = (above * (k_sd + ageing)).hypot(k_e * floor_sd) + SLOPE_SD_FLOOR;
+        if sd.is_finite() {
+            (rate, sd)
+        } else {
+            (rate, rate.abs() + 1e-4)
+        }
     }
 
     /// The most probable model `(floor, k_e)` and the lower bound of the sag, for the voltage.

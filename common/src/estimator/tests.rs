@@ -87,6 +87,13 @@ fn default_settings_are_valid_and_bad_ones_are_named() {
         ..EstimatorSettings::default()
     };
     assert_eq!(bad.validate().map_err(|e| e.name), Err("noise_std"));
+    for guard in [-0.01, 0.25] {
+        let bad = EstimatorSettings {
+            spacing_guard: guard,
+            ..EstimatorSettings::default()
+        };
+        assert_eq!(bad.validate().map_err(|e| e.name), Err("spacing_guard"));
+    }
 }
 
 #[test]

@@ -131,17 +131,22 @@ pub fn run(args: &BatteryArgs) -> ExitCode {
         let [off, on] = pair else { continue };
         let mut parts = on.scenario.splitn(3, '.');
         let (scenario, condition) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
+        let claimed = CONDITIONS
+            .iter()
+            .find(|c| c.name == condition)
+            .is_none_or(|c| c.spacing_claimed);
+        let mark = if claimed { "" } else { " (energy only)" };
         println!(
-            "| {scenario} | {condition} | {} | {} |",
+            "| {scenario} | {condition}{mark} | {} | {} |",
             line(off),
             line(on)
         );
         ok &= on.runs_with_voltage_violation == 0
-            && on.late_below_tolerance as f64 <= 0.01 * on.late_pairs as f64
-            && on.runs_completed == on.runs;
+            && on.runs_completed == on.runs
+            && (!claimed || on.late_below_tolerance as f64 <= 0.01 * on.late_pairs as f64);
     }
     println!(
-        "estimator on: no V < V_lb and >= 99 % of the pairs after the second cycle within delta_t - 1 %: {}",
+        "estimator on: no V < V_lb, and >= 99 % of the pairs after the second cycle within delta_t - 1 % (conditions not marked energy only): {}",
         if ok { "HOLD" } else { "FAIL" }
     );
     println!("campaign wall time {:.1} s", result.wall_seconds);

@@ -217,7 +217,7 @@ impl Tolerance {
 
 fn load_scenario(spec: &str) -> anyhow::Result<Scenario> {
     if BUILT_IN.contains(&spec) {
-        return Scenario::built_in(spec).map_err(|e| anyhow!("{e}"));
+        return Scenario::built_in(spec).map_err(anyhow::Error::from);
     }
     let path = Path::new(spec);
     if !path.is_file() {
@@ -327,10 +327,10 @@ fn endpoint(port: u16) -> String {
 /// the spread of `initial_v_m`), moved strictly inside the agent's admissible open interval
 /// `(V_lb + margin, v_m_max)`.
 fn initial_v_ms(s: &Scenario) -> anyhow::Result<Vec<f64>> {
-    let p = s.agent_params().map_err(|e| anyhow!("{e}"))?;
+    let p = s.agent_params()?;
     let (lo, hi) = (p.v_m_floor(), p.v_m_max);
     let inset = 1e-4 * (hi - lo);
-    let v = s.initial_v_ms().map_err(|e| anyhow!("{e}"))?;
+    let v = s.initial_v_ms()?;
     Ok(v.into_iter()
         .map(|v| v.clamp(lo + inset, hi - inset))
         .collect())
@@ -348,7 +348,7 @@ impl Plan {
         scenario.cycles = args.cycles;
         scenario
             .validate()
-            .map_err(|e| anyhow!("scenario `{}`: {e}", scenario.name))?;
+            .with_context(|| format!("scenario `{}`", scenario.name))?;
         if !(args.speedup.is_finite() && args.speedup > 0.0 && args.speedup <= 1000.0) {
             bail!("--speedup must be in (0, 1000], got {}", args.speedup);
         }
@@ -365,8 +365,8 @@ impl Plan {
                 bail!("{flag} must be in (0, 200] Hz, got {v}");
             }
         }
-        let capacity = scenario.capacity().map_err(|e| anyhow!("{e}"))?;
-        let verdict = scenario.capacity_verdict().map_err(|e| anyhow!("{e}"))?;
+        let capacity = scenario.capacity()?;
+        let verdict = scenario.capacity_verdict()?;
         for v in &verdict.violations {
             eprintln!(
                 "{}: scenario `{}` with {} robots is INFEASIBLE: {v}",
@@ -388,8 +388,8 @@ impl Plan {
                 capacity.delta_t_cr()
             );
         }
-        let fleet = FleetId::new(args.fleet.as_str()).map_err(|e| anyhow!("--fleet: {e}"))?;
-        let station = StationId::new(STATION_ID).map_err(|e| anyhow!("{e}"))?;
+        let fleet = FleetId::new(args.fleet.as_str()).context("--fleet")?;
+        let station = StationId::new(STATION_ID)?;
         let agent_bin = find_bin("homeward-agent", "--agent-bin", args.agent_bin.as_deref())?;
         let station_bin = find_bin(
             "homeward-station",
@@ -471,10 +471,10 @@ impl Plan {
 
         let n = scenario.robots;
         let ids = (1..=n)
-            .map(|k| RobotId::new(format!("r{k}")).map_err(|e| anyhow!("{e}")))
+            .map(|k| RobotId::new(format!("r{k}")).map_err(anyhow::Error::from))
             .collect::<anyhow::Result<Vec<_>>>()?;
         let v_ms = initial_v_ms(&scenario)?;
-        let truth = scenario.truth().map_err(|e| anyhow!("{e}"))?;
+        let truth = scenario.truth()?;
         let mismatch = scenario.truth.k_e_mismatch != 0.0 || scenario.truth.k_b_mismatch != 0.0;
         let mut robots = Vec::with_capacity(n);
         for (k, (id, v_m)) in ids.iter().zip(&v_ms).enumerate() {
@@ -1372,7 +1372,8 @@ async fn declare_feeds(session: &zenoh::Session, plan: &Plan) -> anyhow::Result<
                 .declare_subscriber(homeward_transport::keys::pattern(key.clone())?)
                 .with(RingChannel::new(n))
                 .await
-                .map_err(|e| anyhow!("subscribing to `{key}`: {e}"))
+                .map_err(anyhow::Error::from_boxed)
+                .with_context(|| format!("subscribing to `{key}`"))
         }
     };
     let events_key = keys::station_events(&plan.fleet, &plan.station);
@@ -1385,14 +1386,16 @@ async fn declare_feeds(session: &zenoh::Session, plan: &Plan) -> anyhow::Result<
             .declare_subscriber(homeward_transport::keys::pattern(events_key.clone())?)
             .with(FifoChannel::new(10_000))
             .await
-            .map_err(|e| anyhow!("subscribing to `{events_key}`: {e}"))?,
+            .map_err(anyhow::Error::from_boxed)
+            .with_context(|| format!("subscribing to `{events_key}`"))?,
         alive: session
             .liveliness()
             .declare_subscriber(homeward_transport::keys::pattern(alive_key.clone())?)
             .history(true)
             .with(FifoChannel::new(1024))
             .await
-            .map_err(|e| anyhow!("watching `{alive_key}`: {e}"))?,
+            .map_err(anyhow::Error::from_boxed)
+            .with_context(|| format!("watching `{alive_key}`"))?,
     })
 }
 
@@ -1667,7 +1670,7 @@ fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     }
     let fleet_seconds = plan.speedup * wall;
     let report = build_report(&plan, &mon, stop.as_str(), wall, fleet_seconds, &procs)?;
-    write_json(&plan.out.join("report.json"), &report).map_err(|e| anyhow!("{e}"))?;
+    write_json(&plan.out.join("report.json"), &report)?;
     let title = format!(
         "demo: {} ({} robots over Zenoh, delta_t {} s, x{})",
         plan.scenario.name,

@@ -350,7 +350,8 @@ impl Margins {
                 }
             })
             .await
-            .map_err(|e| anyhow!("estimate subscriber: {e}"))?;
+            .map_err(anyhow::Error::from_boxed)
+            .context("estimate subscriber")?;
         Ok(Self { least, _sub: sub })
     }
 

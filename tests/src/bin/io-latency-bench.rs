@@ -84,18 +84,18 @@ async fn echo(a: &Args) -> anyhow::Result<()> {
         .declare_publisher(format!("bench/{}/pong", a.run))
         .express(true)
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     let ping = s
         .declare_subscriber(format!("bench/{}/ping", a.run))
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     println!("ready");
     while let Ok(smp) = ping.recv_async().await {
         let b = smp.payload().to_bytes().into_owned();
         if b == b"done" {
             break;
         }
-        pong.put(b).await.map_err(|e| anyhow!("{e}"))?;
+        pong.put(b).await.map_err(anyhow::Error::from_boxed)?;
     }
     Ok(())
 }
@@ -188,17 +188,17 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
         .declare_publisher(format!("bench/{}/ping", a.run))
         .express(true)
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     let telemetry = s
         .declare_publisher(keys::telemetry(&fleet, &robot))
         .express(true)
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     let nominal = s
         .declare_publisher(keys::nominal(&fleet, &robot))
         .express(true)
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     let (tx_pong, mut rx_pong) = mpsc::unbounded_channel();
     let _pong = s
         .declare_subscriber(format!("bench/{}/pong", a.run))
@@ -206,7 +206,7 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
             let _ = tx_pong.send(Instant::now());
         })
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     let (tx_cmd, mut rx_cmd) = mpsc::unbounded_channel();
     let _commands = s
         .declare_subscriber(keys::command(&fleet, &robot))
@@ -216,7 +216,7 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
             }
         })
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     let end = Instant::now() + Duration::from_secs(30);
     for p in [&ping, &telemetry, &nominal] {
         while !p.matching_status().await.is_ok_and(|m| m.matching()) {
@@ -233,7 +233,9 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
     for k in 0..a.n + 20 {
         tick.tick().await;
         let t0 = Instant::now();
-        ping.put(vec![0u8; 8]).await.map_err(|e| anyhow!("{e}"))?;
+        ping.put(vec![0u8; 8])
+            .await
+            .map_err(anyhow::Error::from_boxed)?;
         let back = tokio::time::timeout(wait, rx_pong.recv())
             .await
             .context("pong")?;
@@ -246,8 +248,8 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
         })?;
         let t = wire::encode_json(&sample(stamp, k))?;
         let t1 = Instant::now();
-        nominal.put(n).await.map_err(|e| anyhow!("{e}"))?;
-        telemetry.put(t).await.map_err(|e| anyhow!("{e}"))?;
+        nominal.put(n).await.map_err(anyhow::Error::from_boxed)?;
+        telemetry.put(t).await.map_err(anyhow::Error::from_boxed)?;
         let (at, c) = loop {
             let (at, c) = tokio::time::timeout(wait, rx_cmd.recv())
                 .await
@@ -266,11 +268,11 @@ async fn parent(a: &Args) -> anyhow::Result<()> {
     }
     ping.put(b"done".to_vec())
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     let _ = tokio::time::timeout(Duration::from_secs(5), child.wait()).await;
     let _ = agent.start_kill();
     let _ = agent.wait().await;
-    s.close().await.map_err(|e| anyhow!("{e}"))?;
+    s.close().await.map_err(anyhow::Error::from_boxed)?;
 
     let (nb, b50, b99, _) = summary(bare);
     let (ni, i50, i99, _) = summary(io);

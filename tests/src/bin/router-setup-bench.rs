@@ -146,7 +146,7 @@ async fn bare(swarm: &Swarm, n: usize) -> anyhow::Result<f64> {
                 }
             })
             .await
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(anyhow::Error::from_boxed)?;
         let token = s
             .liveliness()
             .declare_token(keys::alive_agent(
@@ -154,7 +154,7 @@ async fn bare(swarm: &Swarm, n: usize) -> anyhow::Result<f64> {
                 &RobotId::new(format!("r{k}"))?,
             ))
             .await
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(anyhow::Error::from_boxed)?;
         sessions.push((s, sub, token));
         seen.push(set);
     }
