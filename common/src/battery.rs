@@ -51,6 +51,46 @@ pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64, BatteryErr
     }
 }
 
+/// A battery of the thesis's parameter tables: the exponential model (5.6) and `V_lb`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatteryTable {
+    /// V, full voltage `V0`.
+    pub v0: f64,
+    /// V, amplitude `k_b`.
+    pub k_b: f64,
+    /// 1/s, rate `k_e`.
+    pub k_e: f64,
+    /// V, lowest admissible voltage `V_lb`.
+    pub v_lb: f64,
+}
+
+/// Table 5.1 (the coverage campaign, and the defaults): `V0` 8.1 V, `k_b` 1.1911 V,
+/// `k_e` 0.0012 1/s, `V_lb` 7.2 V.
+pub const TABLE_5_1: BatteryTable = BatteryTable {
+    v0: 8.1,
+    k_b: 1.1911,
+    k_e: 0.0012,
+    v_lb: 7.2,
+};
+
+/// Table 5.2 (the random walk): Table 5.1 with `k_e` 0.00195 1/s.
+pub const TABLE_5_2: BatteryTable = BatteryTable {
+    k_e: 0.00195,
+    ..TABLE_5_1
+};
+
+impl BatteryTable {
+    /// The table's model.
+    pub fn battery(&self) -> ExponentialBattery {
+        ExponentialBattery::new(self.v0, self.k_b, self.k_e).expect("the thesis's tables are valid")
+    }
+
+    /// The table's `V0` and `k_b` with another `k_e`, validated.
+    pub fn with_k_e(&self, k_e: f64) -> Result<ExponentialBattery, BatteryError> {
+        ExponentialBattery::new(self.v0, self.k_b, k_e)
+    }
+}
+
 /// The exponential model's parameters as configuration: the agent's `[model.battery]` (the
 /// conservative model its filter uses) and the simulated robot's `[battery]` (its truth).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -67,9 +107,9 @@ pub struct BatterySettings {
 impl Default for BatterySettings {
     fn default() -> Self {
         Self {
-            v0: 8.1,
-            k_b: 1.1911,
-            k_e: 0.0012,
+            v0: TABLE_5_1.v0,
+            k_b: TABLE_5_1.k_b,
+            k_e: TABLE_5_1.k_e,
         }
     }
 }

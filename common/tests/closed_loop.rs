@@ -2,6 +2,7 @@
 //! speed limit, exponential battery integrated exactly over each control period.
 
 use homeward_common::agent::{table_5_1_params, Action, Agent, OwnState, PeerView, StepInput};
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::wire::Phase;
 use homeward_common::Vec2;
 
@@ -99,7 +100,7 @@ fn single_robot_pulled_away_returns_with_a_bounded_margin() {
     let bound = h_act * (-beta_s * (t_a - t_act)).exp();
     // Sampling: the robot is seen inside one control period after it crossed, having
     // discharged for up to that period, |V̇|·dt.
-    let sampling = 0.0012 * 1.1911 * DT;
+    let sampling = TABLE_5_1.k_e * TABLE_5_1.k_b * DT;
     assert!(margin >= -sampling, "arrived below V_m by {margin}");
     assert!(
         margin <= bound + 1e-3,
@@ -309,7 +310,7 @@ mod invariants {
             beta_s in 0.02f64..1.0,
         ) {
             let mut params: AgentParams = table_5_1_params(100.0);
-            params.battery = ExponentialBattery::new(8.1, 1.1911, k_e).expect("valid");
+            params.battery = TABLE_5_1.with_k_e(k_e).expect("valid");
             params.gains.beta_s = beta_s;
             let mut agent = Agent::new("p", params.clone()).expect("valid");
             let mut state = OwnState {
@@ -362,7 +363,7 @@ mod invariants {
             let mut agent = Agent::new("e", params.clone()).expect("valid");
             let settings = EstimatorSettings { enabled: true, ..EstimatorSettings::default() };
             let mut est = BatteryEstimator::new(settings, params.battery, params.v_lb).expect("valid");
-            let truth = ExponentialBattery::new(8.1, 1.1911 * (1.0 + k_b_err), 0.0012 * (1.0 + k_e_err))
+            let truth = ExponentialBattery::new(TABLE_5_1.v0, TABLE_5_1.k_b * (1.0 + k_b_err), TABLE_5_1.k_e * (1.0 + k_e_err))
                 .expect("valid");
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let mut state = OwnState {

@@ -5,7 +5,7 @@
 use homeward_common::agent::{
     table_5_1_params, Action, Agent, AgentParams, OwnState, PeerView, Relaxation, StepInput,
 };
-use homeward_common::battery::ExponentialBattery;
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::filter::{FallbackReason, Resolution};
 use homeward_common::wire::Phase;
 use homeward_common::Vec2;
@@ -99,7 +99,7 @@ fn run(
 
 fn params(k_e: f64) -> AgentParams {
     let mut p = table_5_1_params(105.0);
-    p.battery = ExponentialBattery::new(8.1, 1.1911, k_e).expect("valid");
+    p.battery = TABLE_5_1.with_k_e(k_e).expect("valid");
     p
 }
 

@@ -189,6 +189,7 @@ impl Dock {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use homeward_common::battery::TABLE_5_1;
     use rand::SeedableRng;
 
     #[test]
@@ -215,7 +216,7 @@ mod tests {
 
     #[test]
     fn noise_is_deterministic_per_seed() {
-        let bat = ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid");
+        let bat = TABLE_5_1.battery();
         let p = BatteryPlant::full(bat, 0.01);
         let mut a = ChaCha8Rng::seed_from_u64(7);
         let mut b = ChaCha8Rng::seed_from_u64(7);

@@ -7,6 +7,7 @@ use super::mission::{Arena, CollisionAvoidance, MissionConfig, MissionKind, Rand
 use super::plant::Kinematics;
 use homeward_common::agent::{AgentParams, Gains};
 use homeward_common::battery::ExponentialBattery;
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::capacity::{
     CapacityError, ExponentialCapacity, HeterogeneousCapacity, RobotDischarge, Verdict,
 };
@@ -34,10 +35,10 @@ pub struct BatteryConfig {
 impl Default for BatteryConfig {
     fn default() -> Self {
         Self {
-            v0: 8.1,
-            k_b: 1.1911,
-            k_e: 0.0012,
-            v_lb: 7.2,
+            v0: TABLE_5_1.v0,
+            k_b: TABLE_5_1.k_b,
+            k_e: TABLE_5_1.k_e,
+            v_lb: TABLE_5_1.v_lb,
         }
     }
 }

@@ -12,20 +12,21 @@ use std::process::ExitCode;
 use clap::{Args, ValueEnum};
 use serde::Deserialize;
 
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::battery::{BatteryError, ExponentialBattery, LinearBattery};
 use homeward_common::capacity::{
     capacity_report, display_number, CapacityError, CapacityModel, CapacityQuery, CapacityReport,
-    FleetDischarge, RobotDischarge,
+    FleetDischarge, RobotCapacity, RobotDischarge,
 };
 use homeward_common::ids::RobotId;
 
 use crate::{EXIT_FAILURE, EXIT_USAGE};
 
 /// Table 5.1 of the thesis: the defaults of the exponential model.
-const EXP_K_E: f64 = 0.0012;
-const EXP_K_B: f64 = 1.1911;
-const EXP_V0: f64 = 8.1;
-const EXP_V_LB: f64 = 7.2;
+const EXP_K_E: f64 = TABLE_5_1.k_e;
+const EXP_K_B: f64 = TABLE_5_1.k_b;
+const EXP_V0: f64 = TABLE_5_1.v0;
+const EXP_V_LB: f64 = TABLE_5_1.v_lb;
 const EXP_T_CH: f64 = 25.0;
 const EXP_ROBOTS: u64 = 7;
 
@@ -382,247 +383,268 @@ fn render_rows(rows: &[Row], header: [&str; 4]) -> String {
 
 fn render_table(report: &CapacityReport) -> String {
     let mut out = String::new();
-    let mut rows = Vec::new();
-    let heterogeneous = report.per_robot.is_some();
-    match report.model {
-        CapacityModel::Exponential => {
-            out.push_str(&format!(
-                "Station capacity: exponential battery model (thesis section 5.6), {} {}\n\n",
-                report.robots,
-                match (heterogeneous, report.robots) {
-                    (true, _) => "robots with their own k_e, k_b (Remark 9)",
-                    (false, 1) => "robot",
-                    (false, _) => "identical robots",
-                }
-            ));
-            rows.push(row("robots N", report.robots.to_string(), "", ""));
-            if let Some(v) = report.k_e {
-                rows.push(row("discharge rate k_e", input(v), "1/s", "(5.6)"));
-            }
-            if let Some(v) = report.k_b {
-                rows.push(row("model span k_b", input(v), "V", "(5.6)"));
-            }
-            rows.push(row("full voltage V0", opt(report.v0, "-"), "V", "(5.6)"));
-            rows.push(row(
-                "lowest arrival voltage V_lb",
-                opt(report.v_lb, "-"),
-                "V",
-                "(5.28)",
-            ));
-            rows.push(row(
-                "charging time T_ch",
-                display_number(report.t_ch),
-                "s",
-                "",
-            ));
-            if heterogeneous {
-                let id =
-                    |x: &Option<RobotId>| x.as_ref().map(|i| i.to_string()).unwrap_or_default();
-                rows.push(row(
-                    "neediest robot A (fastest discharger)",
-                    id(&report.neediest),
-                    "",
-                    "Remark 9",
-                ));
-                rows.push(row("slowest robot Z", id(&report.slowest), "", "Remark 9"));
-                rows.push(row(
-                    "full discharge T_a,full of A",
-                    display_number(report.t_a_full),
-                    "s",
-                    "(5.19)",
-                ));
-                rows.push(row(
-                    "max separation delta_t,cr = (T_a,full,A + T_ch)/N",
-                    display_number(report.delta_t_cr),
-                    "s",
-                    "(5.41)",
-                ));
-            } else {
-                rows.push(row(
-                    "full discharge T_a,full = T(V0, V_lb)",
-                    display_number(report.t_a_full),
-                    "s",
-                    "(5.19)",
-                ));
-                rows.push(row(
-                    "max separation delta_t,cr = (T_a,full + T_ch)/N",
-                    display_number(report.delta_t_cr),
-                    "s",
-                    "(5.38)",
-                ));
-            }
-            rows.push(row(
-                if heterogeneous {
-                    "max charging time T_ch,cr = T_a,full,A/(N-1)"
-                } else {
-                    "max charging time T_ch,cr = T_a,full/(N-1)"
-                },
-                opt(report.t_ch_cr, "none (N = 1)"),
-                "s",
-                "(5.40)",
-            ));
-            if let Some(d) = report.delta_t {
-                rows.push(row("requested separation delta_t", input(d), "s", ""));
-                rows.push(row(
-                    if heterogeneous {
-                        "highest V_m needed V_m,bar (max over robots)"
-                    } else {
-                        "highest V_m needed V_m,bar"
-                    },
-                    opt(report.v_m_bar, "-"),
-                    "V",
-                    "(5.37)",
-                ));
-                rows.push(row(
-                    "most robots at delta_t",
-                    report.max_robots.map(|n| n.to_string()).unwrap_or_default(),
-                    "",
-                    "(5.39)",
-                ));
-            }
-        }
-        CapacityModel::Linear => {
-            out.push_str(&format!(
-                "Station capacity: linear battery model (thesis section 4.4.1), {} {}\n\n",
-                report.robots,
-                if report.robots == 1 {
-                    "robot"
-                } else {
-                    "identical robots"
-                }
-            ));
-            rows.push(row("robots n", report.robots.to_string(), "", ""));
-            rows.push(row(
-                "discharge rate k_e",
-                opt(report.k_e, "-"),
-                "E/s",
-                "(4.6)",
-            ));
-            rows.push(row(
-                "charge rate k_ch",
-                opt(report.k_ch, "-"),
-                "E/s",
-                "(4.6)",
-            ));
-            rows.push(row("full charge E_max", opt(report.e_max, "-"), "E", ""));
-            rows.push(row(
-                "lowest arrival charge E_lb",
-                opt(report.e_lb, "-"),
-                "E",
-                "(4.24)",
-            ));
-            rows.push(row(
-                "full discharge (E_max - E_lb)/k_e",
-                display_number(report.t_a_full),
-                "s",
-                "(4.12)",
-            ));
-            rows.push(row(
-                "recharge time (E_max - E_lb)/k_ch",
-                display_number(report.t_ch),
-                "s",
-                "(4.39)",
-            ));
-            rows.push(row(
-                "max separation delta_t,cr",
-                display_number(report.delta_t_cr),
-                "s",
-                "(4.32)",
-            ));
-            rows.push(row(
-                "feasible window for delta_t",
-                format!(
-                    "{} .. {}",
-                    display_number(report.t_ch),
-                    display_number(report.delta_t_cr)
-                ),
-                "s",
-                "(4.39)",
-            ));
-            if let Some(d) = report.delta_t {
-                rows.push(row("requested separation delta_t", input(d), "s", ""));
-                rows.push(row(
-                    "highest E_min needed E_m,bar",
-                    opt(report.e_m_bar, "-"),
-                    "E",
-                    "(4.28)",
-                ));
-                rows.push(row(
-                    "most robots at delta_t",
-                    report.max_robots.map(|n| n.to_string()).unwrap_or_default(),
-                    "",
-                    "(4.39)",
-                ));
-            }
-        }
-    }
+    let rows = match report.model {
+        CapacityModel::Exponential => exponential_rows(report, &mut out),
+        CapacityModel::Linear => linear_rows(report, &mut out),
+    };
     out.push_str(&render_rows(
         &rows,
         ["quantity", "value", "unit", "equation"],
     ));
-
     if let Some(per_robot) = &report.per_robot {
         out.push('\n');
-        let header = [
-            "robot",
-            "k_e (1/s)",
-            "k_b (V)",
-            "T_a,full (s)",
-            "V_m,bar (V)",
-            "",
-        ];
-        let cells: Vec<[String; 6]> = per_robot
-            .iter()
-            .map(|r| {
-                let role = if Some(&r.id) == report.neediest.as_ref() {
-                    "A (neediest)"
-                } else if Some(&r.id) == report.slowest.as_ref() {
-                    "Z (slowest)"
-                } else {
-                    ""
-                };
-                [
-                    r.id.to_string(),
-                    input(r.k_e),
-                    input(r.k_b),
-                    display_number(r.t_a_full),
-                    opt(r.v_m_bar, "-"),
-                    role.to_owned(),
-                ]
-            })
-            .collect();
-        let mut widths = header.map(str::len);
-        for c in &cells {
-            for (w, cell) in widths.iter_mut().zip(c) {
-                *w = (*w).max(cell.chars().count());
-            }
+        out.push_str(&per_robot_table(report, per_robot));
+    }
+    out.push('\n');
+    out.push_str(&verdict_lines(report));
+    out
+}
+
+/// The exponential model's title (into `out`) and rows.
+fn exponential_rows(report: &CapacityReport, out: &mut String) -> Vec<Row> {
+    let mut rows = Vec::new();
+    let heterogeneous = report.per_robot.is_some();
+    out.push_str(&format!(
+        "Station capacity: exponential battery model (thesis section 5.6), {} {}\n\n",
+        report.robots,
+        match (heterogeneous, report.robots) {
+            (true, _) => "robots with their own k_e, k_b (Remark 9)",
+            (false, 1) => "robot",
+            (false, _) => "identical robots",
         }
-        let line = |c: [&str; 6]| {
-            format!(
-                "  {:<w0$}  {:>w1$}  {:>w2$}  {:>w3$}  {:>w4$}  {}",
-                c[0],
-                c[1],
-                c[2],
-                c[3],
-                c[4],
-                c[5],
-                w0 = widths[0],
-                w1 = widths[1],
-                w2 = widths[2],
-                w3 = widths[3],
-                w4 = widths[4],
-            )
-            .trim_end()
-            .to_owned()
-                + "\n"
-        };
-        out.push_str(&line(header));
-        for c in &cells {
-            out.push_str(&line([&c[0], &c[1], &c[2], &c[3], &c[4], &c[5]]));
+    ));
+    rows.push(row("robots N", report.robots.to_string(), "", ""));
+    if let Some(v) = report.k_e {
+        rows.push(row("discharge rate k_e", input(v), "1/s", "(5.6)"));
+    }
+    if let Some(v) = report.k_b {
+        rows.push(row("model span k_b", input(v), "V", "(5.6)"));
+    }
+    rows.push(row("full voltage V0", opt(report.v0, "-"), "V", "(5.6)"));
+    rows.push(row(
+        "lowest arrival voltage V_lb",
+        opt(report.v_lb, "-"),
+        "V",
+        "(5.28)",
+    ));
+    rows.push(row(
+        "charging time T_ch",
+        display_number(report.t_ch),
+        "s",
+        "",
+    ));
+    if heterogeneous {
+        let id = |x: &Option<RobotId>| x.as_ref().map(|i| i.to_string()).unwrap_or_default();
+        rows.push(row(
+            "neediest robot A (fastest discharger)",
+            id(&report.neediest),
+            "",
+            "Remark 9",
+        ));
+        rows.push(row("slowest robot Z", id(&report.slowest), "", "Remark 9"));
+        rows.push(row(
+            "full discharge T_a,full of A",
+            display_number(report.t_a_full),
+            "s",
+            "(5.19)",
+        ));
+        rows.push(row(
+            "max separation delta_t,cr = (T_a,full,A + T_ch)/N",
+            display_number(report.delta_t_cr),
+            "s",
+            "(5.41)",
+        ));
+    } else {
+        rows.push(row(
+            "full discharge T_a,full = T(V0, V_lb)",
+            display_number(report.t_a_full),
+            "s",
+            "(5.19)",
+        ));
+        rows.push(row(
+            "max separation delta_t,cr = (T_a,full + T_ch)/N",
+            display_number(report.delta_t_cr),
+            "s",
+            "(5.38)",
+        ));
+    }
+    rows.push(row(
+        if heterogeneous {
+            "max charging time T_ch,cr = T_a,full,A/(N-1)"
+        } else {
+            "max charging time T_ch,cr = T_a,full/(N-1)"
+        },
+        opt(report.t_ch_cr, "none (N = 1)"),
+        "s",
+        "(5.40)",
+    ));
+    if let Some(d) = report.delta_t {
+        rows.push(row("requested separation delta_t", input(d), "s", ""));
+        rows.push(row(
+            if heterogeneous {
+                "highest V_m needed V_m,bar (max over robots)"
+            } else {
+                "highest V_m needed V_m,bar"
+            },
+            opt(report.v_m_bar, "-"),
+            "V",
+            "(5.37)",
+        ));
+        rows.push(row(
+            "most robots at delta_t",
+            report.max_robots.map(|n| n.to_string()).unwrap_or_default(),
+            "",
+            "(5.39)",
+        ));
+    }
+    rows
+}
+
+/// The linear model's title (into `out`) and rows.
+fn linear_rows(report: &CapacityReport, out: &mut String) -> Vec<Row> {
+    let mut rows = Vec::new();
+    out.push_str(&format!(
+        "Station capacity: linear battery model (thesis section 4.4.1), {} {}\n\n",
+        report.robots,
+        if report.robots == 1 {
+            "robot"
+        } else {
+            "identical robots"
+        }
+    ));
+    rows.push(row("robots n", report.robots.to_string(), "", ""));
+    rows.push(row(
+        "discharge rate k_e",
+        opt(report.k_e, "-"),
+        "E/s",
+        "(4.6)",
+    ));
+    rows.push(row(
+        "charge rate k_ch",
+        opt(report.k_ch, "-"),
+        "E/s",
+        "(4.6)",
+    ));
+    rows.push(row("full charge E_max", opt(report.e_max, "-"), "E", ""));
+    rows.push(row(
+        "lowest arrival charge E_lb",
+        opt(report.e_lb, "-"),
+        "E",
+        "(4.24)",
+    ));
+    rows.push(row(
+        "full discharge (E_max - E_lb)/k_e",
+        display_number(report.t_a_full),
+        "s",
+        "(4.12)",
+    ));
+    rows.push(row(
+        "recharge time (E_max - E_lb)/k_ch",
+        display_number(report.t_ch),
+        "s",
+        "(4.39)",
+    ));
+    rows.push(row(
+        "max separation delta_t,cr",
+        display_number(report.delta_t_cr),
+        "s",
+        "(4.32)",
+    ));
+    rows.push(row(
+        "feasible window for delta_t",
+        format!(
+            "{} .. {}",
+            display_number(report.t_ch),
+            display_number(report.delta_t_cr)
+        ),
+        "s",
+        "(4.39)",
+    ));
+    if let Some(d) = report.delta_t {
+        rows.push(row("requested separation delta_t", input(d), "s", ""));
+        rows.push(row(
+            "highest E_min needed E_m,bar",
+            opt(report.e_m_bar, "-"),
+            "E",
+            "(4.28)",
+        ));
+        rows.push(row(
+            "most robots at delta_t",
+            report.max_robots.map(|n| n.to_string()).unwrap_or_default(),
+            "",
+            "(4.39)",
+        ));
+    }
+    rows
+}
+
+/// The per-robot table of a heterogeneous fleet.
+fn per_robot_table(report: &CapacityReport, per_robot: &[RobotCapacity]) -> String {
+    let mut out = String::new();
+    out.push('\n');
+    let header = [
+        "robot",
+        "k_e (1/s)",
+        "k_b (V)",
+        "T_a,full (s)",
+        "V_m,bar (V)",
+        "",
+    ];
+    let cells: Vec<[String; 6]> = per_robot
+        .iter()
+        .map(|r| {
+            let role = if Some(&r.id) == report.neediest.as_ref() {
+                "A (neediest)"
+            } else if Some(&r.id) == report.slowest.as_ref() {
+                "Z (slowest)"
+            } else {
+                ""
+            };
+            [
+                r.id.to_string(),
+                input(r.k_e),
+                input(r.k_b),
+                display_number(r.t_a_full),
+                opt(r.v_m_bar, "-"),
+                role.to_owned(),
+            ]
+        })
+        .collect();
+    let mut widths = header.map(str::len);
+    for c in &cells {
+        for (w, cell) in widths.iter_mut().zip(c) {
+            *w = (*w).max(cell.chars().count());
         }
     }
+    let line = |c: [&str; 6]| {
+        format!(
+            "  {:<w0$}  {:>w1$}  {:>w2$}  {:>w3$}  {:>w4$}  {}",
+            c[0],
+            c[1],
+            c[2],
+            c[3],
+            c[4],
+            c[5],
+            w0 = widths[0],
+            w1 = widths[1],
+            w2 = widths[2],
+            w3 = widths[3],
+            w4 = widths[4],
+        )
+        .trim_end()
+        .to_owned()
+            + "\n"
+    };
+    out.push_str(&line(header));
+    for c in &cells {
+        out.push_str(&line([&c[0], &c[1], &c[2], &c[3], &c[4], &c[5]]));
+    }
+    out
+}
 
-    out.push('\n');
+/// The verdict: feasible, or every violated limit.
+fn verdict_lines(report: &CapacityReport) -> String {
+    let mut out = String::new();
     if report.feasible {
         out.push_str(match report.delta_t {
             Some(_) => "feasible: yes, every limit holds at the requested delta_t\n",

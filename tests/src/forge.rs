@@ -1,5 +1,6 @@
 //! What an attacker on the fleet network sends: well-formed estimates under any robot id.
 
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::ids::RobotId;
 use homeward_common::wire::{Discharge, Estimate, Phase};
 
@@ -19,10 +20,8 @@ pub fn forged_estimate(robot: &str, incarnation: u64, seq: u64, stamp: f64, k_e:
         t_a: 300.0,
         phase: Phase::Mission,
         discharge: Discharge {
-            v0: 8.1,
-            k_b: 1.1911,
             k_e,
-            v_lb: 7.2,
+            ..Discharge::of_table(&TABLE_5_1)
         },
     }
 }

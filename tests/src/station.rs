@@ -19,6 +19,7 @@ use zenoh::sample::Sample;
 use zenoh::Session;
 
 use crate::{free_port, unique, Child, DEADLINE};
+use homeward_common::battery::TABLE_5_1;
 
 pub use crate::station_bin;
 
@@ -290,10 +291,8 @@ impl Feed {
 /// Table 5.1's battery with discharge rate `k_e`.
 pub fn discharge(k_e: f64) -> Discharge {
     Discharge {
-        v0: 8.1,
-        k_b: 1.1911,
         k_e,
-        v_lb: 7.2,
+        ..Discharge::of_table(&TABLE_5_1)
     }
 }
 

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use homeward_agent::config::AgentConfig;
 use homeward_agent::core::input::InputReject;
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::peers::{Reject, Suspicion, MAX_RIVALS};
 use homeward_common::wire::CommandMode;
 
@@ -295,8 +296,7 @@ fn the_estimator_page_documents_every_setting_with_its_default_and_the_report() 
         enabled: true,
         ..Default::default()
     };
-    let battery =
-        homeward_common::battery::ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid");
+    let battery = TABLE_5_1.battery();
     let e =
         homeward_common::estimator::BatteryEstimator::new(settings, battery, 7.2).expect("valid");
     let report = serde_json::to_value(e.report()).expect("serialises");

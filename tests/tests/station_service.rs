@@ -3,6 +3,7 @@
 //! that arrivals, overlaps and separations are deterministic.
 
 use homeward_common::battery::ExponentialBattery;
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::capacity::{capacity_report, CapacityQuery, FleetDischarge, RobotDischarge};
 use homeward_common::ids::RobotId;
 use homeward_common::keys;
@@ -198,7 +199,7 @@ async fn station_detects_overlap_and_measures_separations() {
 fn homogeneous(k_e: f64, robots: u64, t_ch: f64, delta_t: f64) -> Value {
     let query = CapacityQuery::Exponential {
         fleet: FleetDischarge::Homogeneous {
-            battery: ExponentialBattery::new(8.1, 1.1911, k_e).expect("battery"),
+            battery: TABLE_5_1.with_k_e(k_e).expect("battery"),
             robots,
         },
         v_lb: 7.2,
@@ -258,7 +259,7 @@ async fn station_capacity_answers_equal_the_capacity_module() {
         .iter()
         .map(|(id, k_e)| RobotDischarge {
             id: RobotId::new(*id).expect("id"),
-            battery: ExponentialBattery::new(8.1, 1.1911, *k_e).expect("battery"),
+            battery: TABLE_5_1.with_k_e(*k_e).expect("battery"),
         })
         .collect();
     let het = CapacityQuery::Exponential {

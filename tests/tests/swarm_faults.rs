@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use homeward_common::battery::ExponentialBattery;
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::ids::{RobotId, StationId};
 use homeward_common::keys;
 use homeward_common::wire::{self, Discharge, Estimate, Phase};
@@ -25,7 +26,7 @@ const SPEC: SwarmSpec = SwarmSpec::THREE_ROBOTS_X40;
 const CYCLES_WAIT: Duration = Duration::from_secs(120);
 
 fn battery() -> ExponentialBattery {
-    ExponentialBattery::new(8.1, 1.1911, SPEC.k_e).expect("Table 5.2")
+    TABLE_5_1.with_k_e(SPEC.k_e).expect("Table 5.2")
 }
 
 /// A self-consistent estimate of `robot` whose arrival time is pinned at `t_a` (its `V_m` is
@@ -45,10 +46,9 @@ fn pinned(robot: &str, incarnation: u64, seq: u64, stamp: f64, t_a: f64) -> Esti
         t_a: b.arrival_time(voltage, v_m),
         phase: Phase::Returning,
         discharge: Discharge {
-            v0: 8.1,
-            k_b: 1.1911,
             k_e: SPEC.k_e,
             v_lb: V_LB,
+            ..Discharge::of_table(&TABLE_5_1)
         },
     }
 }

@@ -227,6 +227,7 @@ impl NominalGate {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use homeward_common::battery::TABLE_5_1;
 
     const RULES: InputRules = InputRules {
         max_age: 1.0,
@@ -234,7 +235,7 @@ mod tests {
         frozen_after: 1.0,
     };
     const VOLTAGE: Needs = Needs::Voltage {
-        floor: 8.1 - 1.1911,
+        floor: TABLE_5_1.v0 - TABLE_5_1.k_b,
         max: 8.6,
     };
 

@@ -4,6 +4,7 @@ use super::*;
 use crate::config::ENV_PREFIX;
 use crate::status::AlarmKind;
 use homeward_common::battery::ExponentialBattery;
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::ids::FleetId;
 use homeward_common::wire::{Discharge, Phase};
 use homeward_transport::config::{Loader, Override};
@@ -181,7 +182,7 @@ fn the_estimate_is_self_consistent_and_stamped_with_its_measurement() {
     let e = c.estimate().expect("an estimate after the first step");
     assert_eq!(e.stamp, 19.9);
     assert_eq!(e.voltage, 7.9);
-    let b = ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid");
+    let b = TABLE_5_1.battery();
     assert!((e.t_a - b.arrival_time(e.voltage, e.v_m)).abs() < 1e-9);
     assert_eq!((e.seq, e.incarnation), (1, 7));
     assert_eq!(c.estimate().map(|e| e.seq), Some(2));
@@ -236,12 +237,7 @@ fn a_robot_short_of_energy_is_sent_home_at_full_speed_with_an_alarm() {
 
 /// An honest-looking peer estimate (consistent `t_a`) of `robot` at `stamp`.
 fn peer_estimate(robot: &str, seq: u64, stamp: f64, voltage: f64, v_m: f64) -> (String, Vec<u8>) {
-    let d = Discharge {
-        v0: 8.1,
-        k_b: 1.1911,
-        k_e: 0.0012,
-        v_lb: 7.2,
-    };
+    let d = Discharge::of_table(&TABLE_5_1);
     let b = ExponentialBattery::new(d.v0, d.k_b, d.k_e).expect("valid");
     let id = RobotId::new(robot).expect("id");
     let e = Estimate {
@@ -332,7 +328,7 @@ fn with_the_estimator_the_core_fits_its_battery_reports_it_and_restores_it() {
     let sets = ["estimator.enabled=true"];
     let mut c = core(&sets);
     // A battery 8 % faster than the configured model, sampled at 10 Hz for 200 s.
-    let truth = ExponentialBattery::new(8.1, 1.1911, 0.0012 * 1.08).expect("valid");
+    let truth = TABLE_5_1.with_k_e(0.0012 * 1.08).expect("valid");
     let mut v = 8.1;
     for k in 0..2000 {
         let t = 10.0 + 0.1 * f64::from(k);

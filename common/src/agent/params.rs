@@ -2,6 +2,7 @@
 //! the fleet's parameters, their validation, and the errors the step refuses with.
 
 use super::arrival_voltage;
+use crate::battery::TABLE_5_1;
 use crate::battery::{BatteryError, ExponentialBattery};
 use crate::cbf::{CbfError, ChargingStation};
 use crate::Vec2;
@@ -212,7 +213,7 @@ impl AgentParams {
 /// The Table 5.1 robot at the centre of the thesis's 6 m × 6 m arena, with default gains:
 /// a ready-made parameter set for examples, tests and the simulator's built-in scenarios.
 pub fn table_5_1_params(delta_t: f64) -> AgentParams {
-    let battery = ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("Table 5.1 is valid");
+    let battery = TABLE_5_1.battery();
     AgentParams {
         battery,
         v_lb: 7.2,

@@ -145,9 +145,10 @@ pub fn compose(values: impl IntoIterator<Item = f64>) -> Option<Composition> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::battery::TABLE_5_1;
 
     fn battery() -> ExponentialBattery {
-        ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid")
+        TABLE_5_1.battery()
     }
 
     #[test]

@@ -77,10 +77,11 @@ pub fn energy_barrier(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::battery::TABLE_5_1;
 
     fn setup() -> (ExponentialBattery, ChargingStation) {
         (
-            ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid"),
+            TABLE_5_1.battery(),
             ChargingStation::new(Vec2::new(0.0, 0.0), 0.3).expect("valid"),
         )
     }

@@ -1,6 +1,7 @@
 //! The estimator against synthetic traces of known batteries.
 
 use super::*;
+use crate::battery::TABLE_5_1;
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -8,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 const V_LB: f64 = 7.2;
 
 fn table_5_1() -> ExponentialBattery {
-    ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid")
+    TABLE_5_1.battery()
 }
 
 fn on() -> EstimatorSettings {
@@ -107,7 +108,8 @@ fn before_any_data_the_model_is_more_pessimistic_than_the_configured_one() {
 #[test]
 fn recovers_known_parameters_from_a_noisy_sagging_trace() {
     // k_e 8 % below and k_b 7 % above the configuration, 10 mV of noise, 0.05 V per m/s sag.
-    let truth = ExponentialBattery::new(8.1, 1.1911 * 1.07, 0.0012 * 0.92).expect("valid");
+    let truth = ExponentialBattery::new(TABLE_5_1.v0, TABLE_5_1.k_b * 1.07, TABLE_5_1.k_e * 0.92)
+        .expect("valid");
     let mut t = trace(truth, 0.01, 0.05, 7);
     let mut e = BatteryEstimator::new(on(), table_5_1(), V_LB).expect("valid");
     let (least, above) = t.run(&mut e, 3, 7.25, 0.1);
@@ -161,7 +163,7 @@ fn the_conservative_side_covers_the_truth_at_the_stated_rate() {
     for seed in 0..200 {
         let truth = ExponentialBattery::new(
             8.1,
-            1.1911 * (1.0 + rng.gen_range(-0.1..0.1)),
+            TABLE_5_1.k_b * (1.0 + rng.gen_range(-0.1..0.1)),
             0.0012 * (1.0 + rng.gen_range(-0.1..0.1)),
         )
         .expect("valid");
@@ -193,7 +195,7 @@ fn an_ageing_battery_is_followed() {
     let mut e = BatteryEstimator::new(on(), table_5_1(), V_LB).expect("valid");
     let mut truth = table_5_1();
     for seed in 0..7 {
-        truth = ExponentialBattery::new(8.1, 1.1911, truth.k_e() * 1.01).expect("valid");
+        truth = TABLE_5_1.with_k_e(truth.k_e() * 1.01).expect("valid");
         let v_end = if seed < 6 { 7.3 } else { 7.6 };
         trace(truth, 0.01, 0.0, seed).run(&mut e, 1, v_end, 0.5);
     }
@@ -234,7 +236,7 @@ fn spikes_do_not_move_the_bound_and_bad_samples_are_counted() {
 
 #[test]
 fn the_fit_survives_a_restart_and_refuses_another_prior() {
-    let truth = ExponentialBattery::new(8.1, 1.1911, 0.0012 * 1.06).expect("valid");
+    let truth = TABLE_5_1.with_k_e(0.0012 * 1.06).expect("valid");
     let mut e = BatteryEstimator::new(on(), table_5_1(), V_LB).expect("valid");
     trace(truth, 0.01, 0.0, 3).run(&mut e, 2, 7.3, 0.5);
     let saved = e.save();

@@ -1,5 +1,5 @@
 use super::*;
-use homeward_common::battery::ExponentialBattery;
+use homeward_common::battery::TABLE_5_1;
 
 fn config() -> RobotConfig {
     RobotConfig {
@@ -31,7 +31,7 @@ fn without_a_command_the_base_stands_still_and_the_battery_runs_down() {
     let (_, t0) = sim.tick(0.0).expect("tick");
     let (_, t1) = sim.tick(10.0).expect("tick");
     assert_eq!(t0.position, t1.position);
-    let model = ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid");
+    let model = TABLE_5_1.battery();
     assert_eq!(t1.voltage, Some(model.discharge(8.1, 10.0)));
     assert_eq!(t1.stamp, 10.0);
     assert_eq!(sim.status(10.0).counters.idle_ticks, 2);

@@ -3,7 +3,6 @@
 use homeward_agent::config::AgentConfig;
 use homeward_agent::core::AgentCore;
 use homeward_agent::status::StateView;
-use homeward_common::battery::ExponentialBattery;
 use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::keys;
 use homeward_common::occupancy::OccupancyEvent;
@@ -13,6 +12,7 @@ use super::board::{Binding, Board, BoardConfig};
 use crate::eventlog::LogRecord;
 use crate::service::core::StationCore;
 use crate::service::status::{LogStatus, StationStatus};
+use homeward_common::battery::TABLE_5_1;
 
 const FLEET: &str = "f";
 /// V, every robot's target arrival voltage.
@@ -35,9 +35,7 @@ fn station() -> StationCore {
 /// Feeds one estimate of `robot` at `stamp`, its `T_a` from its own model (5.20) as an honest
 /// agent's, and returns the status at `stamp`.
 fn heard(core: &mut StationCore, robot: &str, seq: u64, stamp: f64, voltage: f64) -> StationStatus {
-    let t_a = ExponentialBattery::new(8.1, 1.1911, 0.0012)
-        .expect("battery")
-        .arrival_time(voltage, V_M);
+    let t_a = TABLE_5_1.battery().arrival_time(voltage, V_M);
     let e = Estimate {
         robot: RobotId::new(robot).expect("id"),
         seq,
@@ -48,12 +46,7 @@ fn heard(core: &mut StationCore, robot: &str, seq: u64, stamp: f64, voltage: f64
         v_m: V_M,
         t_a,
         phase: Phase::Mission,
-        discharge: Discharge {
-            v0: 8.1,
-            k_b: 1.1911,
-            k_e: 0.0012,
-            v_lb: 7.2,
-        },
+        discharge: Discharge::of_table(&TABLE_5_1),
     };
     let key = keys::estimate(&FleetId::new(FLEET).expect("id"), &e.robot);
     let mut events = Vec::new();

@@ -1,9 +1,9 @@
 use super::*;
-use homeward_common::battery::ExponentialBattery;
 use homeward_common::capacity::{capacity_report, CapacityQuery, FleetDischarge};
 use homeward_common::wire::{self, Estimate, Phase};
 
 use crate::service::status::FleetKind;
+use homeward_common::battery::TABLE_5_1;
 
 fn log() -> LogStatus {
     LogStatus::default()
@@ -11,10 +11,8 @@ fn log() -> LogStatus {
 
 fn disc(k_e: f64) -> Discharge {
     Discharge {
-        v0: 8.1,
-        k_b: 1.1911,
         k_e,
-        v_lb: 7.2,
+        ..Discharge::of_table(&TABLE_5_1)
     }
 }
 
@@ -61,7 +59,8 @@ fn est(robot: &str, seq: u64, stamp: f64, pos: [f64; 2], k_e: f64) -> (String, V
         voltage: 8.0,
         v_m: 7.3,
         // Consistent with its own model, as an honest agent's (5.20).
-        t_a: ExponentialBattery::new(8.1, 1.1911, k_e)
+        t_a: TABLE_5_1
+            .with_k_e(k_e)
             .expect("battery")
             .arrival_time(8.0, 7.3),
         phase: Phase::Mission,
@@ -179,7 +178,7 @@ fn capacity_follows_the_seen_fleet() {
     assert_eq!(reply.report.delta_t, Some(100.0));
     let want = capacity_report(&CapacityQuery::Exponential {
         fleet: FleetDischarge::Homogeneous {
-            battery: ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("b"),
+            battery: TABLE_5_1.battery(),
             robots: 3,
         },
         v_lb: 7.2,

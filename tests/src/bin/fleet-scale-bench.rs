@@ -29,7 +29,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context};
 use homeward_agent::status::Status;
-use homeward_common::battery::ExponentialBattery;
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::capacity::ExponentialCapacity;
 use homeward_common::keys;
 use homeward_common::wire;
@@ -237,7 +237,7 @@ fn spec(robots: usize) -> anyhow::Result<SwarmSpec> {
         t_ch: 5.0,
         ..SwarmSpec::THREE_ROBOTS_X40
     };
-    let battery = ExponentialBattery::new(8.1, 1.1911, base.k_e)?;
+    let battery = TABLE_5_1.with_k_e(base.k_e)?;
     let cap = ExponentialCapacity::new(battery, V_LB, base.t_ch, robots as u64)?;
     Ok(SwarmSpec {
         delta_t: 0.9 * cap.delta_t_cr(),

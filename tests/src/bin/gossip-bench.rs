@@ -25,6 +25,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context};
+use homeward_common::battery::TABLE_5_1;
 use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::keys;
 use homeward_common::peers::{PeerTable, PeerTableConfig};
@@ -241,15 +242,9 @@ async fn measure(a: &Args, pki: Option<&Pki>) -> anyhow::Result<serde_json::Valu
         voltage: 7.9,
         v_m: 7.4,
         // (5.20) of the voltage and V_m below: a self-consistent estimate, as agents send.
-        t_a: homeward_common::battery::ExponentialBattery::new(8.1, 1.1911, 0.0012)?
-            .arrival_time(7.9, 7.4),
+        t_a: TABLE_5_1.battery().arrival_time(7.9, 7.4),
         phase: Phase::Mission,
-        discharge: Discharge {
-            v0: 8.1,
-            k_b: 1.1911,
-            k_e: 0.0012,
-            v_lb: 7.2,
-        },
+        discharge: Discharge::of_table(&TABLE_5_1),
     };
     let mut buf = Vec::with_capacity(128);
     let half = Duration::from_micros(a.interval_us / 2);

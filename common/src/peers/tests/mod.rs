@@ -14,20 +14,10 @@ mod sequence;
 mod verdicts;
 
 /// Table 5.1 of the thesis.
-const TABLE_5_1: Discharge = Discharge {
-    v0: 8.1,
-    k_b: 1.1911,
-    k_e: 0.0012,
-    v_lb: 7.2,
-};
+const TABLE_5_1: Discharge = Discharge::of_table(&crate::battery::TABLE_5_1);
 
 /// Table 5.2 of the thesis: the faster discharge.
-const TABLE_5_2: Discharge = Discharge {
-    v0: 8.1,
-    k_b: 1.1911,
-    k_e: 0.00195,
-    v_lb: 7.2,
-};
+const TABLE_5_2: Discharge = Discharge::of_table(&crate::battery::TABLE_5_2);
 
 fn id(s: &str) -> RobotId {
     RobotId::new(s).expect("valid id")

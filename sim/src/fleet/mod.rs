@@ -22,6 +22,10 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 
+mod summary;
+
+pub use summary::*;
+
 /// Why a run could not be carried out.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -44,104 +48,6 @@ pub enum SimError {
     Placement { what: &'static str, attempts: u32 },
     #[error("writing the time series failed: {0}")]
     Io(#[from] std::io::Error),
-}
-
-/// One arrival at the station.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Arrival {
-    /// s.
-    pub t: f64,
-    pub robot: usize,
-    /// V, true voltage on entry.
-    pub voltage: f64,
-    /// V, the robot's `V_m` on entry (before the jump).
-    pub v_m: f64,
-}
-
-/// The summary of one run (`run.json`). Everything in it is a function of the scenario and
-/// the seed.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunSummary {
-    pub scenario: String,
-    pub seed: u64,
-    pub robots: usize,
-    /// s.
-    pub delta_t: f64,
-    /// s, `δ_t,cr` of the robots' model (5.38).
-    pub delta_t_cr: f64,
-    /// s, `δ_t,cr` of the true fleet, aged (when `δ_t` was set from it).
-    #[serde(default)]
-    pub delta_t_cr_true: Option<f64>,
-    /// s, simulated time.
-    pub duration: f64,
-    pub steps: u64,
-    /// Robot-steps simulated (`steps × robots`).
-    pub robot_steps: u64,
-    /// Every robot completed the scenario's `cycles` before the time cap.
-    pub completed: bool,
-    /// Fewest charging cycles completed by any robot.
-    pub cycles: u32,
-    /// Charging cycles completed per robot.
-    pub charges: Vec<u32>,
-    /// V, the least true `V − V_lb` seen (any robot, any time).
-    pub min_voltage_margin: f64,
-    /// Robot-steps with true `V < V_lb`.
-    pub voltage_violation_steps: u64,
-    pub voltage_violation: bool,
-    pub arrivals: Vec<Arrival>,
-    /// Every consecutive-arrival pair (from [`ArrivalTracker`]).
-    pub separations: Vec<Separation>,
-    /// s, `ΔT − δ_t` of the pairs after the first cycle (the later arrival is not that
-    /// robot's first).
-    pub separation_errors: Vec<f64>,
-    /// s, the least of `separation_errors`.
-    pub min_separation_error: Option<f64>,
-    /// s, `ΔT − δ_t` of the pairs whose later arrival is that robot's third or later (after
-    /// the second cycle).
-    #[serde(default)]
-    pub late_separation_errors: Vec<f64>,
-    /// Times a robot entered while another was inside.
-    pub station_overlaps: u64,
-    /// Robots that waited at the edge while another was inside.
-    pub queueing: u64,
-    /// Agent steps that ended in the fallback (straight return).
-    pub fallbacks: u64,
-    /// Agent steps solved only after relaxing rows.
-    pub relaxations: u64,
-    /// Relaxations by how far they went: `[pairs balanced, coordination dropped, also h_U]`
-    /// (the floor `h_L` and the energy row are never dropped).
-    pub relaxation_stages: [u64; 3],
-    /// Relaxations while the robot was returning (energy row binding).
-    pub relaxations_returning: u64,
-    /// Agent steps whose QP modified the nominal command.
-    pub modified: u64,
-    /// First-QP (mission) counters.
-    pub mission_modified: u64,
-    pub mission_relaxed: u64,
-    pub mission_fallbacks: u64,
-    /// Least `h_c` (5.32) over robots outside the station, after the first cycle.
-    pub min_h_c_steady: Option<f64>,
-    /// Least inter-robot distance seen among robots outside the station, m.
-    pub min_robot_distance: f64,
-    /// Obstacles of this run.
-    pub obstacles: Vec<Obstacle>,
-}
-
-/// The time series of a run kept in memory for plotting (Figures 5.6 / 5.8).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Series {
-    /// s.
-    pub time: Vec<f64>,
-    /// V, per robot: `voltage[robot][sample]`.
-    pub voltage: Vec<Vec<f64>>,
-    /// V, per robot.
-    pub v_m: Vec<Vec<f64>>,
-    /// m, per robot.
-    pub distance: Vec<Vec<f64>>,
-    /// Least `h_c` over the robots outside the station (NaN when all are inside).
-    pub min_h_c: Vec<f64>,
-    /// V, `V_lb`.
-    pub v_lb: f64,
 }
 
 struct Robot {
@@ -395,10 +301,23 @@ impl Fleet {
 
     /// One control step of the whole fleet.
     pub fn step(&mut self) -> Result<(), SimError> {
-        let now = self.time;
-        let dt = self.scenario.dt;
-        let n = self.robots.len();
-        // Measure, publish, deliver.
+        let (now, dt) = (self.time, self.scenario.dt);
+        self.measure_and_publish(now, dt);
+        self.nominal_commands(now, dt)?;
+        let (delta_t, cycle) = self.fleet_agreement();
+        self.step_agents(now, dt, delta_t, cycle)?;
+        let t1 = now + dt;
+        self.advance_plants(t1, dt);
+        self.events.clear();
+        self.record_robot_distances();
+        self.time = t1;
+        self.steps += 1;
+        Ok(())
+    }
+
+    /// Every robot measures its battery (through its estimator when it has one) and gossips
+    /// its arrival estimate; the gossip delivers what is due.
+    fn measure_and_publish(&mut self, now: f64, dt: f64) {
         let sag = self.scenario.truth.sag;
         for (k, r) in self.robots.iter_mut().enumerate() {
             r.measured = r.battery.measure(&mut self.noise) - sag * r.load;
@@ -432,7 +351,11 @@ impl Fleet {
             self.charging[k] = r.dock != Dock::Free;
         }
         self.gossip.deliver(now);
-        // Nominal commands from one snapshot.
+    }
+
+    /// The mission's nominal commands, all from one snapshot of the fleet.
+    fn nominal_commands(&mut self, now: f64, dt: f64) -> Result<(), SimError> {
+        let n = self.robots.len();
         let world = WorldView {
             time: now,
             dt,
@@ -447,11 +370,15 @@ impl Fleet {
                 .nominal(k, &world)
                 .map_err(|source| SimError::Mission { robot: k, source })?;
         }
-        // With the estimator the models change: the separation they can keep (as each agent
-        // daemon computes it from its peers' gossiped models; here from every robot's, without
-        // gossip's delay) and the cycle every robot matches on entering the station, the
-        // neediest robot's discharge from V0 to its V_m floor.
-        let (delta_t, cycle) = if self.scenario.estimator.enabled {
+        Ok(())
+    }
+
+    /// With the estimator the models change: the separation they can keep (as each agent
+    /// daemon computes it from its peers' gossiped models; here from every robot's, without
+    /// gossip's delay) and the cycle every robot matches on entering the station, the
+    /// neediest robot's discharge from V0 to its V_m floor.
+    fn fleet_agreement(&self) -> (Option<f64>, Option<f64>) {
+        if self.scenario.estimator.enabled {
             let v_lb = self.scenario.battery.v_lb;
             let (mut fastest, mut cycle) = (f64::INFINITY, f64::INFINITY);
             for r in &self.robots {
@@ -459,13 +386,24 @@ impl Fleet {
                 fastest = fastest.min(p.battery.full_discharge_time(v_lb));
                 cycle = cycle.min(p.battery.full_discharge_time(p.v_m_floor()));
             }
-            let robots = u32::try_from(n).unwrap_or(u32::MAX);
+            let robots = u32::try_from(self.robots.len()).unwrap_or(u32::MAX);
             let cr = exponential_delta_t_cr(fastest, self.scenario.station.t_ch, robots);
             (Some(separation_kept(self.summary.delta_t, cr)), Some(cycle))
         } else {
             (None, None)
-        };
-        // Agent steps.
+        }
+    }
+
+    /// Every agent steps on its peers' estimates (the separation `delta_t` and the fleet's
+    /// cycle `cycle` when the estimator is on); the summary counts what the filter did.
+    fn step_agents(
+        &mut self,
+        now: f64,
+        dt: f64,
+        delta_t: Option<f64>,
+        cycle: Option<f64>,
+    ) -> Result<(), SimError> {
+        let n = self.robots.len();
         let steady = self.cycles() >= 1;
         let mut peers: Vec<PeerView<'_>> = Vec::with_capacity(n);
         let mut min_h_c = f64::INFINITY;
@@ -530,14 +468,18 @@ impl Fleet {
                 .map_or(min_h_c, |x| x.min(min_h_c));
             self.summary.min_h_c_steady = Some(m);
         }
-        // Plants.
-        let t1 = now + dt;
+        Ok(())
+    }
+
+    /// The plants move (walls and obstacles are solid), discharge or charge, dock; the
+    /// summary records arrivals, charges and the voltage margin at `t1`.
+    fn advance_plants(&mut self, t1: f64, dt: f64) {
         let t_ch = self.scenario.station.t_ch;
         let station = self.scenario.charging_station();
         let v_lb = self.scenario.battery.v_lb;
         let arena = self.scenario.arena;
         let body_radius = self.scenario.body.radius;
-        for k in 0..n {
+        for k in 0..self.robots.len() {
             let r = &mut self.robots[k];
             let v_m_before = r.state.v_m;
             r.body.advance(self.commands[k], dt);
@@ -587,6 +529,11 @@ impl Fleet {
             self.tracker
                 .observe(t1, &self.ids[k], station.distance(p), &mut self.events);
         }
+    }
+
+    /// The closest two free robots came.
+    fn record_robot_distances(&mut self) {
+        let n = self.robots.len();
         self.events.clear();
         for i in 0..n {
             if self.robots[i].dock != Dock::Free {
@@ -602,9 +549,6 @@ impl Fleet {
                 }
             }
         }
-        self.time = t1;
-        self.steps += 1;
-        Ok(())
     }
 
     fn csv_header(&self, out: &mut dyn Write) -> std::io::Result<()> {
@@ -729,63 +673,5 @@ impl Fleet {
         s.mission_fallbacks = m.fallbacks;
         let _ = self.seed;
         s
-    }
-}
-
-/// Errors of the separations whose later arrival is that robot's third or later.
-fn late_errors(arrivals: &[Arrival], separations: &[Separation], ids: &[String]) -> Vec<f64> {
-    separations
-        .iter()
-        .filter(|p| {
-            let Some(k) = ids.iter().position(|id| *id == p.later) else {
-                return false;
-            };
-            let before = arrivals
-                .iter()
-                .filter(|a| a.robot == k && a.t <= p.t + 1e-9)
-                .count();
-            before >= 3
-        })
-        .map(|p| p.error)
-        .collect()
-}
-
-impl Default for RunSummary {
-    fn default() -> Self {
-        Self {
-            scenario: String::new(),
-            seed: 0,
-            robots: 0,
-            delta_t: 0.0,
-            delta_t_cr: 0.0,
-            delta_t_cr_true: None,
-            duration: 0.0,
-            steps: 0,
-            robot_steps: 0,
-            completed: false,
-            cycles: 0,
-            charges: Vec::new(),
-            min_voltage_margin: f64::INFINITY,
-            voltage_violation_steps: 0,
-            voltage_violation: false,
-            arrivals: Vec::new(),
-            separations: Vec::new(),
-            separation_errors: Vec::new(),
-            min_separation_error: None,
-            late_separation_errors: Vec::new(),
-            station_overlaps: 0,
-            queueing: 0,
-            fallbacks: 0,
-            relaxations: 0,
-            relaxation_stages: [0; 3],
-            relaxations_returning: 0,
-            modified: 0,
-            mission_modified: 0,
-            mission_relaxed: 0,
-            mission_fallbacks: 0,
-            min_h_c_steady: None,
-            min_robot_distance: f64::INFINITY,
-            obstacles: Vec::new(),
-        }
     }
 }

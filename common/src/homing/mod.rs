@@ -26,267 +26,9 @@ use crate::power::{PowerError, PowerModel, ReturnStability, UnicyclePower};
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
-/// Why the parameters were refused.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum HomingError {
-    #[error(transparent)]
-    Power(#[from] PowerError),
-    #[error(transparent)]
-    Path(#[from] PathError),
-    #[error("`{field}` = {value}: {reason}")]
-    Invalid {
-        field: &'static str,
-        value: f64,
-        reason: &'static str,
-    },
-}
+mod params;
 
-fn check(
-    field: &'static str,
-    value: f64,
-    ok: bool,
-    reason: &'static str,
-) -> Result<(), HomingError> {
-    if value.is_finite() && ok {
-        Ok(())
-    } else {
-        Err(HomingError::Invalid {
-            field,
-            value,
-            reason,
-        })
-    }
-}
-
-/// The robot's motion and power model.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
-pub enum RobotModel {
-    /// `ẋ = u`, `P(u)` of (6.5).
-    SingleIntegrator { power: PowerModel },
-    /// A unicycle driven through the handle map (6.49)–(6.50), `P_u(v, ω)` of (6.51), with the
-    /// turning reserve `δ̃` of (6.54).
-    Unicycle {
-        power: UnicyclePower,
-        reserve: TurningReserve,
-    },
-}
-
-impl Default for RobotModel {
-    fn default() -> Self {
-        Self::Unicycle {
-            power: UnicyclePower::default(),
-            reserve: TurningReserve::default(),
-        }
-    }
-}
-
-impl RobotModel {
-    /// The straight-line model `P(u)` the barrier prices the return with.
-    pub fn linear(&self) -> PowerModel {
-        match self {
-            Self::SingleIntegrator { power } => *power,
-            Self::Unicycle { power, .. } => power.linear(),
-        }
-    }
-}
-
-/// Class-K gains of the three barriers (1/s).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct HomingGains {
-    /// `γ_e` of (6.16).
-    pub gamma_e: f64,
-    /// `γ_b` of (6.18).
-    pub gamma_b: f64,
-    /// `γ_d` of (6.20).
-    pub gamma_d: f64,
-}
-
-impl Default for HomingGains {
-    fn default() -> Self {
-        Self {
-            gamma_e: 1.0,
-            gamma_b: 1.0,
-            gamma_d: 1.0,
-        }
-    }
-}
-
-/// When the reference point starts home.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
-pub enum ReturnPolicy {
-    /// The energy barrier decides (ES-CBF).
-    EsCbf,
-    /// Baseline (6.76): home at `v_r` once `(E_nom − E)/E_nom ≤ tau`.
-    Threshold { tau: f64 },
-}
-
-/// Everything FW2 needs to know, validated by [`HomingParams::validate`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct HomingParams {
-    /// J, the energy budget `E_nom`.
-    pub e_nom: f64,
-    /// m/s, the return speed `v_r`.
-    pub v_r: f64,
-    /// m/s, the speed limit `u_max`.
-    pub u_max: f64,
-    /// The station centre (the path's last waypoint) and its radius `δ`.
-    pub station: ChargingStation,
-    /// m, the tracking distance `d`, `0 < d < δ` (6.19).
-    pub tracking: f64,
-    /// m, `δ_m ≤ δ − d` (6.30); `None` takes `δ − d − lag_slack`.
-    pub delta_m: Option<f64>,
-    /// m, how far beyond `d` the robot may lag the reference and still arrive inside its
-    /// budget: a unicycle turning at its rate limit falls behind by a few decimetres, which
-    /// Proposition 2 does not allow for. Costs `(P(v_r)/v_r) lag_slack` joules per return.
-    pub lag_slack: f64,
-    pub gains: HomingGains,
-    /// 1/s, `k_w` of (6.37): how fast the first waypoint follows the robot.
-    pub track_gain: f64,
-    /// m, the path freezes once the reference is this far along it: `ε_a = this / L` (6.38).
-    /// Must be well below `d` (Proposition 3).
-    pub freeze_distance: f64,
-    /// `κ` of SPC (6.43).
-    pub kappa: f64,
-    /// J, kept back from `E_nom`: the CBF condition holds in continuous time, but between
-    /// samples the robot draws up to `P dt` before the next correction.
-    pub energy_margin: f64,
-    pub smoothing: Smoothing,
-    pub robot: RobotModel,
-    /// The nominal command once the path is frozen (the robot is on its way home).
-    pub return_nominal: ReturnNominal,
-}
-
-/// What the QP stays close to once the robot is on its way home.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ReturnNominal {
-    /// Follow the reference `d` behind it: `∂x_r/∂s η + ∂x_r/∂t − γ_d (x − x_r + d t̂)`,
-    /// with `t̂` the path's direction, at most `u_max`.
-    #[default]
-    Reference,
-    /// Keep the mission's `u_nom` (the thesis's QP (6.41) as written).
-    Mission,
-}
-
-impl Default for HomingParams {
-    fn default() -> Self {
-        Self {
-            e_nom: 12_000.0,
-            v_r: 0.5,
-            u_max: 1.0,
-            station: ChargingStation {
-                center: Vec2::zeros(),
-                radius: 1.0,
-            },
-            tracking: 0.5,
-            delta_m: None,
-            lag_slack: 0.3,
-            gains: HomingGains::default(),
-            track_gain: 10.0,
-            freeze_distance: 0.05,
-            kappa: 0.9,
-            energy_margin: 10.0,
-            smoothing: Smoothing::default(),
-            robot: RobotModel::default(),
-            return_nominal: ReturnNominal::default(),
-        }
-    }
-}
-
-impl HomingParams {
-    /// `δ_m`, m.
-    pub fn delta_m(&self) -> f64 {
-        self.delta_m.unwrap_or(self.station.radius - self.tracking)
-    }
-
-    /// Refuse what would break the guarantee; report Lemma 12's margins.
-    pub fn validate(&self) -> Result<ReturnStability, HomingError> {
-        check("e_nom", self.e_nom, self.e_nom > 0.0, "must be positive")?;
-        let delta = self.station.radius;
-        check("station.radius", delta, delta > 0.0, "must be positive")?;
-        check(
-            "station.center.x",
-            self.station.center.x,
-            true,
-            "must be finite",
-        )?;
-        check(
-            "station.center.y",
-            self.station.center.y,
-            true,
-            "must be finite",
-        )?;
-        check(
-            "tracking",
-            self.tracking,
-            self.tracking > 0.0 && self.tracking < delta,
-            "the tracking distance d must satisfy 0 < d < δ (6.19)",
-        )?;
-        check(
-            "lag_slack",
-            self.lag_slack,
-            self.lag_slack >= 0.0,
-            "must be non-negative",
-        )?;
-        let dm = self.delta_m();
-        check(
-            "delta_m",
-            dm,
-            dm >= 0.0 && dm <= delta - self.tracking + 1e-12,
-            "must satisfy 0 ≤ δ_m ≤ δ − d (6.30)",
-        )?;
-        for (field, g) in [
-            ("gains.gamma_e", self.gains.gamma_e),
-            ("gains.gamma_b", self.gains.gamma_b),
-            ("gains.gamma_d", self.gains.gamma_d),
-            ("track_gain", self.track_gain),
-        ] {
-            check(field, g, g > 0.0, "must be positive")?;
-        }
-        check(
-            "freeze_distance",
-            self.freeze_distance,
-            self.freeze_distance > 0.0 && self.freeze_distance < self.tracking,
-            "must satisfy 0 < freeze_distance < d (Proposition 3: ε_a ≪ ε̄_a)",
-        )?;
-        check(
-            "kappa",
-            self.kappa,
-            self.kappa > 0.0 && self.kappa < 1.0,
-            "SPC needs 0 < κ < 1 (6.43)",
-        )?;
-        check(
-            "energy_margin",
-            self.energy_margin,
-            self.energy_margin >= 0.0 && self.energy_margin < self.e_nom,
-            "must be in [0, e_nom)",
-        )?;
-        self.smoothing.validate()?;
-        match &self.robot {
-            RobotModel::SingleIntegrator { power } => power.validate()?,
-            RobotModel::Unicycle { power, reserve } => {
-                power.validate()?;
-                reserve.validate()?;
-            }
-        }
-        Ok(self.robot.linear().check_return(self.v_r, self.u_max)?)
-    }
-}
-
-impl ReturnPolicy {
-    pub fn validate(&self) -> Result<(), HomingError> {
-        match *self {
-            Self::EsCbf => Ok(()),
-            Self::Threshold { tau } => {
-                check("tau", tau, tau > 0.0 && tau < 1.0, "must be in (0, 1)")
-            }
-        }
-    }
-}
+pub use params::*;
 
 /// What Algorithm 2 did with a planner's path.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -377,6 +119,19 @@ pub struct Homing {
     counters: HomingCounters,
     rows: Vec<Row>,
     objective: Option<Objective>,
+}
+
+/// The terms of FW2's energy row (6.36)/(6.57) at one step.
+#[derive(Debug, Clone, Copy)]
+struct EnergyTerms {
+    /// J, the price of the rest of the return per unit of `s`: `c L + δ̃`.
+    price: f64,
+    /// J, `h_e`.
+    h_e: f64,
+    /// W, the power drawn now.
+    power: f64,
+    /// W, the reserve's own drift `c L̇ (1 − s)` (see `path_drift`).
+    dprice_dt: f64,
 }
 
 /// The active path: raw waypoints (the first one tracks the robot) and their smoothing.
@@ -631,71 +386,16 @@ impl Homing {
             class: RowClass::PathTracking,
             stages: 0,
         };
-        let (nominal_eta, stages, fallback_eta) = match (self.policy, self.baseline_eta) {
-            (ReturnPolicy::EsCbf, _) => {
-                // (6.36)/(6.57): (cL + δ̃) η ≥ −γ_e h_e + P + c L̇ (1 − s), the last term
-                // measured with the reserve's own drift (see `path_drift`).
-                self.rows.push(Row {
-                    a: [c * l + delta_tilde, 0.0, 0.0],
-                    rhs: -p.gains.gamma_e * (h_e - p.energy_margin) + input.power + dprice_dt,
-                    class: RowClass::PathEnergy,
-                    stages: 0b1,
-                });
-                self.rows.push(Row {
-                    a: [1.0, 0.0, 0.0],
-                    rhs: -p.gains.gamma_b * h_b,
-                    class: RowClass::PathProgress,
-                    stages: 0b1,
-                });
-                self.rows.push(Row {
-                    stages: 0b1,
-                    ..tracking_row
-                });
-                // Fallback: the reference keeps the pace the energy row demands (never
-                // backwards), and the robot chases it at full speed.
-                let energy_row = self.rows[0];
-                let pace = (energy_row.rhs / energy_row.a[0]).max(-p.gains.gamma_b * h_b);
-                (0.0, 1, pace)
-            }
-            (ReturnPolicy::Threshold { .. }, eta_b) => {
-                let eta = eta_b.unwrap_or(0.0);
-                for sign in [1.0, -1.0] {
-                    self.rows.push(Row {
-                        a: [sign, 0.0, 0.0],
-                        rhs: sign * eta,
-                        class: RowClass::PathProgress,
-                        stages: 0b1,
-                    });
-                }
-                self.rows.push(Row {
-                    stages: 0b1,
-                    ..tracking_row
-                });
-                (eta, 1, eta)
-            }
+        let energy = EnergyTerms {
+            price: c * l + delta_tilde,
+            h_e,
+            power: input.power,
+            dprice_dt,
         };
+        let (nominal_eta, stages, fallback_eta) = self.push_policy_rows(tracking_row, energy, h_b);
         // On the way home the mission's pull no longer matters, and its sideways part costs a
         // unicycle turning power the return is not priced for: follow the reference instead.
-        let nominal_u = match (p.return_nominal, frozen) {
-            (ReturnNominal::Reference, true) => {
-                // Trail the reference by `d` along the path, the regime Proposition 2 prices
-                // (`δ_m = δ − d`): closing the gap instead would arrive early and waste
-                // `(P(v_r)/v_r)·d` joules per return.
-                let along = if tangent.norm() > 0.0 {
-                    tangent.normalize()
-                } else {
-                    Vec2::zeros()
-                };
-                let trail = x_r - p.tracking * along;
-                let follow = tangent * self.last_eta + dxr_dt - p.gains.gamma_d * (x - trail);
-                if follow.norm() > p.u_max {
-                    follow * (p.u_max / follow.norm())
-                } else {
-                    follow
-                }
-            }
-            _ => input.nominal,
-        };
+        let nominal_u = self.return_nominal(input, frozen, x_r, tangent, dxr_dt);
         let objective = Objective {
             weights: [1.0, 1.0, 1.0],
             nominal: [nominal_eta, nominal_u.x, nominal_u.y],
@@ -714,36 +414,7 @@ impl Homing {
         };
         self.objective = Some(objective);
         let fallback = [fallback_eta, chase.x, chase.y];
-        let mut out: FilterOutcome = self.filter.filter(&objective, &self.rows, stages, fallback);
-        if let Resolution::Fallback { .. } = out.resolution {
-            // The rows need more speed than the limit: solve them without the cone and scale
-            // the command down. Its direction then changes smoothly from one step to the
-            // next, where switching to a separate fallback law made a unicycle weave (and
-            // pay turning power for it).
-            let free = Objective {
-                speed_limit: None,
-                ..objective
-            };
-            let relaxed = self.filter.filter(&free, &self.rows, stages, fallback);
-            if matches!(
-                relaxed.resolution,
-                Resolution::PassedThrough | Resolution::Modified
-            ) {
-                let mut z = relaxed.z;
-                let speed = z[1].hypot(z[2]);
-                if speed > p.u_max {
-                    z[1] *= p.u_max / speed;
-                    z[2] *= p.u_max / speed;
-                }
-                out = FilterOutcome {
-                    z,
-                    resolution: Resolution::Relaxed { stage: 1 },
-                    solves: out.solves + relaxed.solves,
-                    iterations: out.iterations + relaxed.iterations,
-                    last_solve: relaxed.last_solve,
-                };
-            }
-        }
+        let out = self.solve_within_speed(&objective, stages, fallback);
         match out.resolution {
             Resolution::Relaxed { .. } => self.counters.relaxations += 1,
             Resolution::Fallback { .. } => self.counters.fallbacks += 1,
@@ -783,6 +454,141 @@ impl Homing {
             },
             resolution: out.resolution,
         }
+    }
+
+    /// The rows of the return policy (and the tracking row) into `self.rows`: ES-CBF's energy
+    /// and progress rows, or the baseline's fixed pace. Returns the nominal `η`, the stages to
+    /// solve and the fallback's `η`.
+    fn push_policy_rows(
+        &mut self,
+        tracking_row: Row,
+        energy: EnergyTerms,
+        h_b: f64,
+    ) -> (f64, u8, f64) {
+        let p = self.params;
+        match (self.policy, self.baseline_eta) {
+            (ReturnPolicy::EsCbf, _) => {
+                // (6.36)/(6.57): (cL + δ̃) η ≥ −γ_e h_e + P + c L̇ (1 − s), the last term
+                // measured with the reserve's own drift (see `path_drift`).
+                self.rows.push(Row {
+                    a: [energy.price, 0.0, 0.0],
+                    rhs: -p.gains.gamma_e * (energy.h_e - p.energy_margin)
+                        + energy.power
+                        + energy.dprice_dt,
+                    class: RowClass::PathEnergy,
+                    stages: 0b1,
+                });
+                self.rows.push(Row {
+                    a: [1.0, 0.0, 0.0],
+                    rhs: -p.gains.gamma_b * h_b,
+                    class: RowClass::PathProgress,
+                    stages: 0b1,
+                });
+                self.rows.push(Row {
+                    stages: 0b1,
+                    ..tracking_row
+                });
+                // Fallback: the reference keeps the pace the energy row demands (never
+                // backwards), and the robot chases it at full speed.
+                let energy_row = self.rows[0];
+                let pace = (energy_row.rhs / energy_row.a[0]).max(-p.gains.gamma_b * h_b);
+                (0.0, 1, pace)
+            }
+            (ReturnPolicy::Threshold { .. }, eta_b) => {
+                let eta = eta_b.unwrap_or(0.0);
+                for sign in [1.0, -1.0] {
+                    self.rows.push(Row {
+                        a: [sign, 0.0, 0.0],
+                        rhs: sign * eta,
+                        class: RowClass::PathProgress,
+                        stages: 0b1,
+                    });
+                }
+                self.rows.push(Row {
+                    stages: 0b1,
+                    ..tracking_row
+                });
+                (eta, 1, eta)
+            }
+        }
+    }
+
+    /// The nominal velocity: the mission's, or once the path is frozen on the way home (with
+    /// `return_nominal = "reference"`) the velocity that trails the reference by `d`.
+    fn return_nominal(
+        &self,
+        input: &HomingInput,
+        frozen: bool,
+        x_r: Vec2,
+        tangent: Vec2,
+        dxr_dt: Vec2,
+    ) -> Vec2 {
+        let p = self.params;
+        match (p.return_nominal, frozen) {
+            (ReturnNominal::Reference, true) => {
+                // Trail the reference by `d` along the path, the regime Proposition 2 prices
+                // (`δ_m = δ − d`): closing the gap instead would arrive early and waste
+                // `(P(v_r)/v_r)·d` joules per return.
+                let along = if tangent.norm() > 0.0 {
+                    tangent.normalize()
+                } else {
+                    Vec2::zeros()
+                };
+                let trail = x_r - p.tracking * along;
+                let follow =
+                    tangent * self.last_eta + dxr_dt - p.gains.gamma_d * (input.position - trail);
+                if follow.norm() > p.u_max {
+                    follow * (p.u_max / follow.norm())
+                } else {
+                    follow
+                }
+            }
+            _ => input.nominal,
+        }
+    }
+
+    /// Solve the QP; when the rows need more speed than the limit, solve them without the cone
+    /// and scale the command down. Its direction then changes smoothly from one step to the
+    /// next, where switching to a separate fallback law made a unicycle weave (and pay turning
+    /// power for it).
+    fn solve_within_speed(
+        &mut self,
+        objective: &Objective,
+        stages: u8,
+        fallback: [f64; 3],
+    ) -> FilterOutcome {
+        let u_max = self.params.u_max;
+        let mut out: FilterOutcome = self.filter.filter(objective, &self.rows, stages, fallback);
+        if let Resolution::Fallback { .. } = out.resolution {
+            // The rows need more speed than the limit: solve them without the cone and scale
+            // the command down. Its direction then changes smoothly from one step to the
+            // next, where switching to a separate fallback law made a unicycle weave (and
+            // pay turning power for it).
+            let free = Objective {
+                speed_limit: None,
+                ..*objective
+            };
+            let relaxed = self.filter.filter(&free, &self.rows, stages, fallback);
+            if matches!(
+                relaxed.resolution,
+                Resolution::PassedThrough | Resolution::Modified
+            ) {
+                let mut z = relaxed.z;
+                let speed = z[1].hypot(z[2]);
+                if speed > u_max {
+                    z[1] *= u_max / speed;
+                    z[2] *= u_max / speed;
+                }
+                out = FilterOutcome {
+                    z,
+                    resolution: Resolution::Relaxed { stage: 1 },
+                    solves: out.solves + relaxed.solves,
+                    iterations: out.iterations + relaxed.iterations,
+                    last_solve: relaxed.last_solve,
+                };
+            }
+        }
+        out
     }
 
     fn pass_through(&self, input: &HomingInput) -> HomingStep {

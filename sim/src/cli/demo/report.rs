@@ -1,0 +1,208 @@
+//! `report.json`: the simulator's summary of the run and the demo's own figures, from the station's durable log.
+
+use super::*;
+
+/// `report.json`: the simulator's summary of one run ([`ScenarioSummary`], flattened) and the
+/// demo's own figures.
+#[derive(Debug, Serialize)]
+pub struct Report {
+    #[serde(flatten)]
+    pub summary: ScenarioSummary,
+    pub demo: DemoSection,
+}
+
+/// The `demo` section of `report.json`.
+#[derive(Debug, Serialize)]
+pub struct DemoSection {
+    /// Why the run ended: `cycles`, `signal`, `timeout` or `child_exit`.
+    pub stopped_by: String,
+    /// Every robot charged `cycles_requested` times.
+    pub completed: bool,
+    pub cycles_requested: u32,
+    /// s, wall time from the first process start to the stop.
+    pub wall_seconds: f64,
+    pub speedup: f64,
+    /// s, Unix time at which the fleet clock read 0.
+    pub epoch: f64,
+    pub control_rate_hz: f64,
+    pub gossip_rate_hz: f64,
+    /// The separation tolerance of the distributed fleet and its terms (fleet s).
+    pub tolerance: Tolerance,
+    /// Steady separations (after each robot's first cycle) below `δ_t − tol`.
+    pub separations_below_tol: usize,
+    /// Every consecutive-arrival pair the station logged, first cycles included.
+    pub separations: Vec<Separation>,
+    /// Per robot.
+    pub robots: Vec<RobotReport>,
+    /// The station's last status counters (estimates accepted, rejections, events logged…).
+    pub station_counters: Option<homeward_station::service::status::Counters>,
+    /// Exit codes of every child (`null`: killed by a signal).
+    pub exit_codes: BTreeMap<String, Option<i32>>,
+    /// Every child was reaped before the report was written.
+    pub children_reaped: bool,
+    /// Feed messages the monitor could not decode.
+    pub bad_messages: u64,
+    /// What the distributed run does not reproduce of the scenario, and field notes.
+    pub notes: Vec<String>,
+}
+
+/// One robot in `report.json`.
+#[derive(Debug, Serialize)]
+pub struct RobotReport {
+    pub robot: String,
+    /// V, the initial `V_m` it was started with (distinct per robot, Remark 4).
+    pub initial_v_m: f64,
+    /// Battery swaps completed (from its status).
+    pub charges: u64,
+    /// Arrivals the station logged.
+    pub arrivals: u32,
+    /// V, least `V − V_lb` over its estimates.
+    pub min_voltage_margin: f64,
+    pub control_steps: u64,
+    pub fallbacks: u64,
+    pub relaxations: u64,
+    /// Messages its agent refused.
+    pub rejected: u64,
+}
+
+/// Builds the report from the station's durable log and the monitor.
+pub(super) fn build_report(
+    plan: &Plan,
+    mon: &Monitor,
+    stopped_by: &str,
+    wall: f64,
+    fleet_seconds: f64,
+    procs: &Procs,
+) -> anyhow::Result<Report> {
+    let log_path = plan.out.join("station-events.log");
+    let recovered = eventlog::read_log(&log_path)
+        .with_context(|| format!("reading the station's log {}", log_path.display()))?;
+    let events: Vec<OccupancyEvent> = if recovered.records.is_empty() {
+        mon.events.clone()
+    } else {
+        recovered.records.into_iter().map(|r| r.event).collect()
+    };
+    let mut separations = Vec::new();
+    let mut overlaps = 0u64;
+    let mut queueing = 0u64;
+    let mut arrivals: BTreeMap<String, u32> = BTreeMap::new();
+    for e in &events {
+        match e {
+            OccupancyEvent::Arrival {
+                robot, separation, ..
+            } => {
+                *arrivals.entry(robot.clone()).or_default() += 1;
+                if let Some(s) = separation {
+                    separations.push(s.clone());
+                }
+            }
+            OccupancyEvent::Overlap { .. } => overlaps += 1,
+            OccupancyEvent::Queueing { .. } => queueing += 1,
+            OccupancyEvent::Departure { .. } => {}
+        }
+    }
+    let delta_t = plan.scenario.delta_t;
+    let errors: Vec<f64> = separations
+        .iter()
+        .filter(|s| !s.first_cycle)
+        .map(|s| s.error)
+        .collect();
+    let min_err = errors.iter().copied().min_by(f64::total_cmp);
+    let min_margin = mon
+        .robots
+        .values()
+        .map(|r| r.min_margin)
+        .fold(f64::INFINITY, f64::min);
+    let min_charges = mon.min_charges();
+    let completed = min_charges >= u64::from(plan.cycles);
+    let robot_steps: u64 = mon.robots.values().map(|r| r.steps).sum();
+    let summary = ScenarioSummary {
+        scenario: plan.scenario.name.clone(),
+        robots: plan.robots.len(),
+        delta_t,
+        delta_t_cr: plan.delta_t_cr,
+        seeds: vec![plan.robots.first().and_then(|r| r.robot.seed).unwrap_or(0)],
+        runs: 1,
+        runs_completed: usize::from(completed),
+        runs_with_voltage_violation: usize::from(min_margin < 0.0),
+        min_voltage_margin: min_margin,
+        min_separation_error: min_err,
+        min_relative_separation_error: min_err.map(|e| e / delta_t),
+        separations_below_tolerance: errors.iter().filter(|e| **e < -0.01 * delta_t).count(),
+        separation_error_stats: ErrorStats::of(errors.iter().copied()),
+        separation_errors: errors.clone(),
+        late_pairs: 0,
+        late_below_tolerance: 0,
+        late_min_relative_error: None,
+        station_overlaps: overlaps,
+        queueing,
+        fallbacks: mon.robots.values().map(|r| r.fallbacks).sum(),
+        relaxations: mon.robots.values().map(|r| r.relaxations).sum(),
+        mission_relaxed: 0,
+        mission_fallbacks: 0,
+        cycles: vec![u32::try_from(min_charges).unwrap_or(u32::MAX)],
+        min_robot_distance: mon.min_robot_distance,
+        robot_steps,
+        simulated_seconds: fleet_seconds,
+        timing: Timing {
+            run_seconds: wall,
+            robot_steps_per_second: if wall > 0.0 {
+                robot_steps as f64 / wall
+            } else {
+                f64::NAN
+            },
+        },
+    };
+    let tol = plan.tolerance.tol;
+    let mut notes = plan.notes.clone();
+    notes.push(
+        "mission_relaxed and mission_fallbacks are 0: the agents do not report their \
+         mission's first QP; min_robot_distance is sampled every 0.25 s wall from the estimates"
+            .to_owned(),
+    );
+    notes.push(
+        "separations, overlaps and queueing come from the station's durable log \
+         (station-events.log, measured by homeward_common::occupancy::ArrivalTracker); voltages \
+         from the agents' estimates"
+            .to_owned(),
+    );
+    Ok(Report {
+        demo: DemoSection {
+            stopped_by: stopped_by.to_owned(),
+            completed,
+            cycles_requested: plan.cycles,
+            wall_seconds: wall,
+            speedup: plan.speedup,
+            epoch: plan.epoch,
+            control_rate_hz: plan.control_rate,
+            gossip_rate_hz: plan.gossip_rate,
+            tolerance: plan.tolerance,
+            separations_below_tol: errors.iter().filter(|e| **e < -tol).count(),
+            separations,
+            robots: plan
+                .robots
+                .iter()
+                .map(|p| {
+                    let r = mon.robots.get(&p.id).cloned().unwrap_or_default();
+                    RobotReport {
+                        robot: p.id.to_string(),
+                        initial_v_m: p.initial_v_m,
+                        charges: r.charges,
+                        arrivals: arrivals.get(p.id.as_str()).copied().unwrap_or(0),
+                        min_voltage_margin: r.min_margin,
+                        control_steps: r.steps,
+                        fallbacks: r.fallbacks,
+                        relaxations: r.relaxations,
+                        rejected: r.rejected,
+                    }
+                })
+                .collect(),
+            station_counters: mon.station.as_ref().map(|s| s.counters.clone()),
+            exit_codes: procs.exit_codes(),
+            children_reaped: procs.running() == 0,
+            bad_messages: mon.bad_messages,
+            notes,
+        },
+        summary,
+    })
+}
