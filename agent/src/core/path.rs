@@ -286,8 +286,11 @@ impl PathMode {
         let (Some(fit), Some(power)) = (self.power_fit.as_mut(), t.power) else {
             return;
         };
-        let docked = self.sensed.is_some_and(|s| self.homing.arrived(s.position));
-        if docked || self.sensed.is_none() {
+        // None in the station, nor before the robot's position is known.
+        let Some(sensed) = self.sensed else {
+            return;
+        };
+        if self.homing.arrived(sensed.position) {
             return;
         }
         let (speed, turn) = match self.vw {

@@ -212,7 +212,7 @@ impl AgentCore {
             }
         }
         if let Some(v) = self.voltage() {
-            if let Some(r) = v.estimator().map(|e| e.report()).filter(|r| r.at_edge) {
+            if let Some(r) = v.estimator().filter(|e| e.at_edge()).map(|e| e.report()) {
                 alarms.push(Alarm {
                     kind: AlarmKind::BatteryOutOfRange,
                     since: now,

@@ -210,8 +210,8 @@ pub struct Agent {
     spacing_guard: f64,
     filter: SafetyFilter,
     rows: Vec<Row>,
-    values: Vec<(Barrier, RowClass)>,
-    /// Scratch: the pairwise barriers of the step, for the balanced stage.
+    /// The step's pairwise barriers `h_cij` (members of (5.32) with `h_L`, `h_U`; stage 1's
+    /// rows).
     pairs: Vec<Barrier>,
     objective: Option<Objective>,
 }
@@ -237,7 +237,6 @@ impl Agent {
             spacing_guard: 0.0,
             filter: SafetyFilter::new(FilterSettings::default()),
             rows: Vec::with_capacity(16),
-            values: Vec::with_capacity(16),
             pairs: Vec::with_capacity(16),
             objective: None,
         })
@@ -468,7 +467,7 @@ impl Agent {
         let g = p.gains;
         let v_m = input.state.v_m;
         // Members of the composition (5.32): pairwise barriers with N'_i, then h_L and h_U.
-        self.values.clear();
+        self.pairs.clear();
         let mut nearest: Option<(f64, String)> = None;
         let mut considered = 0;
         for peer in input
@@ -489,12 +488,13 @@ impl Agent {
             if nearest.as_ref().is_none_or(|(h, _)| b.h < *h) {
                 nearest = Some((b.h, peer.id.to_owned()));
             }
-            self.values.push((b, RowClass::Coordination));
+            self.pairs.push(b);
         }
-        self.values.push((*lower, RowClass::VmLower));
-        self.values.push((*upper, RowClass::VmUpper));
-        let comp =
-            compose(self.values.iter().map(|(b, _)| b.h)).expect("the bounds are always members");
+        let members = || {
+            let pairs = self.pairs.iter().map(|b| (b, RowClass::Coordination));
+            pairs.chain([(lower, RowClass::VmLower), (upper, RowClass::VmUpper)])
+        };
+        let comp = compose(members().map(|(b, _)| b.h)).expect("the bounds are always members");
 
         // The ε set uses the common rhs −β_c h_ci (5.33) in stage 0 only.
         self.rows.clear();
@@ -513,7 +513,7 @@ impl Agent {
             active_lower: false,
             active_upper: false,
         };
-        for (b, class) in &self.values {
+        for (b, class) in members() {
             if comp.in_active_set(b.h, g.epsilon) {
                 match class {
                     RowClass::Coordination => a.active_pairs += 1,
@@ -523,7 +523,7 @@ impl Agent {
                 self.rows.push(Row {
                     a: b.gain,
                     rhs: b.rhs_with(g.beta_c, comp.h),
-                    class: *class,
+                    class,
                     stages: 0b0001,
                 });
             }
@@ -568,13 +568,6 @@ impl Agent {
     /// hair so the feasible set is not a single point. `false` (no rows) without pairs.
     fn push_balanced_rows(&mut self, (lo, hi): (f64, f64)) -> bool {
         let beta = self.params.gains.beta_c;
-        self.pairs.clear();
-        self.pairs.extend(
-            self.values
-                .iter()
-                .filter(|(_, c)| *c == RowClass::Coordination)
-                .map(|(b, _)| *b),
-        );
         let Some(slack) = shared_slack(&self.pairs, beta, lo, hi) else {
             return false;
         };

@@ -440,7 +440,7 @@ impl BatteryEstimator {
         let (k_e, _) = self.fit.k_e_mean();
         // Aged forward like the conservative side: the evidence is on average this many
         // charges old, and the pack has been ageing since (docs/estimator.md).
-        let k_e = k_e * (1.0 + self.settings.ageing_allowance * self.fit.evidence_age());
+        let k_e = k_e * (1.0 + self.ageing_growth());
         let floor: f64 = post.iter().map(|g| g.weight * g.floor(v0).0).sum();
         let floor = floor.min(self.v_lb - FLOOR_GUARD);
         ExponentialBattery::new(v0, v0 - floor, k_e).unwrap_or(self.configured)
@@ -503,6 +503,18 @@ impl BatteryEstimator {
         self.reading(v, margin)
     }
 
+    /// How much faster (relative) than its evidence says the pack is assumed to discharge
+    /// now: `ageing_allowance ×` the mean age of the evidence in charges.
+    fn ageing_growth(&self) -> f64 {
+        self.settings.ageing_allowance * self.fit.evidence_age()
+    }
+
+    /// Whether the posterior piles up at an end of the `k_e` grid (the battery may lie outside
+    /// the prior: the alarm `battery_out_of_range`).
+    pub fn at_edge(&self) -> bool {
+        self.fit.at_edge(self.settings.credible_mass)
+    }
+
     /// The prior `(mean, sd)` of `dV/dt` at `v_now` from the model: `−k_e (V − floor)`, its
     /// spread from the posterior's of `k_e` and of the floor, the ageing the conservative
     /// model allows for, and [`SLOPE_SD_FLOOR`] for what the model does not describe.
@@ -514,7 +526,7 @@ impl BatteryEstimator {
             .fit
             .map()
             .map_or(f64::INFINITY, |g| g.cov[1][1].max(0.0).sqrt());
-        let ageing = self.settings.ageing_allowance * self.fit.evidence_age() * k_mean;
+        let ageing = self.ageing_growth() * k_mean;
         let sd = (above * (k_sd + ageing)).hypot(k_e * floor_sd) + SLOPE_SD_FLOOR;
         if sd.is_finite() {
             (rate, sd)
@@ -543,7 +555,7 @@ impl BatteryEstimator {
         let v_ref = v_now.max(v_lb + 0.01);
         let z = self.settings.bound_sigmas;
         let post = self.fit.posterior();
-        let ageing = 1.0 + self.settings.ageing_allowance * self.fit.evidence_age();
+        let ageing = 1.0 + self.ageing_growth();
         let mut best: Option<(f64, f64, f64)> = None;
         // One grid point more on each side: the posterior of a long trace can collapse onto
         // the grid point nearest the truth, which may lie half a step away.
@@ -602,7 +614,7 @@ impl BatteryEstimator {
             voltage_bound: self.last.map(|(v, m)| v - m),
             samples: self.fit.samples(),
             charges: self.fit.sorties(),
-            at_edge: self.fit.at_edge(self.settings.credible_mass),
+            at_edge: self.at_edge(),
             counters: self.counters,
         }
     }
