@@ -94,6 +94,26 @@ impl OccupancyEvent {
             | OccupancyEvent::Queueing { t, .. } => *t,
         }
     }
+
+    /// The robot it is about.
+    pub fn robot(&self) -> &str {
+        match self {
+            OccupancyEvent::Arrival { robot, .. }
+            | OccupancyEvent::Departure { robot, .. }
+            | OccupancyEvent::Overlap { robot, .. }
+            | OccupancyEvent::Queueing { robot, .. } => robot,
+        }
+    }
+
+    /// Its `kind` tag on the wire: `arrival`, `departure`, `overlap` or `queueing`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            OccupancyEvent::Arrival { .. } => "arrival",
+            OccupancyEvent::Departure { .. } => "departure",
+            OccupancyEvent::Overlap { .. } => "overlap",
+            OccupancyEvent::Queueing { .. } => "queueing",
+        }
+    }
 }
 
 /// Summary statistics of separation errors, s.
@@ -336,6 +356,41 @@ mod tests {
 
     fn tracker() -> ArrivalTracker {
         ArrivalTracker::new(OccupancyConfig::new(0.3, 100.0))
+    }
+
+    #[test]
+    fn an_events_kind_and_robot_are_what_it_says_on_the_wire() {
+        let events = [
+            OccupancyEvent::Arrival {
+                t: 1.0,
+                robot: "a".into(),
+                cycle: 1,
+                separation: None,
+            },
+            OccupancyEvent::Departure {
+                t: 2.0,
+                robot: "b".into(),
+                time_inside: 1.0,
+                lost: false,
+            },
+            OccupancyEvent::Overlap {
+                t: 3.0,
+                robot: "c".into(),
+                inside: vec!["a".into()],
+            },
+            OccupancyEvent::Queueing {
+                t: 4.0,
+                robot: "d".into(),
+                waited: 1.0,
+                inside: vec!["a".into()],
+            },
+        ];
+        for e in &events {
+            let v = serde_json::to_value(e).expect("serialises");
+            assert_eq!(v["kind"], e.kind(), "{v}");
+            assert_eq!(v["robot"], e.robot(), "{v}");
+            assert_eq!(v["t"], e.t(), "{v}");
+        }
     }
 
     #[test]

@@ -7,6 +7,11 @@ use serde::{Deserialize, Serialize};
 use crate::cbf::ChargingStation;
 use crate::Vec2;
 
+/// s, the charging time `T_ch` of Tables 5.1 and 5.2 (the default).
+pub const TABLE_5_1_T_CH: f64 = 25.0;
+/// s, the charging time `T_ch` of Table 5.3 (the three-drone experiment).
+pub const TABLE_5_3_T_CH: f64 = 65.0;
+
 /// The charging station (`[station]` of the agent, the scenarios and the simulated robot).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -25,7 +30,7 @@ impl Default for StationSite {
         Self {
             center: [0.0, 0.0],
             radius: 0.3,
-            t_ch: 25.0,
+            t_ch: TABLE_5_1_T_CH,
         }
     }
 }

@@ -7,7 +7,7 @@ use super::mission::{Arena, CollisionAvoidance, MissionConfig, MissionKind, Rand
 use super::plant::Kinematics;
 use homeward_common::agent::{AgentParams, Gains};
 use homeward_common::battery::ExponentialBattery;
-use homeward_common::battery::TABLE_5_1;
+use homeward_common::battery::{BatterySettings, TABLE_5_1, TABLE_5_2};
 use homeward_common::capacity::{
     CapacityError, ExponentialCapacity, HeterogeneousCapacity, RobotDischarge, Verdict,
 };
@@ -15,7 +15,8 @@ use homeward_common::cbf::ChargingStation;
 use homeward_common::estimator::EstimatorSettings;
 use homeward_common::ids::RobotId;
 pub use homeward_common::site::StationSite;
-use homeward_common::Vec2;
+use homeward_common::site::TABLE_5_3_T_CH;
+use homeward_common::wire::Discharge;
 use serde::{Deserialize, Serialize};
 
 /// The robot's discharge model (5.6) and its lower bound; the agent uses exactly this model.
@@ -30,6 +31,27 @@ pub struct BatteryConfig {
     pub k_e: f64,
     /// V, `V_lb`. Default 7.2.
     pub v_lb: f64,
+}
+
+impl BatteryConfig {
+    /// The model without its lower bound, as an agent's configuration carries it.
+    pub fn settings(&self) -> BatterySettings {
+        BatterySettings {
+            v0: self.v0,
+            k_b: self.k_b,
+            k_e: self.k_e,
+        }
+    }
+
+    /// As an estimate advertises it.
+    pub fn discharge(&self) -> Discharge {
+        Discharge {
+            v0: self.v0,
+            k_b: self.k_b,
+            k_e: self.k_e,
+            v_lb: self.v_lb,
+        }
+    }
 }
 
 impl Default for BatteryConfig {
@@ -321,7 +343,7 @@ impl Scenario {
             name: name.to_string(),
             delta_t: 105.0,
             battery: BatteryConfig {
-                k_e: 0.00195,
+                k_e: TABLE_5_2.k_e,
                 ..BatteryConfig::default()
             },
             obstacles: ObstacleConfig {
@@ -350,11 +372,11 @@ impl Scenario {
                 robots: 3,
                 delta_t: 220.0,
                 battery: BatteryConfig {
-                    k_e: 0.00195,
+                    k_e: TABLE_5_2.k_e,
                     ..BatteryConfig::default()
                 },
                 station: StationSite {
-                    t_ch: 65.0,
+                    t_ch: TABLE_5_3_T_CH,
                     ..StationSite::default()
                 },
                 mission: MissionConfig {
@@ -438,10 +460,7 @@ impl Scenario {
     }
 
     pub fn charging_station(&self) -> ChargingStation {
-        ChargingStation {
-            center: Vec2::new(self.station.center[0], self.station.center[1]),
-            radius: self.station.radius,
-        }
+        self.station.charging_station()
     }
 
     /// The agent parameters every robot runs with.

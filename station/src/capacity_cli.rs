@@ -19,6 +19,7 @@ use homeward_common::capacity::{
     FleetDischarge, RobotCapacity, RobotDischarge,
 };
 use homeward_common::ids::RobotId;
+use homeward_common::site::TABLE_5_1_T_CH;
 
 use crate::{EXIT_FAILURE, EXIT_USAGE};
 
@@ -27,7 +28,7 @@ const EXP_K_E: f64 = TABLE_5_1.k_e;
 const EXP_K_B: f64 = TABLE_5_1.k_b;
 const EXP_V0: f64 = TABLE_5_1.v0;
 const EXP_V_LB: f64 = TABLE_5_1.v_lb;
-const EXP_T_CH: f64 = 25.0;
+const EXP_T_CH: f64 = TABLE_5_1_T_CH;
 const EXP_ROBOTS: u64 = 7;
 
 /// Table 4.1 of the thesis: the defaults of the linear model.

@@ -10,6 +10,7 @@ use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::keys;
 use homeward_common::wire::{self, Estimate};
 use homeward_sim::robot::SimStatus;
+use homeward_station::service::status::StationStatus;
 use homeward_transport::session::ZenohSettings;
 use serde_json::Value;
 use zenoh::Session;
@@ -165,11 +166,12 @@ pub struct StationFeed {
 }
 
 impl StationFeed {
-    /// Every status received since the last call, oldest first (those that parse).
-    pub fn drain(&self) -> Vec<Value> {
+    /// Every status received since the last call, oldest first; samples that are not a
+    /// station status (a rogue's junk on the key) are skipped.
+    pub fn drain(&self) -> Vec<StationStatus> {
         let mut out = Vec::new();
         while let Ok(Some(s)) = self.sub.try_recv() {
-            if let Ok(v) = serde_json::from_slice::<Value>(&s.payload().to_bytes()) {
+            if let Ok(v) = serde_json::from_slice(&s.payload().to_bytes()) {
                 out.push(v);
             }
         }

@@ -18,6 +18,11 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::Sample;
 use zenoh::Session;
 
+use homeward_station::eventlog::{decode_line, LogRecord};
+use homeward_station::service::status::{CapacityRefusal, CapacityReply, StationStatus};
+use serde::de::DeserializeOwned;
+use std::marker::PhantomData;
+
 use crate::{free_port, unique, Child, DEADLINE};
 use homeward_common::battery::TABLE_5_1;
 
@@ -180,22 +185,23 @@ impl StationUnderTest {
         self.proc.wait_timeout(DEADLINE).and_then(|s| s.code())
     }
 
-    /// The records of the durable log, parsed from the file (checksum fields included).
-    pub fn log_lines(&self) -> Vec<serde_json::Value> {
+    /// The records of the durable log, read from the file; lines whose checksum or form is
+    /// wrong (a write torn by a kill) are left out.
+    pub fn log_records(&self) -> Vec<LogRecord> {
         std::fs::read_to_string(&self.log_path)
             .unwrap_or_default()
             .lines()
-            .filter_map(|l| serde_json::from_str(l).ok())
+            .filter_map(|l| decode_line(l).ok())
             .collect()
     }
 
-    /// Queries the capacity with `params` (e.g. `robots=8;delta_t=120`): `Ok(reply)` or
-    /// `Err(error reply)`, both JSON; panics if no reply arrives.
+    /// Queries the capacity with `params` (e.g. `robots=8;delta_t=120`): the reply or the
+    /// refusal; panics if no reply arrives or it does not decode.
     pub async fn capacity(
         &self,
         session: &Session,
         params: &str,
-    ) -> Result<serde_json::Value, serde_json::Value> {
+    ) -> Result<CapacityReply, CapacityRefusal> {
         let key = keys::station_capacity(&self.fleet, &self.station);
         let selector = if params.is_empty() {
             key
@@ -211,9 +217,9 @@ impl StationUnderTest {
             .await
             .expect("a reply in time")
             .expect("a reply (is the station up?)");
-        let json = |b: &zenoh::bytes::ZBytes| -> serde_json::Value {
-            serde_json::from_slice(&b.to_bytes()).expect("JSON reply")
-        };
+        fn json<T: DeserializeOwned>(b: &zenoh::bytes::ZBytes) -> T {
+            serde_json::from_slice(&b.to_bytes()).expect("a capacity reply or refusal")
+        }
         match reply.result() {
             Ok(sample) => {
                 assert_eq!(
@@ -228,36 +234,69 @@ impl StationUnderTest {
     }
 }
 
-/// A JSON feed (status or events) collected through a FIFO subscriber.
-pub struct Feed {
+/// A JSON feed collected through a FIFO subscriber, each message decoded as the station's own
+/// payload type `T` ([`StationStatus`] or [`LogRecord`]): a message that does not decode fails
+/// the test, naming the payload.
+pub struct Feed<T> {
     sub: Subscriber<FifoChannelHandler<Sample>>,
+    what: PhantomData<fn() -> T>,
 }
 
-impl Feed {
+/// The station's status feed.
+pub type StatusFeed = Feed<StationStatus>;
+/// The station's events feed (the durable log's records).
+pub type EventFeed = Feed<LogRecord>;
+
+impl StatusFeed {
+    pub async fn status(session: &Session, st: &StationUnderTest) -> Self {
+        Self::declare(session, keys::station_status(&st.fleet, &st.station)).await
+    }
+}
+
+impl EventFeed {
+    pub async fn events(session: &Session, st: &StationUnderTest) -> Self {
+        Self::declare(session, keys::station_events(&st.fleet, &st.station)).await
+    }
+}
+
+impl<T: DeserializeOwned> Feed<T> {
     pub async fn declare(session: &Session, key: String) -> Self {
         let sub = session
             .declare_subscriber(key)
             .with(FifoChannel::new(10_000))
             .await
             .expect("declare subscriber");
-        Self { sub }
+        Self {
+            sub,
+            what: PhantomData,
+        }
+    }
+
+    fn decode(sample: &Sample) -> T {
+        let bytes = sample.payload().to_bytes();
+        serde_json::from_slice(&bytes).unwrap_or_else(|e| {
+            panic!(
+                "a feed message that is not a {}: {e}: {}",
+                std::any::type_name::<T>(),
+                String::from_utf8_lossy(&bytes)
+            )
+        })
     }
 
     /// The next message, within [`DEADLINE`].
-    pub async fn next(&self) -> serde_json::Value {
+    pub async fn next(&self) -> T {
         let s = tokio::time::timeout(DEADLINE, self.sub.recv_async())
             .await
             .expect("a feed message in time")
             .expect("feed open");
-        serde_json::from_slice(&s.payload().to_bytes()).expect("JSON feed message")
+        Self::decode(&s)
     }
 
     /// Messages until `pred` holds for one (returned last), within [`DEADLINE`].
-    pub async fn until(
-        &self,
-        what: &str,
-        pred: impl Fn(&serde_json::Value) -> bool,
-    ) -> Vec<serde_json::Value> {
+    pub async fn until(&self, what: &str, pred: impl Fn(&T) -> bool) -> Vec<T>
+    where
+        T: std::fmt::Debug,
+    {
         let start = Instant::now();
         let mut seen = Vec::new();
         loop {
@@ -266,8 +305,7 @@ impl Feed {
                 .await
                 .unwrap_or_else(|_| panic!("timed out waiting for {what}; saw {seen:#?}"))
                 .expect("feed open");
-            let v: serde_json::Value =
-                serde_json::from_slice(&s.payload().to_bytes()).expect("JSON feed message");
+            let v = Self::decode(&s);
             let done = pred(&v);
             seen.push(v);
             if done {
@@ -276,13 +314,20 @@ impl Feed {
         }
     }
 
+    /// The first message for which `pred` holds, waiting as [`Feed::until`] does.
+    pub async fn first(&self, what: &str, pred: impl Fn(&T) -> bool) -> T
+    where
+        T: std::fmt::Debug,
+    {
+        let mut seen = self.until(what, pred).await;
+        seen.pop().expect("until returns the message it waited for")
+    }
+
     /// Everything queued now, without waiting.
-    pub fn drain(&self) -> Vec<serde_json::Value> {
+    pub fn drain(&self) -> Vec<T> {
         let mut out = Vec::new();
         while let Ok(Some(s)) = self.sub.try_recv() {
-            if let Ok(v) = serde_json::from_slice(&s.payload().to_bytes()) {
-                out.push(v);
-            }
+            out.push(Self::decode(&s));
         }
         out
     }

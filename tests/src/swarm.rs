@@ -25,6 +25,7 @@ use homeward_common::ids::FleetId;
 use homeward_common::keys;
 use homeward_common::occupancy::{ArrivalTracker, OccupancyConfig, OccupancyEvent, Separation};
 use homeward_common::wire::{self, Phase};
+use homeward_station::eventlog::{decode_line, LogRecord};
 use homeward_transport::{ZenohMode, ZenohSettings};
 use zenoh::Session;
 
@@ -540,11 +541,11 @@ impl Swarm {
     }
 
     /// The station's durable log, one JSON value per good line.
-    pub fn log_records(&self) -> Vec<serde_json::Value> {
+    pub fn log_records(&self) -> Vec<LogRecord> {
         std::fs::read_to_string(&self.log_path)
             .unwrap_or_default()
             .lines()
-            .filter_map(|l| serde_json::from_str(l).ok())
+            .filter_map(|l| decode_line(l).ok())
             .collect()
     }
 }

@@ -7,6 +7,7 @@
 use std::path::Path;
 use std::time::Duration;
 
+use homeward_station::service::status::StationStatus;
 use homeward_tests::browser::Browser;
 use homeward_tests::station::{ScratchDir, StationSpec};
 use homeward_tests::swarm::{exclusive, Recorder, Swarm, SwarmSpec};
@@ -50,7 +51,7 @@ fn row<'a>(rows: &'a Value, robot: &str) -> &'a Value {
 /// stamp names it); those from the agents are their last status or the one before.
 async fn figures_match(browser: &mut Browser, swarm: &Swarm, observer: &Observer) {
     let feed = observer.station_feed(&swarm.fleet, "dock", 64).await;
-    let mut statuses: Vec<Value> = Vec::new();
+    let mut statuses: Vec<StationStatus> = Vec::new();
     let end = std::time::Instant::now() + SHOWN;
     loop {
         let before: Vec<_> = swarm
@@ -66,20 +67,25 @@ async fn figures_match(browser: &mut Browser, swarm: &Swarm, observer: &Observer
             .collect();
         statuses.extend(feed.drain());
         let now = num(&page["now"]);
-        if let Some(st) = statuses.iter().find(|s| s["stamp"].as_f64() == now) {
+        if let Some(st) = statuses.iter().find(|s| Some(s.stamp) == now) {
             for (k, robot) in swarm.robot_ids().iter().enumerate() {
                 let shown = &row(&page, robot)["fields"];
-                let seen = st["robots"]
-                    .as_array()
-                    .and_then(|a| a.iter().find(|r| r["robot"] == *robot))
+                let seen = st
+                    .robots
+                    .iter()
+                    .find(|r| r.robot == *robot)
                     .expect("the station knows the robot");
-                for (field, key) in [("voltage", "voltage"), ("v_m", "v_m"), ("t_a", "t_a")] {
-                    assert_eq!(num(&shown[field]), seen[key].as_f64(), "{robot} {field}");
+                for (field, value) in [
+                    ("voltage", seen.voltage),
+                    ("v_m", seen.v_m),
+                    ("t_a", seen.t_a),
+                ] {
+                    assert_eq!(num(&shown[field]), value, "{robot} {field}");
                 }
-                assert_eq!(shown["phase"], seen["phase"], "{robot} phase");
-                let lb = seen["discharge"]["v_lb"].as_f64().expect("v_lb");
+                assert_eq!(shown["phase"], json!(seen.phase), "{robot} phase");
+                let lb = seen.discharge.expect("a discharge").v_lb;
                 let margin = num(&shown["margin"]).expect("margin");
-                assert!((margin - (seen["voltage"].as_f64().expect("V") - lb)).abs() < 1e-12);
+                assert!((margin - (seen.voltage.expect("V") - lb)).abs() < 1e-12);
                 let peers = num(&shown["peers"]).map(|p| p as usize);
                 let agent = [&before[k], &after[k]];
                 assert!(
@@ -110,15 +116,11 @@ async fn figures_match(browser: &mut Browser, swarm: &Swarm, observer: &Observer
 /// The arrival the station logged first appears on the page's timeline at its time.
 async fn arrival_on_timeline(browser: &mut Browser, swarm: &Swarm) {
     let (robot, t) = wait_until(Duration::from_secs(90), "a logged arrival", || {
-        swarm.log_records().iter().find_map(|r| {
-            if r["event"]["kind"] != "arrival" {
-                return None;
-            }
-            Some((
-                r["event"]["robot"].as_str()?.to_owned(),
-                r["event"]["t"].as_f64()?,
-            ))
-        })
+        swarm
+            .log_records()
+            .iter()
+            .find(|r| r.event.kind() == "arrival")
+            .map(|r| (r.event.robot().to_owned(), r.event.t()))
     })
     .await;
     let end = std::time::Instant::now() + SHOWN;

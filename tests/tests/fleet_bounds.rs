@@ -191,22 +191,25 @@ async fn a_flood_of_ids_and_oversized_payloads_stays_bounded() {
     eprintln!("r1 robot command inbox {:?}", sim.commands);
     let station = wait_until(DEADLINE, "the station refuses and caps", || {
         station_status.drain().pop().filter(|s| {
-            s["counters"]["estimate_inbox"]["oversized"].as_u64() > Some(0)
-                && s["counters"]["rejected"]["table_full"].as_u64() > Some(0)
+            s.counters.estimate_inbox.oversized > 0
+                && s.counters
+                    .rejected
+                    .get("table_full")
+                    .is_some_and(|n| *n > 0)
         })
     })
     .await;
-    let listed = station["robots"].as_array().map_or(0, Vec::len);
+    let listed = station.robots.len();
     assert!(
         listed <= 2 * DEFAULT_MAX_ROBOTS,
         "the station lists {listed}"
     );
     eprintln!(
-        "station: robots listed {listed}, table_full {}, tokens not recorded {}, estimate inbox {}, status {} bytes",
-        station["counters"]["rejected"]["table_full"],
-        station["counters"]["liveliness_refused"],
-        station["counters"]["estimate_inbox"],
-        station.to_string().len()
+        "station: robots listed {listed}, table_full {:?}, tokens not recorded {}, estimate inbox {:?}, status {} bytes",
+        station.counters.rejected.get("table_full"),
+        station.counters.liveliness_refused,
+        station.counters.estimate_inbox,
+        serde_json::to_vec(&station).map_or(0, |b| b.len())
     );
     assert!(
         PayloadClass::Estimate.max_bytes() < BIG && PayloadClass::Path.max_bytes() < BIG,

@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 use homeward_common::ids::RobotId;
 use homeward_common::keys;
 use homeward_common::wire::{self, Estimate, Phase};
+use homeward_station::service::status::StationStatus;
 use homeward_tests::observer::status;
 use homeward_tests::pki::Pki;
 use homeward_tests::station::wait_for;
@@ -241,7 +242,7 @@ async fn secure_swarm_keeps_the_guarantees_and_nobody_speaks_for_another(router:
         .background()
         .await
         .expect("command subscriber");
-    let station_status = Arc::new(std::sync::Mutex::new(None::<serde_json::Value>));
+    let station_status = Arc::new(std::sync::Mutex::new(None::<StationStatus>));
     let ss = station_status.clone();
     observer
         .session
@@ -361,14 +362,9 @@ async fn secure_swarm_keeps_the_guarantees_and_nobody_speaks_for_another(router:
         assert!(started.elapsed() < DEADLINE, "no station status");
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
-    assert_eq!(
-        st["duplicates"],
-        serde_json::json!([]),
-        "{}",
-        st["duplicates"]
-    );
+    assert!(st.duplicates.is_empty(), "{:?}", st.duplicates);
     assert!(
-        swarm.log_records().iter().all(|r| r["seq"] != FORGED_SEQ),
+        swarm.log_records().iter().all(|r| r.seq != FORGED_SEQ),
         "a forged event in the log"
     );
     assert_eq!(

@@ -7,11 +7,14 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use homeward_common::keys;
 use homeward_common::occupancy::OccupancyEvent;
-use homeward_station::eventlog::{quarantine_path, read_quarantine, EventLog};
+use homeward_station::eventlog::{
+    decode_line, quarantine_path, read_quarantine, EventLog, LogRecord,
+};
+use homeward_station::service::status::StationStatus;
 use homeward_tests::station::{
-    script_base, test_session, wait_for, FakeAgent, Feed, ScratchDir, StationSpec, StationUnderTest,
+    script_base, test_session, wait_for, EventFeed, FakeAgent, ScratchDir, StationSpec,
+    StationUnderTest, StatusFeed,
 };
 use serde_json::Value;
 use zenoh::Session;
@@ -47,8 +50,8 @@ fn check(path: &Path) -> (i32, Vec<Value>) {
     (out.status.code().expect("exit code"), findings)
 }
 
-fn seqs(records: &[Value]) -> Vec<u64> {
-    records.iter().filter_map(|r| r["seq"].as_u64()).collect()
+fn seqs(records: &[LogRecord]) -> Vec<u64> {
+    records.iter().map(|r| r.seq).collect()
 }
 
 /// Starts the station on `log_dir` and waits for its first status.
@@ -59,9 +62,8 @@ async fn start(spec: &StationSpec<'_>, port: Option<u16>, run: u32) -> (StationU
     (st, session)
 }
 
-async fn status(session: &Session, st: &StationUnderTest) -> Value {
-    let feed = Feed::declare(session, keys::station_status(&st.fleet, &st.station)).await;
-    feed.next().await
+async fn status(session: &Session, st: &StationUnderTest) -> StationStatus {
+    StatusFeed::status(session, st).await.next().await
 }
 
 /// Arrivals and departures of robot `a`, `n` records, written by the log itself.
@@ -245,16 +247,16 @@ async fn every_damage_is_found_kept_aside_and_never_reuses_a_seq() {
 
         let (mut st, session) = start(&spec, None, k as u32).await;
         let s = status(&session, &st).await;
-        let log = &s["log"];
-        for (field, want) in [
-            ("restored", d.restored),
-            ("lost_records", d.lost_records),
-            ("quarantined_now", d.quarantined_now),
-            ("corrupt_lines", d.corrupt_lines),
-            ("refused_records", d.refused_records),
-            ("next_seq", d.next_seq),
+        let log = &s.log;
+        for (field, got, want) in [
+            ("restored", log.restored, d.restored),
+            ("lost_records", log.lost_records, d.lost_records),
+            ("quarantined_now", log.quarantined_now, d.quarantined_now),
+            ("corrupt_lines", log.corrupt_lines, d.corrupt_lines),
+            ("refused_records", log.refused_records, d.refused_records),
+            ("next_seq", log.next_seq, d.next_seq),
         ] {
-            assert_eq!(log[field], want, "{}: log.{field} in {log}", d.name);
+            assert_eq!(got, want, "{}: log.{field} in {log:?}", d.name);
         }
         let q = read_quarantine(&path).expect("quarantine");
         if d.quarantined_now > 0 {
@@ -275,14 +277,14 @@ async fn every_damage_is_found_kept_aside_and_never_reuses_a_seq() {
         }
 
         // One more event: robot b arrives; it gets the next seq, never a spent one.
-        let events = Feed::declare(&session, keys::station_events(&st.fleet, &st.station)).await;
+        let events = EventFeed::events(&session, &st).await;
         let mut b = FakeAgent::new(&session, &st.fleet, "b", 0.0012).await;
         b.at(t0 + 100.0, FAR).await;
         b.at(t0 + 101.0, IN).await;
         let got = events
-            .until("b's arrival", |v| v["event"]["robot"] == "b")
+            .first("b's arrival", |r| r.event.robot() == "b")
             .await;
-        assert_eq!(got.last().expect("event")["seq"], d.next_seq, "{}", d.name);
+        assert_eq!(got.seq, d.next_seq, "{}", d.name);
         st.proc.kill();
         let (code, findings) = check(&path);
         let want = (d.after)(&lines);
@@ -293,7 +295,7 @@ async fn every_damage_is_found_kept_aside_and_never_reuses_a_seq() {
 
 /// SIGKILL in the middle of bursts (two robots flipping in and out as fast as the test can
 /// publish: arrivals, departures and overlaps), restarted each time: the log stays gapless with
-/// no repeated `seq`, every event published on the feed is in it byte for byte, and it checks
+/// no repeated `seq`, every event published on the feed is in it unchanged, and it checks
 /// clean.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigkill_during_bursts_loses_and_repeats_nothing() {
@@ -305,10 +307,10 @@ async fn sigkill_during_bursts_loses_and_repeats_nothing() {
     let mut rng = rand::rngs::StdRng::seed_from_u64(13);
     let t0 = script_base();
     let mut t = t0;
-    let mut published: Vec<Value> = Vec::new();
+    let mut published: Vec<LogRecord> = Vec::new();
     for round in 0..6u32 {
         let (mut st, session) = start(&spec, None, round).await;
-        let events = Feed::declare(&session, keys::station_events(&st.fleet, &st.station)).await;
+        let events = EventFeed::events(&session, &st).await;
         let mut a = FakeAgent::new(&session, &st.fleet, "a", 0.0012).await;
         let mut b = FakeAgent::new(&session, &st.fleet, "b", 0.0012).await;
         a.incarnation = u64::from(round) + 1;
@@ -331,9 +333,9 @@ async fn sigkill_during_bursts_loses_and_repeats_nothing() {
         drop(session);
     }
     let text = std::fs::read_to_string(&path).expect("log");
-    let records: Vec<Value> = text
+    let records: Vec<LogRecord> = text
         .lines()
-        .map(|l| serde_json::from_str(l).expect("every line a record"))
+        .map(|l| decode_line(l).expect("every line a record with its checksum"))
         .collect();
     let n = records.len() as u64;
     assert!(n > 100, "bursts made events: {n}");
@@ -343,8 +345,11 @@ async fn sigkill_during_bursts_loses_and_repeats_nothing() {
         "gapless, no repeat"
     );
     assert!(!published.is_empty());
-    for v in &published {
-        assert!(records.contains(v), "published event {v} is not in the log");
+    for r in &published {
+        assert!(
+            records.contains(r),
+            "published event {r:?} is not in the log"
+        );
     }
     let (code, findings) = check(&path);
     assert_eq!((code, findings), (0, vec![]));
@@ -395,13 +400,13 @@ async fn a_full_disk_holds_events_and_leaves_no_half_line() {
     let spec = spec(&mnt.0, &fleet, "dock");
     let path = mnt.0.join("dock.log");
     let (mut st, session) = start(&spec, None, 0).await;
-    let events = Feed::declare(&session, keys::station_events(&st.fleet, &st.station)).await;
-    let statuses = Feed::declare(&session, keys::station_status(&st.fleet, &st.station)).await;
+    let events = EventFeed::events(&session, &st).await;
+    let statuses = StatusFeed::status(&session, &st).await;
     let t0 = script_base();
     let mut a = FakeAgent::new(&session, &st.fleet, "a", 0.0012).await;
     a.at(t0, FAR).await;
     a.at(t0 + 1.0, IN).await;
-    events.until("the first arrival", |v| v["seq"] == 1).await;
+    events.until("the first arrival", |r| r.seq == 1).await;
 
     fill(&mnt.0.join("filler"));
     // In and out until the disk refuses a record.
@@ -411,30 +416,23 @@ async fn a_full_disk_holds_events_and_leaves_no_half_line() {
         t += 10.0;
         a.at(t, if sent % 2 == 0 { FAR } else { IN }).await;
         sent += 1;
-        let s = statuses.until("a status", |_| true).await;
-        let s = s.last().expect("status").clone();
-        if s["log"]["writable"] == false {
+        let s = statuses.next().await;
+        if !s.log.writable {
             break s;
         }
-        assert!(sent < 200, "the disk never filled: {s}");
+        assert!(sent < 200, "the disk never filled: {:?}", s.log);
     };
-    let log = &full["log"];
-    assert!(log["pending"].as_u64() >= Some(1), "{log}");
-    assert!(log["write_errors"].as_u64() >= Some(1), "{log}");
+    let log = &full.log;
+    assert!(log.pending >= 1, "{log:?}");
+    assert!(log.write_errors >= 1, "{log:?}");
     assert!(
-        log["last_error"]
-            .as_str()
-            .is_some_and(|e| e.contains("disk")),
-        "{log}"
+        log.last_error.as_ref().is_some_and(|e| e.contains("disk")),
+        "{log:?}"
     );
-    let pending = log["pending"].as_u64().expect("pending");
-    let logged_seq = log["next_seq"].as_u64().expect("next_seq") - 1;
+    let pending = log.pending as u64;
+    let logged_seq = log.next_seq - 1;
     // Nothing past the last logged record was published.
-    let seen: Vec<u64> = events
-        .drain()
-        .iter()
-        .filter_map(|v| v["seq"].as_u64())
-        .collect();
+    let seen: Vec<u64> = seqs(&events.drain());
     assert!(
         seen.iter().all(|s| *s <= logged_seq),
         "{seen:?} vs {logged_seq}"
@@ -445,10 +443,8 @@ async fn a_full_disk_holds_events_and_leaves_no_half_line() {
 
     std::fs::remove_file(mnt.0.join("filler")).expect("free space");
     let last = logged_seq + pending;
-    let held = events
-        .until("the held events", |v| v["seq"].as_u64() == Some(last))
-        .await;
-    let got: Vec<u64> = held.iter().filter_map(|v| v["seq"].as_u64()).collect();
+    let held = events.until("the held events", |r| r.seq == last).await;
+    let got: Vec<u64> = seqs(&held);
     assert_eq!(
         got.iter()
             .rev()
@@ -461,20 +457,20 @@ async fn a_full_disk_holds_events_and_leaves_no_half_line() {
     );
     wait_for("the log to be writable again", || async {
         let s = statuses.next().await;
-        (s["log"]["writable"] == true && s["log"]["pending"] == 0).then_some(())
+        (s.log.writable && s.log.pending == 0).then_some(())
     })
     .await;
     st.proc.kill();
 
-    let records = st.log_lines();
+    let records = st.log_records();
     assert_eq!(seqs(&records), (1..=last).collect::<Vec<_>>());
-    for v in held {
-        assert!(records.contains(&v), "published {v} missing from the log");
+    for r in held {
+        assert!(records.contains(&r), "published {r:?} missing from the log");
     }
     let (code, findings) = check(&path);
     assert_eq!((code, findings), (0, vec![]));
     let (_st, session) = start(&spec, None, 1).await;
     let s = status(&session, &_st).await;
-    assert_eq!(s["log"]["restored"], last);
-    assert_eq!(s["log"]["lost_records"], 0);
+    assert_eq!(s.log.restored, last);
+    assert_eq!(s.log.lost_records, 0);
 }

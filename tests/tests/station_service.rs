@@ -4,21 +4,40 @@
 
 use homeward_common::battery::ExponentialBattery;
 use homeward_common::battery::TABLE_5_1;
+use homeward_common::capacity::CapacityReport;
 use homeward_common::capacity::{capacity_report, CapacityQuery, FleetDischarge, RobotDischarge};
 use homeward_common::ids::RobotId;
-use homeward_common::keys;
+use homeward_common::occupancy::{OccupancyEvent, Separation};
 use homeward_common::wire::{self, Estimate, Phase};
+use homeward_station::eventlog::LogRecord;
+use homeward_station::service::status::{FleetKind, StationStatus};
 use homeward_tests::station::{
-    discharge, script_base, test_session, wait_for, FakeAgent, Feed, ScratchDir, StationSpec,
+    discharge, script_base, test_session, wait_for, EventFeed, FakeAgent, ScratchDir, StationSpec,
+    StatusFeed,
 };
-use serde_json::Value;
 
 const FAR: [f64; 2] = [5.0, 5.0];
 const IN: [f64; 2] = [0.1, 0.0];
 const IN2: [f64; 2] = [0.0, 0.1];
 
-fn kind(v: &Value) -> &str {
-    v["event"]["kind"].as_str().unwrap_or("")
+fn kind(r: &LogRecord) -> &'static str {
+    r.event.kind()
+}
+
+/// `r` is a `kind` event of `robot`.
+fn is(r: &LogRecord, kind: &str, robot: &str) -> bool {
+    r.event.kind() == kind && r.event.robot() == robot
+}
+
+fn separation(r: &LogRecord) -> Option<&Separation> {
+    match &r.event {
+        OccupancyEvent::Arrival { separation, .. } => separation.as_ref(),
+        _ => None,
+    }
+}
+
+fn close(x: f64, y: f64) -> bool {
+    (x - y).abs() < 1e-6
 }
 
 fn spec<'a>(dir: &'a std::path::Path, fleet: &'a str, station: &'a str) -> StationSpec<'a> {
@@ -46,8 +65,8 @@ async fn station_detects_overlap_and_measures_separations() {
     let mut st = spec.spawn(None, 0);
     let session = test_session(st.port).await;
     st.wait_alive(&session).await;
-    let events = Feed::declare(&session, keys::station_events(&st.fleet, &st.station)).await;
-    let status = Feed::declare(&session, keys::station_status(&st.fleet, &st.station)).await;
+    let events = EventFeed::events(&session, &st).await;
+    let status = StatusFeed::status(&session, &st).await;
     status.next().await; // the station's feeds reach us
 
     let t0 = script_base();
@@ -69,8 +88,8 @@ async fn station_detects_overlap_and_measures_separations() {
     b.at(t0 + 330.0, FAR).await;
 
     let seen = events
-        .until("b's second departure", |v| {
-            kind(v) == "departure" && v["event"]["robot"] == "b" && v["event"]["t"] == t0 + 330.0
+        .until("b's second departure", |r| {
+            is(r, "departure", "b") && r.event.t() == t0 + 330.0
         })
         .await;
     let kinds: Vec<&str> = seen.iter().map(kind).collect();
@@ -90,10 +109,12 @@ async fn station_detects_overlap_and_measures_separations() {
             "departure"
         ]
     );
-    let overlap = &seen[3]["event"];
-    assert_eq!(overlap["robot"], "c");
-    assert_eq!(overlap["inside"], serde_json::json!(["b"]));
-    let seqs: Vec<u64> = seen.iter().filter_map(|v| v["seq"].as_u64()).collect();
+    let OccupancyEvent::Overlap { robot, inside, .. } = &seen[3].event else {
+        panic!("not an overlap: {:?}", seen[3]);
+    };
+    assert_eq!(robot, "c");
+    assert_eq!(inside, &["b"]);
+    let seqs: Vec<u64> = seen.iter().map(|r| r.seq).collect();
     assert_eq!(
         seqs,
         (1..=11).collect::<Vec<_>>(),
@@ -101,16 +122,9 @@ async fn station_detects_overlap_and_measures_separations() {
     );
     let seps: Vec<(f64, f64, bool)> = seen
         .iter()
-        .filter_map(|v| {
-            let s = &v["event"]["separation"];
-            Some((
-                s["separation"].as_f64()?,
-                s["error"].as_f64()?,
-                s["first_cycle"].as_bool()?,
-            ))
-        })
+        .filter_map(separation)
+        .map(|s| (s.separation, s.error, s.first_cycle))
         .collect();
-    let close = |x: f64, y: f64| (x - y).abs() < 1e-6;
     let want = [
         (100.0, 0.0, true),
         (5.0, -95.0, true),
@@ -126,77 +140,50 @@ async fn station_detects_overlap_and_measures_separations() {
     }
 
     // Every event on the feed is already in the log, identical.
-    let log = st.log_lines();
-    for v in &seen {
-        assert!(log.contains(v), "event {v} missing from the log");
+    let log = st.log_records();
+    for r in &seen {
+        assert!(log.contains(r), "event {r:?} missing from the log");
     }
-    assert!(log.iter().any(|v| kind(v) == "overlap"));
+    assert!(log.iter().any(|r| kind(r) == "overlap"));
 
     // The status shows the statistics: steady errors 15 and -5.
-    let st_msg = status
-        .until("a status with 4 separations", |v| {
-            v["separations_total"] == 4
-        })
+    let s = status
+        .first("a status with 4 separations", |s| s.separations_total == 4)
         .await;
-    let s = st_msg.last().expect("status");
-    assert_eq!(s["overlaps"], 1);
-    assert_eq!(s["occupancy"], 0);
-    assert_eq!(s["errors"]["history"]["count"], 2);
-    assert!(close(
-        s["errors"]["history"]["mean"].as_f64().expect("mean"),
-        5.0
-    ));
-    assert!(close(
-        s["errors"]["history"]["min"].as_f64().expect("min"),
-        -5.0
-    ));
-    assert!(close(
-        s["errors"]["history"]["max"].as_f64().expect("max"),
-        15.0
-    ));
-    assert_eq!(s["errors"]["all_separations"]["count"], 4);
-    let cycles: Vec<(String, u64)> = s["robots"]
-        .as_array()
-        .expect("robots")
+    assert_eq!(s.overlaps, 1);
+    assert_eq!(s.occupancy, 0);
+    let history = s.errors.history;
+    assert_eq!(history.count, 2);
+    assert!(close(history.mean.expect("mean"), 5.0), "{history:?}");
+    assert!(close(history.min.expect("min"), -5.0), "{history:?}");
+    assert!(close(history.max.expect("max"), 15.0), "{history:?}");
+    assert_eq!(s.errors.all_separations.count, 4);
+    let cycles: Vec<(&str, u32)> = s
+        .robots
         .iter()
-        .map(|r| {
-            (
-                r["robot"].as_str().unwrap_or("").to_owned(),
-                r["cycles"].as_u64().unwrap_or(0),
-            )
-        })
+        .map(|r| (r.robot.as_str(), r.cycles))
         .collect();
-    assert_eq!(
-        cycles,
-        [
-            ("a".to_owned(), 2),
-            ("b".to_owned(), 2),
-            ("c".to_owned(), 1)
-        ]
-    );
+    assert_eq!(cycles, [("a", 2), ("b", 2), ("c", 1)]);
 
     // Liveliness: a robot inside whose token vanishes departs as lost.
     let mut d = FakeAgent::new(&session, &st.fleet, "d", 0.0012).await;
     d.go_alive(&session, &st.fleet).await;
     d.at(t0 + 400.0, IN).await;
-    events
-        .until("d's arrival", |v| {
-            kind(v) == "arrival" && v["event"]["robot"] == "d"
-        })
-        .await;
+    events.until("d's arrival", |r| is(r, "arrival", "d")).await;
     d.vanish().await;
     let lost = events
-        .until("d's lost departure", |v| {
-            kind(v) == "departure" && v["event"]["robot"] == "d"
-        })
+        .first("d's lost departure", |r| is(r, "departure", "d"))
         .await;
-    assert_eq!(lost.last().expect("event")["event"]["lost"], true);
+    assert!(
+        matches!(lost.event, OccupancyEvent::Departure { lost: true, .. }),
+        "{lost:?}"
+    );
 
     // Graceful shutdown on SIGTERM exits 0.
     assert_eq!(st.terminate(), Some(0), "{}", st.proc.log());
 }
 
-fn homogeneous(k_e: f64, robots: u64, t_ch: f64, delta_t: f64) -> Value {
+fn homogeneous(k_e: f64, robots: u64, t_ch: f64, delta_t: f64) -> CapacityReport {
     let query = CapacityQuery::Exponential {
         fleet: FleetDischarge::Homogeneous {
             battery: TABLE_5_1.with_k_e(k_e).expect("battery"),
@@ -206,7 +193,7 @@ fn homogeneous(k_e: f64, robots: u64, t_ch: f64, delta_t: f64) -> Value {
         t_ch,
         delta_t: Some(delta_t),
     };
-    serde_json::to_value(capacity_report(&query).expect("report")).expect("json")
+    capacity_report(&query).expect("report")
 }
 
 /// The capacity queryable answers exactly what `homeward_common::capacity` computes, for the
@@ -223,10 +210,7 @@ async fn station_capacity_answers_equal_the_capacity_module() {
 
     // Nobody seen: an error reply naming what to give.
     let e = st.capacity(&session, "").await.expect_err("no fleet yet");
-    assert!(
-        e["error"].as_str().expect("message").contains("no robot"),
-        "{e}"
-    );
+    assert!(e.error.contains("no robot"), "{e:?}");
 
     let t0 = script_base();
     let mut a = FakeAgent::new(&session, &st.fleet, "a", 0.0012).await;
@@ -237,13 +221,13 @@ async fn station_capacity_answers_equal_the_capacity_module() {
         st.capacity(&session, "")
             .await
             .ok()
-            .filter(|r| r["report"]["robots"] == 2)
+            .filter(|r| r.report.robots == 2)
     })
     .await;
-    assert_eq!(reply["fleet"], "homogeneous");
-    assert_eq!(reply["what_if"], false);
-    assert_eq!(reply["report"], homogeneous(0.0012, 2, 25.0, 100.0));
-    assert_eq!(reply["v_m_bar"], reply["report"]["v_m_bar"]);
+    assert_eq!(reply.fleet, FleetKind::Homogeneous);
+    assert!(!reply.what_if);
+    assert_eq!(reply.report, homogeneous(0.0012, 2, 25.0, 100.0));
+    assert_eq!(reply.v_m_bar, reply.report.v_m_bar);
 
     // A faster discharger joins: heterogeneous, the neediest sets the limit.
     let mut c = FakeAgent::new(&session, &st.fleet, "c", 0.00195).await;
@@ -252,7 +236,7 @@ async fn station_capacity_answers_equal_the_capacity_module() {
         st.capacity(&session, "")
             .await
             .ok()
-            .filter(|r| r["report"]["robots"] == 3)
+            .filter(|r| r.report.robots == 3)
     })
     .await;
     let robots = [("a", 0.0012), ("b", 0.0012), ("c", 0.00195)]
@@ -268,35 +252,36 @@ async fn station_capacity_answers_equal_the_capacity_module() {
         t_ch: 25.0,
         delta_t: Some(100.0),
     };
-    let want = serde_json::to_value(capacity_report(&het).expect("report")).expect("json");
-    assert_eq!(reply["fleet"], "heterogeneous");
-    assert_eq!(reply["report"], want);
-    assert_eq!(reply["report"]["neediest"], "c");
+    let want = capacity_report(&het).expect("report");
+    assert_eq!(reply.fleet, FleetKind::Heterogeneous);
+    assert_eq!(reply.report, want);
+    assert_eq!(
+        reply.report.neediest.as_ref().map(RobotId::as_str),
+        Some("c")
+    );
 
     // What-if: 8 robots at 120 s (homogeneous with the neediest battery), and t_ch.
     let w = st
         .capacity(&session, "robots=8;delta_t=120")
         .await
         .expect("what-if");
-    assert_eq!(w["what_if"], true);
+    assert!(w.what_if);
     // V̄_m would be 8.41 V, above V0 = 8.1 V: withheld as not physical, and named.
     let mut want8 = homogeneous(0.00195, 8, 25.0, 120.0);
-    assert!(want8["v_m_bar"].as_f64() > Some(8.1), "{want8}");
-    want8["v_m_bar"] = Value::Null;
-    assert_eq!(w["report"], want8);
-    assert_eq!(w["v_m_bar"], Value::Null);
+    assert!(want8.v_m_bar > Some(8.1), "{want8:?}");
+    want8.v_m_bar = None;
+    assert_eq!(w.report, want8);
+    assert_eq!(w.v_m_bar, None);
     assert!(
-        w["problems"][0]
-            .as_str()
-            .is_some_and(|p| p.contains("V_m,bar")),
-        "{w}"
+        w.problems.first().is_some_and(|p| p.contains("V_m,bar")),
+        "{w:?}"
     );
-    assert_eq!(w["report"]["feasible"], false, "8 × 120 s is beyond δ_t,cr");
+    assert!(!w.report.feasible, "8 × 120 s is beyond δ_t,cr");
     let w = st
         .capacity(&session, "robots=3;t_ch=65;k_e=0.00195")
         .await
         .expect("what-if");
-    assert_eq!(w["report"], homogeneous(0.00195, 3, 65.0, 100.0));
+    assert_eq!(w.report, homogeneous(0.00195, 3, 65.0, 100.0));
 
     // Bad selectors: error replies naming the parameter; the service still answers.
     for (sel, needle) in [
@@ -305,25 +290,21 @@ async fn station_capacity_answers_equal_the_capacity_module() {
         ("delta_t=-5", "delta_t"),
     ] {
         let e = st.capacity(&session, sel).await.expect_err(sel);
-        assert!(
-            e["error"].as_str().expect("message").contains(needle),
-            "{sel}: {e}"
-        );
+        assert!(e.error.contains(needle), "{sel}: {e:?}");
     }
 
     // The status publishes the current fleet's V̄_m and verdict.
-    let status = Feed::declare(&session, keys::station_status(&st.fleet, &st.station)).await;
+    let status = StatusFeed::status(&session, &st).await;
     let s = status
-        .until("a status with three robots' capacity", |v| {
-            v["capacity"]["report"]["robots"] == 3
+        .first("a status with three robots' capacity", |s| {
+            s.capacity.report.as_ref().is_some_and(|r| r.robots == 3)
         })
         .await;
-    let s = s.last().expect("status");
-    assert_eq!(s["capacity"]["v_m_bar"], want["v_m_bar"]);
-    assert_eq!(s["capacity"]["feasible"], want["feasible"]);
-    assert_eq!(s["capacity"]["report"], want);
-    assert!(s["counters"]["queries"].as_u64().expect("queries") >= 4);
-    assert!(s["counters"]["query_errors"].as_u64().expect("errors") >= 4);
+    assert_eq!(s.capacity.v_m_bar, want.v_m_bar);
+    assert_eq!(s.capacity.feasible, Some(want.feasible));
+    assert_eq!(s.capacity.report.as_ref(), Some(&want));
+    assert!(s.counters.queries >= 4, "{:?}", s.counters);
+    assert!(s.counters.query_errors >= 4, "{:?}", s.counters);
 }
 
 /// Events published before a SIGKILL are all in the log; after a restart the sequence
@@ -338,8 +319,8 @@ async fn station_log_survives_sigkill_and_restart() {
     let port = st.port;
     let session = test_session(port).await;
     st.wait_alive(&session).await;
-    let events = Feed::declare(&session, keys::station_events(&st.fleet, &st.station)).await;
-    let status0 = Feed::declare(&session, keys::station_status(&st.fleet, &st.station)).await;
+    let events = EventFeed::events(&session, &st).await;
+    let status0 = StatusFeed::status(&session, &st).await;
     status0.next().await; // the station's feeds reach us
 
     let t0 = script_base();
@@ -350,33 +331,28 @@ async fn station_log_survives_sigkill_and_restart() {
     a.at(t0 + 10.0, IN).await;
     a.at(t0 + 30.0, FAR).await;
     b.at(t0 + 105.0, IN).await; // separation 95 (first cycle); b stays inside
-    let mut seen = events
-        .until("b's arrival", |v| {
-            kind(v) == "arrival" && v["event"]["robot"] == "b"
-        })
-        .await;
+    let mut seen = events.until("b's arrival", |r| is(r, "arrival", "b")).await;
     assert_eq!(seen.len(), 3);
 
     st.proc.kill(); // SIGKILL: no chance to flush anything
-    let log = st.log_lines();
-    for v in &seen {
-        assert!(log.contains(v), "published event {v} lost by the crash");
+    let log = st.log_records();
+    for r in &seen {
+        assert!(log.contains(r), "published event {r:?} lost by the crash");
     }
 
     // Restart on the same port and log.
     let mut st = spec.spawn(Some(port), 1);
     st.wait_alive(&session).await;
-    let status = Feed::declare(&session, keys::station_status(&st.fleet, &st.station)).await;
+    let status = StatusFeed::status(&session, &st).await;
     let s = status
-        .until("a status after restart", |v| {
-            v["counters"]["restored_events"] == 3
+        .first("a status after restart", |s| {
+            s.counters.restored_events == 3
         })
         .await;
-    let s = s.last().expect("status");
-    assert_eq!(s["separations_total"], 1, "history restored");
-    assert_eq!(s["occupancy"], 1, "b still inside");
-    assert_eq!(s["log"]["next_seq"], 4);
-    assert_eq!(s["log"]["lost_records"], 0);
+    assert_eq!(s.separations_total, 1, "history restored");
+    assert_eq!(s.occupancy, 1, "b still inside");
+    assert_eq!(s.log.next_seq, 4);
+    assert_eq!(s.log.lost_records, 0);
 
     // The agents' publishers re-match the new station; b is still inside (no new arrival),
     // then leaves; a comes back: its second cycle, separated from b's pre-crash arrival.
@@ -388,33 +364,38 @@ async fn station_log_survives_sigkill_and_restart() {
     b.at(t0 + 130.0, FAR).await;
     a.at(t0 + 215.0, IN).await; // separation 110 from b, error +10, steady
     let after = events
-        .until("a's second arrival", |v| {
-            kind(v) == "arrival" && v["event"]["robot"] == "a"
-        })
+        .until("a's second arrival", |r| is(r, "arrival", "a"))
         .await;
     let kinds: Vec<&str> = after.iter().map(kind).collect();
     assert_eq!(kinds, ["departure", "arrival"], "{after:#?}");
-    assert_eq!(after[0]["seq"], 4, "the sequence continues");
-    assert_eq!(after[1]["seq"], 5);
-    assert_eq!(after[1]["event"]["cycle"], 2, "cycles restored");
-    let sep = &after[1]["event"]["separation"];
-    assert_eq!(sep["earlier"], "b");
-    assert!((sep["error"].as_f64().expect("error") - 10.0).abs() < 1e-6);
+    assert_eq!(after[0].seq, 4, "the sequence continues");
+    assert_eq!(after[1].seq, 5);
+    assert!(
+        matches!(after[1].event, OccupancyEvent::Arrival { cycle: 2, .. }),
+        "cycles restored: {:?}",
+        after[1]
+    );
+    let sep = separation(&after[1]).expect("a separation");
+    assert_eq!(sep.earlier, "b");
+    assert!(close(sep.error, 10.0), "{sep:?}");
     seen.extend(after);
 
     let s = status
-        .until("a status with two separations", |v| {
-            v["separations_total"] == 2
+        .first("a status with two separations", |s| {
+            s.separations_total == 2
         })
         .await;
-    assert_eq!(s.last().expect("status")["errors"]["history"]["count"], 1);
+    assert_eq!(s.errors.history.count, 1);
 
     st.proc.kill();
-    let log = st.log_lines();
-    let seqs: Vec<u64> = log.iter().filter_map(|v| v["seq"].as_u64()).collect();
+    let log = st.log_records();
+    let seqs: Vec<u64> = log.iter().map(|r| r.seq).collect();
     assert_eq!(seqs, [1, 2, 3, 4, 5]);
-    for v in &seen {
-        assert!(log.contains(v), "published event {v} missing after restart");
+    for r in &seen {
+        assert!(
+            log.contains(r),
+            "published event {r:?} missing after restart"
+        );
     }
 
     // `homeward-station log --csv` exports it.
@@ -441,7 +422,7 @@ async fn station_ignores_and_counts_malformed_input() {
     let mut st = spec.spawn(None, 0);
     let session = test_session(st.port).await;
     st.wait_alive(&session).await;
-    let status = Feed::declare(&session, keys::station_status(&st.fleet, &st.station)).await;
+    let status = StatusFeed::status(&session, &st).await;
 
     let t0 = script_base();
     let mut x = FakeAgent::new(&session, &st.fleet, "x", 0.0012).await;
@@ -476,9 +457,9 @@ async fn station_ignores_and_counts_malformed_input() {
     x.raw(long).await;
 
     let s = status
-        .until("eight rejections", |v| v["counters"]["rejected_total"] == 8)
+        .first("eight rejections", |s| s.counters.rejected_total == 8)
         .await;
-    let c = &s.last().expect("status")["counters"];
+    let c = &s.counters;
     for (reason, n) in [
         ("malformed", 1),
         ("version", 2),
@@ -488,17 +469,18 @@ async fn station_ignores_and_counts_malformed_input() {
         ("out_of_order", 1),
         ("trailing_bytes", 1),
     ] {
-        assert_eq!(c["rejected"][reason], n, "{reason}: {c}");
+        assert_eq!(c.rejected.get(reason), Some(&n), "{reason}: {c:?}");
     }
-    assert_eq!(c["estimates_accepted"], 1);
+    assert_eq!(c.estimates_accepted, 1);
     assert!(st.proc.try_status().is_none(), "the station died");
     // No event came of it, and the station still answers.
-    assert_eq!(st.log_lines().len(), 0);
+    assert_eq!(st.log_records().len(), 0);
     let reply = st.capacity(&session, "").await.expect("answer");
-    assert_eq!(reply["report"]["robots"], 1);
+    assert_eq!(reply.report.robots, 1);
     x.at(t0 + 1.0, IN).await;
-    let s = status.until("x inside", |v| v["occupancy"] == 1).await;
-    assert_eq!(s.last().expect("status")["inside"][0]["robot"], "x");
+    let s = status.first("x inside", |s| s.occupancy == 1).await;
+    let inside: Vec<&str> = s.inside.iter().map(|r| r.robot.as_str()).collect();
+    assert_eq!(inside, ["x"]);
 }
 
 /// An invalid configuration is refused before anything starts, naming the field, exit 2.
@@ -564,30 +546,27 @@ async fn station_sees_real_agents_and_their_departure() {
     let mut st = spec.spawn(None, 0);
     let session = test_session(st.port).await;
     st.wait_alive(&session).await;
-    let status = Feed::declare(&session, keys::station_status(&st.fleet, &st.station)).await;
-    let seen_both = |v: &Value| {
-        v["robots"].as_array().is_some_and(|rs| {
-            rs.iter()
-                .filter(|r| r["seen"] == true && r["alive"] == true)
-                .count()
-                == 2
-        })
+    let status = StatusFeed::status(&session, &st).await;
+    let seen_both = |s: &StationStatus| {
+        s.robots
+            .iter()
+            .filter(|r| r.seen && r.alive == Some(true))
+            .count()
+            == 2
     };
-    let s = status.until("both agents seen and alive", seen_both).await;
-    let s = s.last().expect("status").clone();
+    let s = status.first("both agents seen and alive", seen_both).await;
     fleet.assert_running();
-    assert_eq!(s["counters"]["rejected_total"], 0, "{}", s["counters"]);
+    assert_eq!(s.counters.rejected_total, 0, "{:?}", s.counters);
 
     // The capacity answer equals the module's for the advertised batteries.
     let reply = st.capacity(&session, "").await.expect("answer");
-    let discharges: Vec<(String, homeward_common::wire::Discharge)> = s["robots"]
-        .as_array()
-        .expect("robots")
+    let discharges: Vec<(&str, homeward_common::wire::Discharge)> = s
+        .robots
         .iter()
         .map(|r| {
             (
-                r["robot"].as_str().expect("id").to_owned(),
-                serde_json::from_value(r["discharge"].clone()).expect("discharge"),
+                r.robot.as_str(),
+                r.discharge.expect("an advertised discharge"),
             )
         })
         .collect();
@@ -609,7 +588,7 @@ async fn station_sees_real_agents_and_their_departure() {
                 robots: discharges
                     .iter()
                     .map(|(id, d)| RobotDischarge {
-                        id: RobotId::new(id.as_str()).expect("id"),
+                        id: RobotId::new(*id).expect("id"),
                         battery: ExponentialBattery::new(d.v0, d.k_b, d.k_e).expect("battery"),
                     })
                     .collect(),
@@ -622,20 +601,18 @@ async fn station_sees_real_agents_and_their_departure() {
             delta_t: Some(100.0),
         }
     };
-    let want = serde_json::to_value(capacity_report(&query).expect("report")).expect("json");
-    assert_eq!(reply["report"], want);
+    assert_eq!(reply.report, capacity_report(&query).expect("report"));
 
     // Kill r1: its token vanishes, the station stops counting it.
     fleet.agent("r1").kill();
     let s = status
-        .until("r1 gone", |v| {
-            v["robots"].as_array().is_some_and(|rs| {
-                rs.iter()
-                    .any(|r| r["robot"] == "r1" && r["alive"] == false && r["seen"] == false)
-            })
+        .first("r1 gone", |s| {
+            s.robots
+                .iter()
+                .any(|r| r.robot == "r1" && r.alive == Some(false) && !r.seen)
         })
         .await;
-    assert!(s.last().expect("status")["counters"]["liveliness_down"].as_u64() >= Some(1));
+    assert!(s.counters.liveliness_down >= 1, "{:?}", s.counters);
     let reply = st.capacity(&session, "").await.expect("answer");
-    assert_eq!(reply["report"]["robots"], 1);
+    assert_eq!(reply.report.robots, 1);
 }

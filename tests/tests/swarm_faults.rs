@@ -14,7 +14,7 @@ use homeward_common::battery::TABLE_5_1;
 use homeward_common::ids::{RobotId, StationId};
 use homeward_common::keys;
 use homeward_common::wire::{self, Discharge, Estimate, Phase};
-use homeward_tests::station::Feed;
+use homeward_tests::station::StatusFeed;
 use homeward_tests::swarm::{exclusive, Recorder, Swarm, SwarmSpec, V_LB};
 use homeward_tests::{status, wait_until, Observer, DEADLINE};
 use serde_json::Value;
@@ -321,13 +321,13 @@ async fn a_hijacked_incarnation_is_refused_and_the_real_robot_followed() {
     }
     // The station refuses them too (it kept counting r1's real arrivals: the cycles above).
     let station = StationId::new("dock").expect("id");
-    let feed = Feed::declare(
+    let feed = StatusFeed::declare(
         &observer.session,
         keys::station_status(&swarm.fleet, &station),
     )
     .await;
     feed.until("the station refusing the forgeries", |s| {
-        s["counters"]["rejected"]["seq_jump"].as_u64() > Some(0)
+        s.counters.rejected.get("seq_jump").is_some_and(|n| *n > 0)
     })
     .await;
 }

@@ -11,6 +11,7 @@ use std::time::Duration;
 use homeward_common::ids::{RobotId, StationId};
 use homeward_common::keys;
 use homeward_common::wire::{self, Estimate};
+use homeward_station::service::status::StationStatus;
 use homeward_tests::swarm::{Recorder, Swarm, SwarmSpec};
 use homeward_tests::{forged_estimate, status, wait_until, Observer, DEADLINE};
 use rand::{Rng, SeedableRng};
@@ -88,11 +89,10 @@ async fn garbage_on_every_key_crashes_nothing_and_breaks_no_guarantee() {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
     });
-    let forged_first = |v: &serde_json::Value, r: &str| {
-        v["robots"].as_array().is_some_and(|rs| {
-            rs.iter()
-                .any(|x| x["robot"] == r && x["incarnation"] == ROGUE_INCARNATION)
-        })
+    let forged_first = |s: &StationStatus, r: &str| {
+        s.robots
+            .iter()
+            .any(|x| x.robot == r && x.incarnation == Some(ROGUE_INCARNATION))
     };
     wait_until(DEADLINE, "the station follows the forgeries first", || {
         station_status
@@ -136,21 +136,18 @@ async fn garbage_on_every_key_crashes_nothing_and_breaks_no_guarantee() {
     // The forgeries lie (a frozen voltage, an arrival time of no model): quarantined, they
     // gave the ids up to the real robots, whose charges the station counts.
     let followed = wait_until(DEADLINE, "the station follows every real robot", || {
-        station_status.drain().into_iter().rfind(|v| {
+        station_status.drain().into_iter().rfind(|s| {
             robots.iter().all(|r| {
-                v["robots"].as_array().is_some_and(|rs| {
-                    rs.iter().any(|x| {
-                        x["robot"] == r.as_str()
-                            && x["incarnation"] != ROGUE_INCARNATION
-                            && x["cycles"].as_u64().is_some_and(|c| c >= 1)
-                    })
+                s.robots.iter().any(|x| {
+                    x.robot == r.as_str()
+                        && x.incarnation != Some(ROGUE_INCARNATION)
+                        && x.cycles >= 1
                 })
             })
         })
     })
     .await;
-    let rejected = followed["counters"]["rejected_total"].as_u64().unwrap_or(0);
-    assert!(rejected > 0);
+    assert!(followed.counters.rejected_total > 0);
     stop.store(true, Ordering::Relaxed);
     let _ = tokio::time::timeout(DEADLINE, task).await;
     swarm.assert_running();

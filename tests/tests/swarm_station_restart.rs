@@ -7,6 +7,7 @@
 use std::time::{Duration, Instant};
 
 use homeward_common::occupancy::OccupancyEvent;
+use homeward_station::eventlog::LogRecord;
 use homeward_tests::swarm::{Recorder, Swarm, SwarmSpec};
 
 /// As swarm test 1: Table 5.2's battery, 3 robots, `δ_t` 200 s (`δ_t,cr` ≈ 248 s), clock ×40.
@@ -102,9 +103,9 @@ async fn the_fleet_outlives_a_station_crash_and_the_log_loses_nothing() {
     );
     for (k, r) in records.iter().enumerate() {
         assert_eq!(
-            r["seq"].as_u64(),
-            Some(k as u64 + 1),
-            "sequence numbers run on without a gap: {r}"
+            r.seq,
+            k as u64 + 1,
+            "sequence numbers run on without a gap: {r:?}"
         );
     }
     // Every arrival the fleet made while the station was up (away from the two edges by two
@@ -112,13 +113,8 @@ async fn the_fleet_outlives_a_station_crash_and_the_log_loses_nothing() {
     let margin = 2.0 * SPEC.gossip_period();
     let logged: Vec<(String, f64)> = records
         .iter()
-        .filter(|r| r["event"]["kind"] == "arrival")
-        .filter_map(|r| {
-            Some((
-                r["event"]["robot"].as_str()?.to_owned(),
-                r["event"]["t"].as_f64()?,
-            ))
-        })
+        .filter(|r| r.event.kind() == "arrival")
+        .map(|r| (r.event.robot().to_owned(), r.event.t()))
         .collect();
     let now = fleet_now(&swarm);
     let seen: Vec<(String, f64)> = recorder.with(|m| {
@@ -144,13 +140,13 @@ async fn the_fleet_outlives_a_station_crash_and_the_log_loses_nothing() {
 }
 
 /// Robots inside the station according to its log: arrived and not departed since.
-fn inside_per_log(records: &[serde_json::Value]) -> Vec<String> {
+fn inside_per_log(records: &[LogRecord]) -> Vec<String> {
     let mut inside: Vec<String> = Vec::new();
     for r in records {
-        let robot = r["event"]["robot"].as_str().unwrap_or_default().to_owned();
-        match r["event"]["kind"].as_str() {
-            Some("arrival") => inside.push(robot),
-            Some("departure") => inside.retain(|x| *x != robot),
+        let robot = r.event.robot();
+        match &r.event {
+            OccupancyEvent::Arrival { .. } => inside.push(robot.to_owned()),
+            OccupancyEvent::Departure { .. } => inside.retain(|x| x != robot),
             _ => {}
         }
     }
@@ -193,7 +189,7 @@ async fn a_station_restarted_while_a_robot_charges_logs_no_false_departure() {
         let records = swarm.log_records();
         let found = records[before..]
             .iter()
-            .find(|r| r["event"]["kind"] == "departure" && r["event"]["robot"] == charging.as_str())
+            .find(|r| r.event.kind() == "departure" && r.event.robot() == charging.as_str())
             .cloned();
         if let Some(d) = found {
             break d;
@@ -205,14 +201,17 @@ async fn a_station_restarted_while_a_robot_charges_logs_no_false_departure() {
         );
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
-    assert_eq!(
-        departure["event"]["lost"], false,
-        "{charging} left for real, it was not lost: {departure}"
+    assert!(
+        matches!(
+            departure.event,
+            OccupancyEvent::Departure { lost: false, .. }
+        ),
+        "{charging} left for real, it was not lost: {departure:?}"
     );
     let lost: Vec<_> = swarm
         .log_records()
         .into_iter()
-        .filter(|r| r["event"]["lost"] == true)
+        .filter(|r| matches!(r.event, OccupancyEvent::Departure { lost: true, .. }))
         .collect();
     assert!(lost.is_empty(), "false lost departures: {lost:#?}");
     recorder.assert_guarantees(&SPEC, |_| false);

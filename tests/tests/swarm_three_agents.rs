@@ -58,7 +58,7 @@ async fn three_agents_and_a_station_keep_the_guarantees_for_three_cycles() {
     let logged_arrivals = swarm
         .log_records()
         .iter()
-        .filter(|r| r["event"]["kind"] == "arrival")
+        .filter(|r| r.event.kind() == "arrival")
         .count();
     assert!(
         logged_arrivals >= 9,
@@ -68,7 +68,7 @@ async fn three_agents_and_a_station_keep_the_guarantees_for_three_cycles() {
         swarm
             .log_records()
             .iter()
-            .all(|r| r["event"]["kind"] != "overlap"),
+            .all(|r| r.event.kind() != "overlap"),
         "the station logged an overlap"
     );
 }

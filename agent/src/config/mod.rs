@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::agent::{AgentParams, Gains};
 pub use homeward_common::battery::BatterySettings;
-use homeward_common::battery::ExponentialBattery;
+use homeward_common::battery::{ExponentialBattery, TABLE_5_1};
 use homeward_common::estimator::power::PowerFitSettings;
 use homeward_common::estimator::EstimatorSettings;
 use homeward_common::homing::{
@@ -387,7 +387,7 @@ impl Default for ModelSettings {
     fn default() -> Self {
         Self {
             battery: BatterySettings::default(),
-            v_lb: 7.2,
+            v_lb: TABLE_5_1.v_lb,
             v_lb_margin: 1e-3,
             v_m_max: 7.95,
             delta_t: 60.0,

@@ -216,7 +216,7 @@ pub fn table_5_1_params(delta_t: f64) -> AgentParams {
     let battery = TABLE_5_1.battery();
     AgentParams {
         battery,
-        v_lb: 7.2,
+        v_lb: TABLE_5_1.v_lb,
         v_lb_margin: 1e-3,
         v_m_max: 7.95,
         delta_t,

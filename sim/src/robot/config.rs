@@ -134,7 +134,7 @@ impl RobotConfig {
 
     /// The station centre.
     pub fn station_center(&self) -> Vec2 {
-        Vec2::new(self.station.center[0], self.station.center[1])
+        self.station.charging_station().center
     }
 }
 

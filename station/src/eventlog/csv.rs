@@ -20,12 +20,8 @@ fn csv_field(s: &str) -> String {
 /// the robots already inside, separated by `;`.
 pub fn csv_row(record: &LogRecord) -> String {
     let opt = |x: Option<f64>| x.map(|v| v.to_string()).unwrap_or_default();
-    let (kind, t, robot) = match &record.event {
-        OccupancyEvent::Arrival { t, robot, .. } => ("arrival", *t, robot),
-        OccupancyEvent::Departure { t, robot, .. } => ("departure", *t, robot),
-        OccupancyEvent::Overlap { t, robot, .. } => ("overlap", *t, robot),
-        OccupancyEvent::Queueing { t, robot, .. } => ("queueing", *t, robot),
-    };
+    let e = &record.event;
+    let (kind, t, robot) = (e.kind(), e.t(), e.robot());
     let (mut cycle, mut sep, mut err, mut first) = (String::new(), None, None, String::new());
     let (mut time_inside, mut lost, mut waited, mut inside) = (None, String::new(), None, "");
     let joined;

@@ -9,6 +9,7 @@ use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::ids::{FleetId, RobotId, StationId};
 use homeward_common::occupancy::OccupancyConfig;
 use homeward_common::peers::PeerTableConfig;
+use homeward_common::site::TABLE_5_1_T_CH;
 use homeward_common::wire::{Discharge, Validate as _};
 use homeward_transport::config::Validate;
 use homeward_transport::logging::LogSettings;
@@ -106,7 +107,7 @@ impl Default for StationConfig {
             station: "station".into(),
             position: [0.0, 0.0],
             radius: 0.3,
-            t_ch: 25.0,
+            t_ch: TABLE_5_1_T_CH,
             delta_t: 165.0,
             queue_ring: 0.3,
             queue_dwell: 5.0,

@@ -282,7 +282,12 @@ async fn answer(core: &mut StationCore, now: f64, key: &str, query: &Query) {
                     "capacity query refused: {message}"
                 );
             }
-            let body = serde_json::json!({ "error": message, "selector": quoted }).to_string();
+            let refusal = status::CapacityRefusal {
+                error: message,
+                selector: quoted,
+            };
+            // Two strings: serialising cannot fail.
+            let body = serde_json::to_vec(&refusal).unwrap_or_default();
             query
                 .reply_err(body)
                 .encoding(Encoding::APPLICATION_JSON)

@@ -1,5 +1,6 @@
 //! The JSON payloads of the station's feeds: [`StationStatus`] on `station/<station>/status`,
-//! [`CapacityReply`] from the `station/<station>/capacity` queryable. (Events on
+//! [`CapacityReply`] from the `station/<station>/capacity` queryable (or a [`CapacityRefusal`]
+//! as its error reply). (Events on
 //! `station/<station>/events` are [`LogRecord`](crate::eventlog::LogRecord)s, the very lines of
 //! the durable log.) Times are fleet-clock seconds unless said otherwise; `null` means unknown.
 
@@ -188,6 +189,15 @@ pub struct CapacityReply {
     pub report: CapacityReport,
     /// Figures withheld as not physical.
     pub problems: Vec<String>,
+}
+
+/// The error reply of the capacity queryable: why the selector was refused.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CapacityRefusal {
+    /// What was wrong, naming the parameter.
+    pub error: String,
+    /// The selector as received, cut to its first characters.
+    pub selector: String,
 }
 
 /// Counters since the process started (except `restored_events`).

@@ -44,7 +44,7 @@ use homeward_common::battery::BatterySettings;
 use homeward_common::ids::{FleetId, RobotId, StationId};
 use homeward_common::keys;
 use homeward_common::occupancy::{ErrorStats, OccupancyEvent, Separation};
-use homeward_common::wire::{self, Discharge, Phase};
+use homeward_common::wire::{self, Phase};
 use homeward_sim::campaign::{write_json, ScenarioSummary, Timing};
 use homeward_sim::fleet::Series;
 use homeward_sim::robot::config::RobotConfig;

@@ -1,6 +1,7 @@
 //! The plan of a demo: everything decided before a process starts (ports, configurations, the separation tolerance).
 
 use super::*;
+use homeward_common::capacity::ExponentialCapacity;
 
 /// One robot to start: its agent and its simulated robot.
 #[derive(Debug, Clone)]
@@ -120,11 +121,7 @@ pub(super) fn robot_config(r: RobotSpec<'_>) -> RobotConfig {
         rate_hz: r.rate_hz,
         status_rate_hz: 2.0,
         seed: Some(r.seed),
-        battery: r.truth.unwrap_or(BatterySettings {
-            v0: s.battery.v0,
-            k_b: s.battery.k_b,
-            k_e: s.battery.k_e,
-        }),
+        battery: r.truth.unwrap_or(s.battery.settings()),
         noise_std: s.truth.noise_std,
         kinematics: s.body.kinematics,
         u_max: s.agent.u_max,
@@ -192,58 +189,198 @@ pub(super) fn initial_v_ms(s: &Scenario) -> anyhow::Result<Vec<f64>> {
         .collect())
 }
 
+/// The scenario the flags name, with their robots and cycles, validated.
+fn demo_scenario(args: &DemoArgs) -> anyhow::Result<Scenario> {
+    let mut scenario = load_scenario(&args.scenario)?;
+    if let Some(n) = args.robots {
+        scenario.robots = n;
+    }
+    if args.cycles == 0 {
+        bail!("--cycles must be at least 1");
+    }
+    scenario.cycles = args.cycles;
+    scenario
+        .validate()
+        .with_context(|| format!("scenario `{}`", scenario.name))?;
+    Ok(scenario)
+}
+
+/// The speed-up and the control and gossip rates (Hz, wall), checked.
+fn demo_rates(args: &DemoArgs) -> anyhow::Result<(f64, f64, f64)> {
+    if !(args.speedup.is_finite() && args.speedup > 0.0 && args.speedup <= 1000.0) {
+        bail!("--speedup must be in (0, 1000], got {}", args.speedup);
+    }
+    let speedup = args.speedup;
+    let control_rate = args
+        .control_rate
+        .unwrap_or((5.0 * speedup).clamp(10.0, 200.0));
+    let gossip_rate = args.gossip_rate.unwrap_or(speedup.clamp(5.0, 50.0));
+    for (flag, v) in [
+        ("--control-rate", control_rate),
+        ("--gossip-rate", gossip_rate),
+    ] {
+        if !(v.is_finite() && v > 0.0 && v <= 200.0) {
+            bail!("{flag} must be in (0, 200] Hz, got {v}");
+        }
+    }
+    Ok((speedup, control_rate, gossip_rate))
+}
+
+/// The scenario's capacity; refuses (or, with `--allow-infeasible`, warns about) a fleet that
+/// cannot keep its `δ_t`.
+fn checked_capacity(scenario: &Scenario, args: &DemoArgs) -> anyhow::Result<ExponentialCapacity> {
+    let capacity = scenario.capacity()?;
+    let verdict = scenario.capacity_verdict()?;
+    for v in &verdict.violations {
+        eprintln!(
+            "{}: scenario `{}` with {} robots is INFEASIBLE: {v}",
+            if args.allow_infeasible {
+                "warning (--allow-infeasible)"
+            } else {
+                "refused"
+            },
+            scenario.name,
+            scenario.robots
+        );
+    }
+    if !verdict.is_feasible() && !args.allow_infeasible {
+        bail!(
+            "delta_t = {} s is above what {} robots can keep (delta_t,cr = {:.1} s): use \
+             fewer robots, a scenario with a smaller delta_t, or --allow-infeasible",
+            scenario.delta_t,
+            scenario.robots,
+            capacity.delta_t_cr()
+        );
+    }
+    Ok(capacity)
+}
+
+/// What the demo does not simulate of the scenario, said up front.
+fn demo_notes(scenario: &Scenario, speedup: f64, control_rate: f64) -> Vec<String> {
+    let mut notes = Vec::new();
+    if scenario.obstacles.count > 0 {
+        notes.push(format!(
+            "the scenario's {} obstacles are not simulated: the simulated robots have none",
+            scenario.obstacles.count
+        ));
+    }
+    if scenario.mission.collision.enabled {
+        notes.push(
+            "inter-robot collision avoidance of the mission is inactive: each simulated \
+             robot's mission sees only its own robot"
+                .to_owned(),
+        );
+    }
+    notes.push(format!(
+        "gossip delay and loss come from Zenoh, not from the scenario's `gossip` section; \
+         control step {:.3} s fleet (scenario dt {} s)",
+        speedup / control_rate,
+        scenario.dt
+    ));
+    notes
+}
+
+/// A daemon's Zenoh session: a peer listening on `listen`, connecting to `connect`.
+fn peer_session(listen: u16, connect: Option<u16>) -> ZenohSettings {
+    ZenohSettings {
+        mode: ZenohMode::Peer,
+        listen: vec![endpoint(listen)],
+        connect: connect.map(endpoint).into_iter().collect(),
+        overrides: vec!["listen/exit_on_failure:false".to_owned()],
+        ..ZenohSettings::default()
+    }
+}
+
+/// What the station of a demo runs with.
+struct StationSpec<'a> {
+    scenario: &'a Scenario,
+    fleet: &'a FleetId,
+    station: &'a StationId,
+    clock: ClockSettings,
+    gossip_period: f64,
+    port: u16,
+    dashboard: Option<String>,
+    args: &'a DemoArgs,
+}
+
+fn station_config(s: StationSpec<'_>) -> StationConfig {
+    let scenario = s.scenario;
+    StationConfig {
+        fleet: s.fleet.as_str().to_owned(),
+        station: s.station.as_str().to_owned(),
+        position: scenario.station.center,
+        radius: scenario.station.radius,
+        t_ch: scenario.station.t_ch,
+        delta_t: scenario.delta_t,
+        // Forget a silent robot only after 10 missed estimates.
+        stale_after: (10.0 * s.gossip_period).max(10.0),
+        status_rate_hz: 2.0,
+        log_path: Some(s.args.out.join("station-events.log")),
+        capacity_discharge: Some(scenario.battery.discharge()),
+        zenoh: peer_session(s.port, None),
+        clock: s.clock,
+        dashboard: DashboardSettings {
+            listen: s.dashboard,
+            record: s.args.record.clone(),
+            ..DashboardSettings::default()
+        },
+        ..StationConfig::default()
+    }
+}
+
+/// The agent of robot `k` of the scenario (`ids` the whole fleet), listening on `port`.
+struct AgentSpec<'a> {
+    scenario: &'a Scenario,
+    fleet: &'a FleetId,
+    ids: &'a [RobotId],
+    k: usize,
+    initial_v_m: f64,
+    clock: ClockSettings,
+    control_rate: f64,
+    gossip_rate: f64,
+    port: u16,
+    station_port: u16,
+}
+
+fn agent_config(a: AgentSpec<'_>) -> AgentConfig {
+    let scenario = a.scenario;
+    let mut c = AgentConfig {
+        fleet: a.fleet.clone(),
+        robot: a.ids[a.k].clone(),
+        clock: a.clock,
+        ..AgentConfig::default()
+    };
+    c.control.rate_hz = a.control_rate;
+    // The expiry is wall time: at the speed-up, 0.1 s lets a robot whose agent stopped
+    // drive 2.5 fleet s (×25) on its last command, not 12.5.
+    c.control.command_ttl_s = 0.1;
+    c.gossip.rate_hz = a.gossip_rate;
+    c.status.rate_hz = 2.0;
+    c.peers.members = a.ids.to_vec();
+    let (b, g) = (scenario.battery, scenario.agent);
+    c.model.battery = b.settings();
+    c.model.v_lb = b.v_lb;
+    c.model.v_lb_margin = g.v_lb_margin;
+    c.model.v_m_max = g.v_m_max;
+    c.model.delta_t = scenario.delta_t;
+    c.model.v_r = g.v_r;
+    c.model.u_max = Some(g.u_max);
+    c.model.gains = g.gains;
+    c.model.tie_floor = g.tie_floor;
+    c.model.charged_tolerance = g.charged_tolerance;
+    c.model.initial_v_m = Some(a.initial_v_m);
+    c.model.fleet_index = a.k;
+    c.model.fleet_size = a.ids.len();
+    c.station = scenario.station;
+    c.zenoh = peer_session(a.port, Some(a.station_port));
+    c
+}
+
 impl Plan {
     pub(super) fn new(args: &DemoArgs) -> anyhow::Result<Self> {
-        let mut scenario = load_scenario(&args.scenario)?;
-        if let Some(n) = args.robots {
-            scenario.robots = n;
-        }
-        if args.cycles == 0 {
-            bail!("--cycles must be at least 1");
-        }
-        scenario.cycles = args.cycles;
-        scenario
-            .validate()
-            .with_context(|| format!("scenario `{}`", scenario.name))?;
-        if !(args.speedup.is_finite() && args.speedup > 0.0 && args.speedup <= 1000.0) {
-            bail!("--speedup must be in (0, 1000], got {}", args.speedup);
-        }
-        let speedup = args.speedup;
-        let control_rate = args
-            .control_rate
-            .unwrap_or((5.0 * speedup).clamp(10.0, 200.0));
-        let gossip_rate = args.gossip_rate.unwrap_or(speedup.clamp(5.0, 50.0));
-        for (flag, v) in [
-            ("--control-rate", control_rate),
-            ("--gossip-rate", gossip_rate),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v <= 200.0) {
-                bail!("{flag} must be in (0, 200] Hz, got {v}");
-            }
-        }
-        let capacity = scenario.capacity()?;
-        let verdict = scenario.capacity_verdict()?;
-        for v in &verdict.violations {
-            eprintln!(
-                "{}: scenario `{}` with {} robots is INFEASIBLE: {v}",
-                if args.allow_infeasible {
-                    "warning (--allow-infeasible)"
-                } else {
-                    "refused"
-                },
-                scenario.name,
-                scenario.robots
-            );
-        }
-        if !verdict.is_feasible() && !args.allow_infeasible {
-            bail!(
-                "delta_t = {} s is above what {} robots can keep (delta_t,cr = {:.1} s): use \
-                 fewer robots, a scenario with a smaller delta_t, or --allow-infeasible",
-                scenario.delta_t,
-                scenario.robots,
-                capacity.delta_t_cr()
-            );
-        }
+        let scenario = demo_scenario(args)?;
+        let (speedup, control_rate, gossip_rate) = demo_rates(args)?;
+        let capacity = checked_capacity(&scenario, args)?;
         let fleet = FleetId::new(args.fleet.as_str()).context("--fleet")?;
         let station = StationId::new(STATION_ID)?;
         let agent_bin = find_bin("homeward-agent", "--agent-bin", args.agent_bin.as_deref())?;
@@ -264,7 +401,6 @@ impl Plan {
         };
         let epoch = wall_unix_now();
         let clock = ClockSettings { speedup, epoch };
-        let gossip_period = speedup / gossip_rate;
         let cycle_s = capacity.t_a_full() + capacity.t_ch();
         let max_wall = args.max_wall.unwrap_or(
             f64::from(args.cycles + 2) * cycle_s / speedup + STARTUP_BUDGET.as_secs_f64(),
@@ -272,127 +408,25 @@ impl Plan {
         if !(max_wall.is_finite() && max_wall > 0.0) {
             bail!("--max-wall must be positive, got {max_wall}");
         }
-        let mut notes = Vec::new();
-        if scenario.obstacles.count > 0 {
-            notes.push(format!(
-                "the scenario's {} obstacles are not simulated: the simulated robots have none",
-                scenario.obstacles.count
-            ));
-        }
-        if scenario.mission.collision.enabled {
-            notes.push(
-                "inter-robot collision avoidance of the mission is inactive: each simulated \
-                 robot's mission sees only its own robot"
-                    .to_owned(),
-            );
-        }
-        notes.push(format!(
-            "gossip delay and loss come from Zenoh, not from the scenario's `gossip` section; \
-             control step {:.3} s fleet (scenario dt {} s)",
-            speedup / control_rate,
-            scenario.dt
-        ));
-
-        let station_config = StationConfig {
-            fleet: fleet.as_str().to_owned(),
-            station: station.as_str().to_owned(),
-            position: scenario.station.center,
-            radius: scenario.station.radius,
-            t_ch: scenario.station.t_ch,
-            delta_t: scenario.delta_t,
-            // Forget a silent robot only after 10 missed estimates.
-            stale_after: (10.0 * gossip_period).max(10.0),
-            status_rate_hz: 2.0,
-            log_path: Some(args.out.join("station-events.log")),
-            capacity_discharge: Some(Discharge {
-                v0: scenario.battery.v0,
-                k_b: scenario.battery.k_b,
-                k_e: scenario.battery.k_e,
-                v_lb: scenario.battery.v_lb,
-            }),
-            zenoh: ZenohSettings {
-                mode: ZenohMode::Peer,
-                listen: vec![endpoint(station_port)],
-                overrides: vec!["listen/exit_on_failure:false".to_owned()],
-                ..ZenohSettings::default()
-            },
+        let notes = demo_notes(&scenario, speedup, control_rate);
+        let station_config = station_config(StationSpec {
+            scenario: &scenario,
+            fleet: &fleet,
+            station: &station,
             clock,
-            dashboard: DashboardSettings {
-                listen: dashboard.clone(),
-                record: args.record.clone(),
-                ..DashboardSettings::default()
-            },
-            ..StationConfig::default()
-        };
-
-        let n = scenario.robots;
-        let ids = (1..=n)
-            .map(|k| RobotId::new(format!("r{k}")).map_err(anyhow::Error::from))
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        let v_ms = initial_v_ms(&scenario)?;
-        let truth = scenario.truth()?;
-        let mismatch = scenario.truth.k_e_mismatch != 0.0 || scenario.truth.k_b_mismatch != 0.0;
-        let mut robots = Vec::with_capacity(n);
-        for (k, (id, v_m)) in ids.iter().zip(&v_ms).enumerate() {
-            let mut c = AgentConfig {
-                fleet: fleet.clone(),
-                robot: id.clone(),
-                clock,
-                ..AgentConfig::default()
-            };
-            c.control.rate_hz = control_rate;
-            // The expiry is wall time: at the speed-up, 0.1 s lets a robot whose agent stopped
-            // drive 2.5 fleet s (×25) on its last command, not 12.5.
-            c.control.command_ttl_s = 0.1;
-            c.gossip.rate_hz = gossip_rate;
-            c.status.rate_hz = 2.0;
-            c.peers.members = ids.clone();
-            let (b, a) = (scenario.battery, scenario.agent);
-            c.model.battery = BatterySettings {
-                v0: b.v0,
-                k_b: b.k_b,
-                k_e: b.k_e,
-            };
-            c.model.v_lb = b.v_lb;
-            c.model.v_lb_margin = a.v_lb_margin;
-            c.model.v_m_max = a.v_m_max;
-            c.model.delta_t = scenario.delta_t;
-            c.model.v_r = a.v_r;
-            c.model.u_max = Some(a.u_max);
-            c.model.gains = a.gains;
-            c.model.tie_floor = a.tie_floor;
-            c.model.charged_tolerance = a.charged_tolerance;
-            c.model.initial_v_m = Some(*v_m);
-            c.model.fleet_index = k;
-            c.model.fleet_size = n;
-            c.station.center = scenario.station.center;
-            c.station.radius = scenario.station.radius;
-            c.station.t_ch = scenario.station.t_ch;
-            let agent_port = free_port()?;
-            c.zenoh = ZenohSettings {
-                mode: ZenohMode::Peer,
-                listen: vec![endpoint(agent_port)],
-                connect: vec![endpoint(station_port)],
-                overrides: vec!["listen/exit_on_failure:false".to_owned()],
-                ..ZenohSettings::default()
-            };
-            let robot = robot_config(RobotSpec {
-                scenario: &scenario,
-                fleet: &fleet,
-                id,
-                clock,
-                rate_hz: control_rate,
-                seed: args.seed.wrapping_mul(1000).wrapping_add(k as u64),
-                truth: mismatch.then(|| BatterySettings::from(truth)),
-                agent_port,
-            });
-            robots.push(RobotPlan {
-                id: id.clone(),
-                initial_v_m: *v_m,
-                config: c,
-                robot,
-            });
-        }
+            gossip_period: speedup / gossip_rate,
+            port: station_port,
+            dashboard: dashboard.clone(),
+            args,
+        });
+        let robots = Self::robots(
+            args,
+            &scenario,
+            &fleet,
+            clock,
+            station_port,
+            (control_rate, gossip_rate),
+        )?;
         Ok(Self {
             delta_t_cr: capacity.delta_t_cr(),
             tolerance: Tolerance::new(speedup, gossip_rate, control_rate),
@@ -415,6 +449,57 @@ impl Plan {
             max_wall: Duration::from_secs_f64(max_wall),
             notes,
         })
+    }
+
+    /// Every robot's agent and simulated robot, each agent on a port of its own.
+    fn robots(
+        args: &DemoArgs,
+        scenario: &Scenario,
+        fleet: &FleetId,
+        clock: ClockSettings,
+        station_port: u16,
+        (control_rate, gossip_rate): (f64, f64),
+    ) -> anyhow::Result<Vec<RobotPlan>> {
+        let n = scenario.robots;
+        let ids = (1..=n)
+            .map(|k| RobotId::new(format!("r{k}")).map_err(anyhow::Error::from))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let v_ms = initial_v_ms(scenario)?;
+        let truth = scenario.truth()?;
+        let mismatch = scenario.truth.k_e_mismatch != 0.0 || scenario.truth.k_b_mismatch != 0.0;
+        let mut robots = Vec::with_capacity(n);
+        for (k, (id, v_m)) in ids.iter().zip(&v_ms).enumerate() {
+            let agent_port = free_port()?;
+            let config = agent_config(AgentSpec {
+                scenario,
+                fleet,
+                ids: &ids,
+                k,
+                initial_v_m: *v_m,
+                clock,
+                control_rate,
+                gossip_rate,
+                port: agent_port,
+                station_port,
+            });
+            let robot = robot_config(RobotSpec {
+                scenario,
+                fleet,
+                id,
+                clock,
+                rate_hz: control_rate,
+                seed: args.seed.wrapping_mul(1000).wrapping_add(k as u64),
+                truth: mismatch.then(|| BatterySettings::from(truth)),
+                agent_port,
+            });
+            robots.push(RobotPlan {
+                id: id.clone(),
+                initial_v_m: *v_m,
+                config,
+                robot,
+            });
+        }
+        Ok(robots)
     }
 
     pub(super) fn write_configs(&self) -> anyhow::Result<(PathBuf, Vec<(PathBuf, PathBuf)>)> {
