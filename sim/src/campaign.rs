@@ -11,13 +11,12 @@
 //! `timing`) are the only non-deterministic outputs.
 
 use super::fleet::{Fleet, RunSummary, Series, SimError};
+use super::pool::{self, PoolError};
 use super::scenario::Scenario;
 use homeward_common::occupancy::ErrorStats;
 use serde::{Deserialize, Serialize};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 /// Why a campaign failed.
@@ -318,52 +317,30 @@ pub fn run_campaign(
         }
     }
     let total = jobs.len();
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<JobResult>>> = Mutex::new((0..total).map(|_| None).collect());
-    let threads = cfg.threads.clamp(1, total);
-    let worker = || loop {
-        let i = next.fetch_add(1, Ordering::SeqCst);
-        let Some(job) = jobs.get(i) else { break };
-        let r = run_job(job, cfg.csv);
-        if let Ok((summary, _, wall)) = &r {
-            let d = done.fetch_add(1, Ordering::SeqCst) + 1;
+    let results = pool::run_all(
+        &jobs,
+        cfg.threads,
+        |job| run_job(job, cfg.csv),
+        |done, (summary, _, wall)| {
             progress(Progress {
-                done: d,
+                done,
                 total,
                 run: summary,
                 wall: *wall,
-            });
-        }
-        let failed = r.is_err();
-        if let Ok(mut slots) = results.lock() {
-            slots[i] = Some(r);
-        }
-        if failed {
-            // Stop handing out work; the error is reported below.
-            next.store(total, Ordering::SeqCst);
-        }
-    };
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..threads).map(|_| scope.spawn(worker)).collect();
-        handles.into_iter().map(|h| h.join()).collect::<Vec<_>>()
-    })
-    .into_iter()
-    .try_for_each(|r| r.map_err(|_| CampaignError::Worker))?;
-    let slots = results.into_inner().map_err(|_| CampaignError::Worker)?;
+            })
+        },
+    )
+    .map_err(|e| match e {
+        PoolError::Job(e) => e,
+        PoolError::Worker => CampaignError::Worker,
+    })?;
     let mut per_scenario: Vec<Vec<(RunSummary, f64)>> = vec![Vec::new(); cfg.scenarios.len()];
     let mut samples = Vec::new();
-    for (job, slot) in jobs.iter().zip(slots) {
-        match slot {
-            Some(Ok((summary, series, wall))) => {
-                if let Some(series) = series {
-                    samples.push((summary.clone(), series));
-                }
-                per_scenario[job.scenario_index].push((summary, wall));
-            }
-            Some(Err(e)) => return Err(e),
-            None => {}
+    for (job, (summary, series, wall)) in jobs.iter().zip(results) {
+        if let Some(series) = series {
+            samples.push((summary.clone(), series));
         }
+        per_scenario[job.scenario_index].push((summary, wall));
     }
     let summaries: Vec<ScenarioSummary> = cfg
         .scenarios

@@ -197,20 +197,7 @@ pub fn run(
     method: Method,
     seed: u64,
 ) -> Result<ExplorationRun, ExplorationError> {
-    for (field, value) in [
-        ("dt", config.dt),
-        ("scan_period", config.scan_period),
-        ("replan_period", config.replan_period),
-        ("sortie_timeout", config.sortie_timeout),
-    ] {
-        if !(value.is_finite() && value > 0.0) {
-            return Err(ExplorationError::Invalid {
-                field,
-                value,
-                reason: "must be positive",
-            });
-        }
-    }
+    check_periods(config)?;
     let params = config.homing_params(maze.station);
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_f00d);
     let handle = config.drive.handle;
@@ -227,25 +214,7 @@ pub fn run(
         clearance: config.clearance,
     };
 
-    let mut out = ExplorationRun {
-        maze: maze.name.clone(),
-        seed,
-        method,
-        v_r: config.v_r,
-        eoa: Vec::with_capacity(config.sorties as usize),
-        violated: false,
-        timeouts: 0,
-        area: 0.0,
-        time: 0.0,
-        min_h_e: f64::INFINITY,
-        wall_contacts: 0,
-        steps: 0,
-        admitted: 0,
-        sequential: 0,
-        frozen_refusals: 0,
-        fallbacks: 0,
-        plan_failures: 0,
-    };
+    let mut out = ExplorationRun::new(config, maze, method, seed);
     let dt = config.dt;
     let (mut t, mut energy, mut power) = (0.0, 0.0, config.power.power(0.0, 0.0));
     let (mut next_scan, mut next_plan, mut sortie_start) = (0.0, 0.0, 0.0);
@@ -328,4 +297,48 @@ pub fn run(
     out.area = knowledge.area_covered();
     out.time = t;
     Ok(out)
+}
+
+/// The run's periods are positive.
+fn check_periods(config: &ExplorationConfig) -> Result<(), ExplorationError> {
+    for (field, value) in [
+        ("dt", config.dt),
+        ("scan_period", config.scan_period),
+        ("replan_period", config.replan_period),
+        ("sortie_timeout", config.sortie_timeout),
+    ] {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(ExplorationError::Invalid {
+                field,
+                value,
+                reason: "must be positive",
+            });
+        }
+    }
+    Ok(())
+}
+
+impl ExplorationRun {
+    /// A run of `method` in `maze` with `seed`, before its first step.
+    fn new(config: &ExplorationConfig, maze: &Maze, method: Method, seed: u64) -> Self {
+        Self {
+            maze: maze.name.clone(),
+            seed,
+            method,
+            v_r: config.v_r,
+            eoa: Vec::with_capacity(config.sorties as usize),
+            violated: false,
+            timeouts: 0,
+            area: 0.0,
+            time: 0.0,
+            min_h_e: f64::INFINITY,
+            wall_contacts: 0,
+            steps: 0,
+            admitted: 0,
+            sequential: 0,
+            frozen_refusals: 0,
+            fallbacks: 0,
+            plan_failures: 0,
+        }
+    }
 }

@@ -19,6 +19,7 @@
 //! * [`exploration`]: one FW2 run in a maze: explore, re-plan home, return, swap, repeat.
 //! * [`maze_campaign`]: ES-CBF against the threshold baseline over mazes × seeds (§6.7).
 //! * [`plots`]: the campaigns' SVG figures.
+//! * [`pool`]: the worker threads the campaigns run their jobs on.
 //! * [`robot`]: one simulated robot behind the robot I/O keys (telemetry, nominal, command).
 
 pub mod battery_campaign;
@@ -34,5 +35,6 @@ mod passable;
 pub mod planner;
 pub mod plant;
 pub mod plots;
+pub mod pool;
 pub mod robot;
 pub mod scenario;

@@ -8,11 +8,10 @@
 use super::campaign::{write_json, CampaignError};
 use super::exploration::{run, ExplorationConfig, ExplorationRun, Method};
 use super::maze::Maze;
+use super::pool::{self, PoolError};
 use serde::{Deserialize, Serialize};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 /// What to run.
@@ -182,19 +181,8 @@ pub fn summarise(
     groups
 }
 
-/// Run the campaign, calling `progress` as each run finishes.
-pub fn run_maze_campaign(
-    config: &MazeCampaignConfig,
-    progress: impl Fn(&MazeProgress) + Sync,
-) -> Result<MazeCampaignSummary, CampaignError> {
-    if config.mazes.is_empty()
-        || config.seeds.is_empty()
-        || config.return_speeds.is_empty()
-        || config.methods.is_empty()
-    {
-        return Err(CampaignError::Empty);
-    }
-    let started = Instant::now();
+/// Every run of the campaign, in the order of its results.
+fn jobs(config: &MazeCampaignConfig) -> Vec<Job> {
     let mut jobs = Vec::new();
     for maze in 0..config.mazes.len() {
         for v_r in 0..config.return_speeds.len() {
@@ -210,66 +198,90 @@ pub fn run_maze_campaign(
             }
         }
     }
+    jobs
+}
+
+/// Runs `jobs` on the configured threads; the runs in job order and the seconds they took
+/// in all. The first failure stops the workers.
+fn run_jobs(
+    config: &MazeCampaignConfig,
+    jobs: &[Job],
+    progress: impl Fn(&MazeProgress) + Sync,
+) -> Result<(Vec<ExplorationRun>, f64), CampaignError> {
     let total = jobs.len();
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<(ExplorationRun, f64)>>> = Mutex::new(vec![None; total]);
-    let failure: Mutex<Option<CampaignError>> = Mutex::new(None);
-    let report = Mutex::new(());
-    std::thread::scope(|scope| {
-        for _ in 0..config.threads.max(1) {
-            scope.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                if k >= total || failure.lock().map(|f| f.is_some()).unwrap_or(true) {
-                    break;
-                }
-                let job = jobs[k];
-                let maze = &config.mazes[job.maze];
-                let exploration = ExplorationConfig {
-                    v_r: config.return_speeds[job.v_r],
-                    ..config.exploration.clone()
-                };
-                let t0 = Instant::now();
-                match run(&exploration, maze, config.methods[job.method], job.seed) {
-                    Ok(r) => {
-                        let wall = t0.elapsed().as_secs_f64();
-                        let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-                        if let Ok(_guard) = report.lock() {
-                            progress(&MazeProgress {
-                                done: n,
-                                total,
-                                run: &r,
-                                wall,
-                            });
-                        }
-                        if let Ok(mut all) = results.lock() {
-                            all[k] = Some((r, wall));
-                        }
-                    }
-                    Err(source) => {
-                        if let Ok(mut f) = failure.lock() {
-                            f.get_or_insert(CampaignError::Exploration {
-                                maze: maze.name.clone(),
-                                seed: job.seed,
-                                source,
-                            });
-                        }
-                    }
-                }
-            });
-        }
-    });
-    if let Some(e) = failure.into_inner().map_err(|_| CampaignError::Worker)? {
-        return Err(e);
+    let one = |job: &Job| {
+        let maze = &config.mazes[job.maze];
+        let exploration = ExplorationConfig {
+            v_r: config.return_speeds[job.v_r],
+            ..config.exploration.clone()
+        };
+        let t0 = Instant::now();
+        run(&exploration, maze, config.methods[job.method], job.seed)
+            .map(|r| (r, t0.elapsed().as_secs_f64()))
+            .map_err(|source| CampaignError::Exploration {
+                maze: maze.name.clone(),
+                seed: job.seed,
+                source,
+            })
+    };
+    let results = pool::run_all(jobs, config.threads, one, |done, (r, wall)| {
+        progress(&MazeProgress {
+            done,
+            total,
+            run: r,
+            wall: *wall,
+        })
+    })
+    .map_err(|e| match e {
+        PoolError::Job(e) => e,
+        PoolError::Worker => CampaignError::Worker,
+    })?;
+    let run_seconds = results.iter().map(|(_, wall)| wall).sum();
+    Ok((results.into_iter().map(|(r, _)| r).collect(), run_seconds))
+}
+
+/// `runs.jsonl` (one run per line) and `summary.json` into `out`.
+fn write_outputs(
+    out: &std::path::Path,
+    runs: &[ExplorationRun],
+    summary: &MazeCampaignSummary,
+) -> Result<(), CampaignError> {
+    std::fs::create_dir_all(out).map_err(|source| CampaignError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let path = out.join("runs.jsonl");
+    let io = |source| CampaignError::Io {
+        path: path.clone(),
+        source,
+    };
+    let file = std::fs::File::create(&path).map_err(io)?;
+    let mut w = BufWriter::new(file);
+    for r in runs {
+        let line = serde_json::to_string(r).map_err(|source| CampaignError::Json {
+            path: path.clone(),
+            source,
+        })?;
+        writeln!(w, "{line}").map_err(io)?;
     }
-    let results = results.into_inner().map_err(|_| CampaignError::Worker)?;
-    let mut runs = Vec::with_capacity(total);
-    let mut run_seconds = 0.0;
-    for r in results {
-        let (run, wall) = r.ok_or(CampaignError::Worker)?;
-        run_seconds += wall;
-        runs.push(run);
+    w.flush().map_err(io)?;
+    write_json(&out.join("summary.json"), summary)
+}
+
+/// Run the campaign, calling `progress` as each run finishes.
+pub fn run_maze_campaign(
+    config: &MazeCampaignConfig,
+    progress: impl Fn(&MazeProgress) + Sync,
+) -> Result<MazeCampaignSummary, CampaignError> {
+    if config.mazes.is_empty()
+        || config.seeds.is_empty()
+        || config.return_speeds.is_empty()
+        || config.methods.is_empty()
+    {
+        return Err(CampaignError::Empty);
     }
+    let started = Instant::now();
+    let (runs, run_seconds) = run_jobs(config, &jobs(config), progress)?;
     let e_nom = config.exploration.e_nom;
     let groups = summarise(e_nom, &runs, &config.methods, &config.return_speeds);
     let es: Vec<&MethodSummary> = groups.iter().filter(|g| g.tau.is_none()).collect();
@@ -295,26 +307,7 @@ pub fn run_maze_campaign(
         },
     };
     if let Some(out) = &config.out {
-        std::fs::create_dir_all(out).map_err(|source| CampaignError::Io {
-            path: out.clone(),
-            source,
-        })?;
-        let path = out.join("runs.jsonl");
-        let io = |source| CampaignError::Io {
-            path: path.clone(),
-            source,
-        };
-        let file = std::fs::File::create(&path).map_err(io)?;
-        let mut w = BufWriter::new(file);
-        for r in &runs {
-            let line = serde_json::to_string(r).map_err(|source| CampaignError::Json {
-                path: path.clone(),
-                source,
-            })?;
-            writeln!(w, "{line}").map_err(io)?;
-        }
-        w.flush().map_err(io)?;
-        write_json(&out.join("summary.json"), &summary)?;
+        write_outputs(out, &runs, &summary)?;
     }
     Ok(summary)
 }

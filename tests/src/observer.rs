@@ -12,7 +12,6 @@ use homeward_common::wire::{self, Estimate};
 use homeward_sim::robot::SimStatus;
 use homeward_station::service::status::StationStatus;
 use homeward_transport::session::ZenohSettings;
-use serde_json::Value;
 use zenoh::Session;
 
 use crate::{within, DEADLINE};
@@ -20,8 +19,8 @@ use crate::{within, DEADLINE};
 /// What the observer has seen.
 #[derive(Debug, Default)]
 pub struct Seen {
-    /// Latest status JSON per robot.
-    pub status: BTreeMap<String, Value>,
+    /// Latest status per robot (samples that are not an agent status are skipped).
+    pub status: BTreeMap<String, Status>,
     /// Latest valid estimate per robot.
     pub estimates: BTreeMap<String, Estimate>,
     /// Estimates decoded per robot.
@@ -69,7 +68,7 @@ impl Observer {
                 let Some(robot) = keys::parse_robot_from_agent_status_key(&f1, &key) else {
                     return;
                 };
-                if let Ok(v) = serde_json::from_slice::<Value>(&sample.payload().to_bytes()) {
+                if let Ok(v) = serde_json::from_slice::<Status>(&sample.payload().to_bytes()) {
                     s1.lock()
                         .unwrap_or_else(|e| e.into_inner())
                         .status
@@ -121,14 +120,8 @@ impl Observer {
     }
 
     /// The latest status of `robot`.
-    pub fn status(&self, robot: &str) -> Option<Value> {
+    pub fn status(&self, robot: &str) -> Option<Status> {
         self.with(|s| s.status.get(robot).cloned())
-    }
-
-    /// The latest status of `robot`, typed.
-    pub fn agent_status(&self, robot: &str) -> Option<Status> {
-        self.status(robot)
-            .and_then(|v| serde_json::from_value(v).ok())
     }
 
     /// The latest ground truth of the simulated robot `robot`.
@@ -179,31 +172,38 @@ impl StationFeed {
     }
 }
 
-/// Helpers over an agent's status JSON.
+/// Helpers over an agent's status.
 pub mod status {
-    use serde_json::Value;
+    use homeward_agent::status::{PeerLine, Status};
 
     /// The peer entry for `peer` in `status`.
-    pub fn peer<'a>(status: &'a Value, peer: &str) -> Option<&'a Value> {
-        status["peers"]["entries"]
-            .as_array()?
-            .iter()
-            .find(|e| e["robot"] == peer)
+    pub fn peer<'a>(status: &'a Status, peer: &str) -> Option<&'a PeerLine> {
+        status.peers.entries.iter().find(|e| e.robot == peer)
     }
 
     /// Whether `peer` is in the view of the agent that sent `status`.
-    pub fn in_view(status: &Value, peer: &str) -> bool {
-        self::peer(status, peer).is_some_and(|e| e["in_view"] == true)
+    pub fn in_view(status: &Status, peer: &str) -> bool {
+        self::peer(status, peer).is_some_and(|e| e.in_view)
+    }
+
+    /// The refusal counter `reason` of input `input` (`estimate`, `telemetry`, …).
+    pub fn refused(status: &Status, input: &str, reason: &str) -> u64 {
+        status
+            .rejected
+            .get(input)
+            .and_then(|r| r.get(reason))
+            .copied()
+            .unwrap_or(0)
     }
 
     /// The estimate refusal counter `reason`.
-    pub fn rejected(status: &Value, reason: &str) -> u64 {
-        status["rejected"]["estimate"][reason].as_u64().unwrap_or(0)
+    pub fn rejected(status: &Status, reason: &str) -> u64 {
+        refused(status, "estimate", reason)
     }
 
     /// Control ticks run.
-    pub fn ticks(status: &Value) -> u64 {
-        status["control"]["ticks"].as_u64().unwrap_or(0)
+    pub fn ticks(status: &Status) -> u64 {
+        status.control.ticks
     }
 }
 
@@ -219,8 +219,8 @@ impl Observer {
         &self,
         robot: &str,
         what: &str,
-        mut pred: impl FnMut(&Value) -> bool,
-    ) -> Value {
+        mut pred: impl FnMut(&Status) -> bool,
+    ) -> Status {
         let end = Instant::now() + DEADLINE;
         loop {
             let last = self.status(robot);
@@ -230,7 +230,7 @@ impl Observer {
             if Instant::now() >= end {
                 panic!(
                     "timed out after {DEADLINE:?} waiting for {robot}: {what}; last status: {}",
-                    last.map_or_else(|| "none".to_owned(), |s| s.to_string())
+                    last.map_or_else(|| "none".to_owned(), |s| format!("{s:?}"))
                 );
             }
             tokio::time::sleep(Duration::from_millis(25)).await;

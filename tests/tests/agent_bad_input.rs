@@ -108,20 +108,25 @@ async fn garbage_is_refused_and_counted_while_agents_keep_running() {
         })
         .await;
     // r2 reports the duplicate robot id r1, and still follows the real r1.
-    let dup = s2["duplicates"]
-        .as_array()
-        .and_then(|d| d.iter().find(|d| d["robot"] == "r1"))
-        .unwrap_or_else(|| panic!("duplicate r1 reported: {s2}"));
-    assert_eq!(dup["rival_incarnation"], 0xdead_beef_u64, "{dup}");
+    let dup = s2
+        .duplicates
+        .iter()
+        .find(|d| d.robot == "r1")
+        .unwrap_or_else(|| panic!("duplicate r1 reported: {:?}", s2.duplicates));
+    assert_eq!(dup.rival_incarnation, 0xdead_beef_u64, "{dup:?}");
     // The real r1's incarnation from r1 itself (the observer's latest r1 estimate may be the
     // impostor's: it decodes whatever is published on the key), once its status is back after
     // `forget_status`.
     let real_r1 = obs
-        .wait_status("r1", "r1's own status", |s| s["incarnation"].is_u64())
-        .await["incarnation"]
-        .as_u64();
-    let seen_inc = status::peer(&s2, "r1").and_then(|p| p["incarnation"].as_u64());
-    assert_eq!(seen_inc, real_r1, "state intact: r2 follows the real r1");
+        .wait_status("r1", "r1's own status", |_| true)
+        .await
+        .incarnation;
+    let seen_inc = status::peer(&s2, "r1").and_then(|p| p.incarnation);
+    assert_eq!(
+        seen_inc,
+        Some(real_r1),
+        "state intact: r2 follows the real r1"
+    );
 
     // r1 sees another process claiming its own id.
     let s1 = obs
@@ -130,10 +135,9 @@ async fn garbage_is_refused_and_counted_while_agents_keep_running() {
         })
         .await;
     assert!(
-        s1["duplicates"]
-            .as_array()
-            .is_some_and(|d| d.iter().any(|d| d["robot"] == "r1")),
-        "{s1}"
+        s1.duplicates.iter().any(|d| d.robot == "r1"),
+        "{:?}",
+        s1.duplicates
     );
 
     // Both keep running, keep each other in view, and keep stepping.

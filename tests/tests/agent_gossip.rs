@@ -20,7 +20,7 @@ async fn three_agents_discover_each_other_and_exchange_estimates() {
                         .iter()
                         .filter(|p| *p != r)
                         .all(|p| status::in_view(&s, p))
-                        && s["peers"]["in_view"] == 2
+                        && s.peers.in_view == 2
                 })
             })
             .then_some(())
@@ -54,24 +54,28 @@ async fn three_agents_discover_each_other_and_exchange_estimates() {
     // bounded by the staleness age, and the reported T_a is what r2 published.
     let s1 = obs.status("r1").expect("status of r1");
     let p = status::peer(&s1, "r2").expect("r2 in r1's table");
-    let now = s1["now"].as_f64().expect("now");
-    let stamp = p["stamp"].as_f64().expect("stamp");
-    let reported = p["t_a_reported"].as_f64().expect("t_a_reported");
-    let aged = p["t_a_aged"].as_f64().expect("t_a_aged");
-    let age = p["age_s"].as_f64().expect("age");
-    let max_age = s1["gossip"]["max_age_s"].as_f64().expect("max_age");
-    assert!((aged - (reported - (now - stamp))).abs() < 1e-9, "{p}");
+    let now = s1.now;
+    let stamp = p.stamp.expect("stamp");
+    let reported = p.t_a_reported.expect("t_a_reported");
+    let aged = p.t_a_aged.expect("t_a_aged");
+    let age = p.age_s.expect("age");
+    let max_age = s1.gossip.max_age_s;
+    assert!((aged - (reported - (now - stamp))).abs() < 1e-9, "{p:?}");
     assert!(
         age >= 0.0 && age <= max_age,
-        "age {age} vs max {max_age}: {p}"
+        "age {age} vs max {max_age}: {p:?}"
     );
-    assert!(aged < reported, "T_a ages down: {p}");
-    assert!(reported > 0.0 && reported < 1e4, "plausible T_a: {p}");
+    assert!(aged < reported, "T_a ages down: {p:?}");
+    assert!(reported > 0.0 && reported < 1e4, "plausible T_a: {p:?}");
     // Estimates are stamped on the shared fleet clock: within a few gossip periods of now.
-    assert!((now - stamp).abs() < max_age, "{p}");
+    assert!((now - stamp).abs() < max_age, "{p:?}");
     // The agents run their QP and report it.
-    assert!(s1["control"]["steps"].as_u64().unwrap_or(0) > 0, "{s1}");
-    assert!(s1["diagnostics"]["h_s"].as_f64().is_some(), "{s1}");
-    assert_eq!(s1["rejected"]["estimate"]["malformed"], 0, "{s1}");
+    assert!(s1.control.steps > 0, "{:?}", s1.control);
+    assert!(
+        s1.diagnostics.as_ref().is_some_and(|d| d.h_s.is_some()),
+        "{:?}",
+        s1.diagnostics
+    );
+    assert_eq!(status::rejected(&s1, "malformed"), 0, "{:?}", s1.rejected);
     fleet.assert_running();
 }

@@ -35,7 +35,7 @@ async fn sigterm_exits_cleanly_within_two_seconds() {
     obs.forget_status();
     wait_until(DEADLINE, "r2 out of r1's view", || {
         obs.status("r1")
-            .filter(|s| status::peer(s, "r2").is_some_and(|p| p["alive"] == false))
+            .filter(|s| status::peer(s, "r2").is_some_and(|p| p.alive == Some(false)))
             .map(|_| ())
     })
     .await;

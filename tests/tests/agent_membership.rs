@@ -46,7 +46,7 @@ async fn sigkilled_peer_leaves_the_tables_within_the_liveliness_window() {
                 .iter()
                 .all(|r| {
                     obs.status(r).is_some_and(|s| {
-                        status::peer(&s, "r3").is_some_and(|p| p["alive"] == false)
+                        status::peer(&s, "r3").is_some_and(|p| p.alive == Some(false))
                             && !status::in_view(&s, "r3")
                             && status::in_view(&s, if *r == "r1" { "r2" } else { "r1" })
                     })
@@ -75,15 +75,12 @@ async fn frozen_peer_ages_out_of_the_view_and_returns() {
     let s = wait_until(DEADLINE, "r2 stale in r1's table, token still up", || {
         obs.status("r1").filter(|s| {
             status::peer(s, "r2").is_some_and(|p| {
-                p["alive"] == true
-                    && p["in_view"] == false
-                    && p["age_s"].as_f64().unwrap_or(0.0)
-                        > s["gossip"]["max_age_s"].as_f64().unwrap_or(f64::MAX)
+                p.alive == Some(true) && !p.in_view && p.age_s.unwrap_or(0.0) > s.gossip.max_age_s
             })
         })
     })
     .await;
-    assert_eq!(s["peers"]["in_view"], 0, "{s}");
+    assert_eq!(s.peers.in_view, 0, "{:?}", s.peers);
 
     fleet.agent("r2").signal("CONT");
     wait_until(DEADLINE, "r2 back in r1's view", || {

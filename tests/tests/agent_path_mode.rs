@@ -10,13 +10,15 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use homeward_agent::status::Status;
+use homeward_common::homing::HomingStep;
 use homeward_common::ids::FleetId;
 use homeward_common::keys;
+use homeward_tests::status;
 use homeward_tests::{
     agent_bin, free_port, robot, robot_args, sim_bin, unique, wait_until, within, Child, DEADLINE,
 };
 use homeward_transport::session::ZenohSettings;
-use serde_json::Value;
 
 /// The straight-line Scout Mini model (6.75) + 20 W as a single integrator: the guarantee
 /// (Theorems 6–9) is exact for it, so `h_e ≥ 0` and `EOA ≥ 0` are hard assertions.
@@ -97,12 +99,12 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
     .await
     .expect("test session");
     // Every status sample, to check h_e over all of them.
-    let samples: Arc<Mutex<Vec<Value>>> = Arc::new(Mutex::new(Vec::new()));
+    let samples: Arc<Mutex<Vec<Status>>> = Arc::new(Mutex::new(Vec::new()));
     let sink = samples.clone();
     let _status = session
         .declare_subscriber(keys::agent_status(&fleet, &r1))
         .callback(move |s| {
-            if let Ok(v) = serde_json::from_slice::<Value>(&s.payload().to_bytes()) {
+            if let Ok(v) = serde_json::from_slice::<Status>(&s.payload().to_bytes()) {
                 sink.lock().unwrap_or_else(|e| e.into_inner()).push(v);
             }
         })
@@ -134,18 +136,19 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
     })
     .await;
     let first = wait_until(DEADLINE, "a path-mode status with a position", || {
-        latest().filter(|s| s["path"]["position"].is_array())
+        latest().filter(|s| s.path.as_ref().is_some_and(|p| p.position.is_some()))
     })
     .await;
     assert!(
-        first["state"].is_null(),
-        "no FW1 state in path mode: {first}"
+        first.state.is_none(),
+        "no FW1 state in path mode: {:?}",
+        first.state
     );
+    let path = first.path.as_ref().expect("a path view");
     assert!(
-        first["path"]["stability"]["v_star"]
-            .as_f64()
-            .is_some_and(|v| v > 0.8),
-        "Lemma 12 report: {first}"
+        path.stability.v_star > 0.8,
+        "Lemma 12 report: {:?}",
+        path.stability
     );
 
     // The scripted planner: every 200 ms wall, robot → detour corner → station.
@@ -157,12 +160,8 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
             let mut sent = 0u64;
             while !stop.load(Ordering::Relaxed) {
                 let pos = latest().and_then(|s| {
-                    let p = s["path"]["position"].as_array()?.clone();
-                    Some((
-                        p.first()?.as_f64()?,
-                        p.get(1)?.as_f64()?,
-                        s["now"].as_f64()?,
-                    ))
+                    let [x, y] = s.path.as_ref()?.position?;
+                    Some((x, y, s.now))
                 });
                 if let Some((x, y, now)) = pos.filter(|(x, y, _)| x.hypot(*y) > 0.5) {
                     let corner = if y.abs() > 0.3 { [x, 0.0] } else { [0.0, y] };
@@ -181,7 +180,7 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
     };
 
     wait_until(DEADLINE, "a planner path admitted", || {
-        latest().filter(|s| s["path"]["admissions"]["admitted"].as_u64() >= Some(1))
+        latest().filter(|s| s.path.as_ref().is_some_and(|p| p.admissions.admitted >= 1))
     })
     .await;
 
@@ -203,18 +202,18 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
     }
     let refused = wait_until(DEADLINE, "bad paths refused and counted", || {
         latest().filter(|s| {
-            let r = &s["rejected"]["path"];
-            r["malformed"].as_u64() >= Some(2) && r["invalid"].as_u64() >= Some(2)
+            status::refused(s, "path", "malformed") >= 2
+                && status::refused(s, "path", "invalid") >= 2
         })
     })
     .await;
-    let steps_after_bad = refused["control"]["steps"].as_u64().unwrap_or(0);
+    let steps_after_bad = refused.control.steps;
 
     // The return and the charge: ≈ 6 s of wall to the return, ≈ 3 s home, 2 s docked.
     let charged = wait_until(
         Duration::from_secs(40),
         "the robot came home and charged",
-        || latest().filter(|s| s["path"]["charges"].as_u64() >= Some(1)),
+        || latest().filter(|s| s.path.as_ref().is_some_and(|p| p.charges >= 1)),
     )
     .await;
     stop.store(true, Ordering::Relaxed);
@@ -230,46 +229,44 @@ async fn path_mode_returns_inside_its_budget_and_refuses_bad_paths() {
         sim.log_tail(30)
     );
     assert!(
-        charged["control"]["steps"].as_u64().unwrap_or(0) > steps_after_bad + 20,
-        "kept stepping after the bad input: {charged}"
+        charged.control.steps > steps_after_bad + 20,
+        "kept stepping after the bad input: {:?}",
+        charged.control
     );
+    let charged_path = charged.path.as_ref().expect("a path view");
 
     let all = samples.lock().unwrap_or_else(|e| e.into_inner()).clone();
-    let paths: Vec<&Value> = all.iter().map(|s| &s["path"]).collect();
-    let h_e: Vec<f64> = paths.iter().filter_map(|p| p["h_e"].as_f64()).collect();
-    let min_h_e = h_e.iter().copied().fold(f64::INFINITY, f64::min);
-    let max_s = paths
+    let steps: Vec<&HomingStep> = all
         .iter()
-        .filter_map(|p| p["s"].as_f64())
-        .fold(0.0, f64::max);
-    let eoa = charged["path"]["energy_on_arrival"]
-        .as_f64()
-        .unwrap_or_else(|| panic!("energy on arrival reported: {charged}"));
+        .filter_map(|s| s.path.as_ref()?.step.as_ref())
+        .collect();
+    let h_e: Vec<f64> = steps.iter().map(|p| p.h_e).collect();
+    let min_h_e = h_e.iter().copied().fold(f64::INFINITY, f64::min);
+    let max_s = steps.iter().map(|p| p.s).fold(0.0, f64::max);
+    let eoa = charged_path
+        .energy_on_arrival
+        .unwrap_or_else(|| panic!("energy on arrival reported: {charged_path:?}"));
     eprintln!(
-        "path mode: {} status samples, {sent} plans sent, min h_e {min_h_e:.2} J, max s {max_s:.3}, EOA {eoa:.2} J, admissions {}",
+        "path mode: {} status samples, {sent} plans sent, min h_e {min_h_e:.2} J, max s {max_s:.3}, EOA {eoa:.2} J, admissions {:?}",
         all.len(),
-        charged["path"]["admissions"]
+        charged_path.admissions
     );
     assert!(h_e.len() > 20, "{} samples with h_e", h_e.len());
     assert!(min_h_e >= 0.0, "h_e fell to {min_h_e}");
     assert!(max_s > 0.5, "the reference went home (max s {max_s})");
+    assert!(steps.iter().any(|p| p.returning), "returning was reported");
     assert!(
-        paths.iter().any(|p| p["returning"] == true),
-        "returning was reported"
+        eoa >= 0.0,
+        "arrived {eoa} J over the budget\n{charged_path:?}"
     );
-    assert!(eoa >= 0.0, "arrived {eoa} J over the budget\n{charged}");
     assert!(eoa <= 100.0, "arrived with {eoa} J of 1000 unused");
+    assert!(charged_path.last_admission.is_some(), "{charged_path:?}");
     assert!(
-        charged["path"]["last_admission"]["admission"]["kind"].is_string(),
-        "{charged}"
-    );
-    assert!(
-        charged["path"]["admissions"]["admitted"].as_u64() >= Some(1)
-            && charged["path"]["counters"]["steps"].as_u64() > Some(20),
-        "{charged}"
+        charged_path.admissions.admitted >= 1 && charged_path.counters.steps > 20,
+        "{charged_path:?}"
     );
     // Path mode gossips no estimate.
-    assert_eq!(charged["gossip"]["sent"].as_u64(), Some(0), "{charged}");
+    assert_eq!(charged.gossip.sent, 0, "{:?}", charged.gossip);
 
     agent.signal("TERM");
     let exit = agent

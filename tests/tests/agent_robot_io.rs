@@ -7,11 +7,12 @@
 
 use std::time::Duration;
 
+use homeward_agent::status::{AlarmKind, Status};
 use homeward_common::wire::{CommandMode, Nominal, Telemetry};
 use homeward_tests::robot_io::RobotStack;
+use homeward_tests::status::refused;
 use homeward_tests::{robot, wait_until, Fleet, Observer, DEADLINE};
 use homeward_transport::clock::ClockSettings;
-use serde_json::Value;
 
 fn sample(stamp: f64, x: f64, voltage: f64) -> Telemetry {
     Telemetry {
@@ -22,10 +23,6 @@ fn sample(stamp: f64, x: f64, voltage: f64) -> Telemetry {
         energy: None,
         power: None,
     }
-}
-
-fn refused(status: &Value, input: &str, reason: &str) -> u64 {
-    status["rejected"][input][reason].as_u64().unwrap_or(0)
 }
 
 /// One agent without a robot, a robot stack and an observer.
@@ -85,11 +82,7 @@ async fn each_sample_gets_its_command_and_bad_input_stops_the_robot() {
     ];
     // One at a time, each counted before the next: the agent's input ring keeps the latest
     // few samples, as a control loop should, and a burst could overwrite some.
-    let total = |s: &Value| -> u64 {
-        s["rejected"]["telemetry"]
-            .as_object()
-            .map_or(0, |m| m.values().filter_map(Value::as_u64).sum())
-    };
+    let total = |s: &Status| -> u64 { s.rejected.get("telemetry").map_or(0, |m| m.values().sum()) };
     for (k, b) in bad.into_iter().enumerate() {
         stack.raw_telemetry(b).await;
         obs.wait_status("r1", &format!("bad sample {k} counted"), |s| {
@@ -107,9 +100,9 @@ async fn each_sample_gets_its_command_and_bad_input_stops_the_robot() {
         })
         .await;
     assert_eq!(
-        s["control"]["steps"], 1,
-        "none of them was stepped: {}",
-        s["control"]
+        s.control.steps, 1,
+        "none of them was stepped: {:?}",
+        s.control
     );
     // The good sample goes stale: the robot is stopped, in a mode of its own.
     let lost = stack
@@ -119,9 +112,7 @@ async fn each_sample_gets_its_command_and_bad_input_stops_the_robot() {
         .await;
     assert_eq!((lost.u, lost.telemetry_stamp), ([0.0, 0.0], None));
     obs.wait_status("r1", "the input-lost alarm", |s| {
-        s["alarms"]
-            .as_array()
-            .is_some_and(|a| a.iter().any(|a| a["kind"] == "input_lost"))
+        s.alarms.iter().any(|a| a.kind == AlarmKind::InputLost)
     })
     .await;
 
@@ -148,7 +139,7 @@ async fn each_sample_gets_its_command_and_bad_input_stops_the_robot() {
             refused(s, "telemetry", "frozen") >= 5
         })
         .await;
-    eprintln!("frozen: {}", s["rejected"]["telemetry"]);
+    eprintln!("frozen: {:?}", s.rejected.get("telemetry"));
     stack
         .wait_command("stopped once the frozen reading is stale", |c| {
             c.mode == CommandMode::LostStop
@@ -187,11 +178,7 @@ async fn each_sample_gets_its_command_and_bad_input_stops_the_robot() {
             refused(s, "nominal", "too_old") == 1 && refused(s, "nominal", "from_future") == 1
         })
         .await;
-    assert!(
-        s["control"]["nominal_stale_steps"].as_u64() >= Some(1),
-        "{}",
-        s["control"]
-    );
+    assert!(s.control.nominal_stale_steps >= 1, "{:?}", s.control);
     fleet.assert_running();
 }
 
@@ -212,11 +199,9 @@ async fn the_straight_return_policy_sends_the_robot_home_from_its_last_position(
     );
     assert!(c.telemetry_stamp.is_none());
     let s = obs
-        .wait_status("r1", "loss counted", |s| {
-            s["control"]["telemetry_lost"] == true
-        })
+        .wait_status("r1", "loss counted", |s| s.control.telemetry_lost)
         .await;
-    assert!(s["control"]["telemetry_lost_ticks"].as_u64() >= Some(1));
+    assert!(s.control.telemetry_lost_ticks >= 1, "{:?}", s.control);
     fleet.assert_running();
 }
 

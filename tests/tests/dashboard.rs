@@ -7,7 +7,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use homeward_station::service::status::StationStatus;
+use homeward_station::service::status::{CapacityReply, StationStatus};
 use homeward_tests::browser::Browser;
 use homeward_tests::station::{ScratchDir, StationSpec};
 use homeward_tests::swarm::{exclusive, Recorder, Swarm, SwarmSpec};
@@ -57,13 +57,13 @@ async fn figures_match(browser: &mut Browser, swarm: &Swarm, observer: &Observer
         let before: Vec<_> = swarm
             .robot_ids()
             .iter()
-            .map(|r| observer.agent_status(r))
+            .map(|r| observer.status(r))
             .collect();
         let page = browser.ask("rows", json!({})).await;
         let after: Vec<_> = swarm
             .robot_ids()
             .iter()
-            .map(|r| observer.agent_status(r))
+            .map(|r| observer.status(r))
             .collect();
         statuses.extend(feed.drain());
         let now = num(&page["now"]);
@@ -163,13 +163,14 @@ async fn what_if_matches_the_queryable(browser: &mut Browser, swarm: &Swarm, rec
     let replies = recorder.session.get(key.as_str()).await.expect("query");
     let reply = replies.recv_async().await.expect("a reply");
     let sample = reply.result().expect("an answer");
-    let answer: Value = serde_json::from_slice(&sample.payload().to_bytes()).expect("JSON");
-    let report = &answer["report"];
-    assert_eq!(num(&shown["delta_t_cr"]), report["delta_t_cr"].as_f64());
-    assert_eq!(num(&shown["max_robots"]), report["max_robots"].as_f64());
-    assert_eq!(num(&shown["v_m_bar"]), answer["v_m_bar"].as_f64());
-    assert_eq!(shown["feasible"], report["feasible"].to_string());
-    assert_eq!(report["robots"], 5);
+    let answer: CapacityReply =
+        serde_json::from_slice(&sample.payload().to_bytes()).expect("a capacity reply");
+    let report = &answer.report;
+    assert_eq!(num(&shown["delta_t_cr"]), Some(report.delta_t_cr));
+    assert_eq!(num(&shown["max_robots"]), report.max_robots.map(f64::from));
+    assert_eq!(num(&shown["v_m_bar"]), answer.v_m_bar);
+    assert_eq!(shown["feasible"], report.feasible.to_string());
+    assert_eq!(report.robots, 5);
 
     let refused = browser.ask("whatif", json!({ "robots": "0" })).await;
     assert_eq!(refused["state"], "error", "{refused}");

@@ -9,6 +9,7 @@
 
 use std::time::Duration;
 
+use homeward_agent::status::Status;
 use homeward_common::ids::RobotId;
 use homeward_common::keys;
 use homeward_common::limits::PayloadClass;
@@ -16,7 +17,6 @@ use homeward_common::peers::DEFAULT_MAX_ROBOTS;
 use homeward_common::wire::{self, Estimate};
 use homeward_tests::swarm::{Recorder, Swarm, SwarmSpec};
 use homeward_tests::{bench, forged_estimate, status, wait_until, Observer, DEADLINE};
-use serde_json::Value;
 use zenoh::qos::CongestionControl;
 
 const SPEC: SwarmSpec = SwarmSpec::THREE_ROBOTS_X40;
@@ -70,7 +70,7 @@ fn loop_counts(observer: &Observer, robots: &[String]) -> Vec<LoopCounts> {
     robots
         .iter()
         .map(|r| {
-            let s = observer.agent_status(r).expect("status");
+            let s = observer.status(r).expect("status");
             LoopCounts {
                 ticks: s.control.ticks,
                 missed: s.control.missed_deadlines,
@@ -79,8 +79,8 @@ fn loop_counts(observer: &Observer, robots: &[String]) -> Vec<LoopCounts> {
         .collect()
 }
 
-fn inbox(status: &Value, input: &str, field: &str) -> u64 {
-    status["inputs"][input][field].as_u64().unwrap_or(0)
+fn oversized(status: &Status, input: &str) -> u64 {
+    status.inputs.get(input).map_or(0, |i| i.oversized)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -155,34 +155,32 @@ async fn a_flood_of_ids_and_oversized_payloads_stays_bounded() {
     for r in &robots {
         let s = observer
             .wait_status(r, "oversized estimates refused, table capped", |s| {
-                inbox(s, "estimate", "oversized") > 0
+                oversized(s, "estimate") > 0
                     && status::rejected(s, "table_full") > 0
-                    && s["rejected"]["liveliness"]["not_recorded"]
-                        .as_u64()
-                        .unwrap_or(0)
-                        > 0
+                    && status::refused(s, "liveliness", "not_recorded") > 0
             })
             .await;
-        let entries = s["peers"]["entries"].as_array().map_or(0, Vec::len);
+        let entries = s.peers.entries.len();
         assert!(
             entries <= 2 * DEFAULT_MAX_ROBOTS,
             "{r} holds {entries} peers"
         );
         eprintln!(
-            "{r}: peers held {entries}, table_full {}, tokens not recorded {}, estimate inbox {}",
+            "{r}: peers held {entries}, table_full {}, tokens not recorded {}, estimate inbox {:?}",
             status::rejected(&s, "table_full"),
-            s["rejected"]["liveliness"]["not_recorded"],
-            s["inputs"]["estimate"]
+            status::refused(&s, "liveliness", "not_recorded"),
+            s.inputs.get("estimate")
         );
     }
     let s1 = observer
         .wait_status("r1", "oversized robot I/O refused", |s| {
-            inbox(s, "telemetry", "oversized") > 0 && inbox(s, "nominal", "oversized") > 0
+            oversized(s, "telemetry") > 0 && oversized(s, "nominal") > 0
         })
         .await;
     eprintln!(
-        "r1 telemetry inbox {}, nominal inbox {}",
-        s1["inputs"]["telemetry"], s1["inputs"]["nominal"]
+        "r1 telemetry inbox {:?}, nominal inbox {:?}",
+        s1.inputs.get("telemetry"),
+        s1.inputs.get("nominal")
     );
     let sim = wait_until(DEADLINE, "the robot refuses oversized commands", || {
         observer.sim("r1").filter(|s| s.commands.oversized > 0)

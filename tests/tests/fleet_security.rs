@@ -339,15 +339,13 @@ async fn secure_swarm_keeps_the_guarantees_and_nobody_speaks_for_another(router:
     // forged event was published, the observer never saw the forged command.
     for r in ["r2", "r3"] {
         let s = observer
-            .wait_status(r, "a status after the attack", |s| {
-                s["rejected"].is_object()
-            })
+            .wait_status(r, "a status after the attack", |_| true)
             .await;
         assert_eq!(
             status::rejected(&s, "incarnation_conflict"),
             0,
-            "{r} received r1's forged estimates: {}",
-            s["rejected"]
+            "{r} received r1's forged estimates: {:?}",
+            s.rejected
         );
     }
     let started = Instant::now();

@@ -39,12 +39,10 @@ async fn a_killed_agent_leaves_and_rejoins_without_a_violation() {
         .await;
     let old_incarnation = observer
         .wait_status("r1", "r2's incarnation known", |s| {
-            status::peer(s, "r2").is_some_and(|e| e["incarnation"].is_u64())
+            status::peer(s, "r2").is_some_and(|e| e.incarnation.is_some())
         })
         .await;
-    let old_incarnation = status::peer(&old_incarnation, "r2")
-        .map(|e| e["incarnation"].clone())
-        .unwrap_or_default();
+    let old_incarnation = status::peer(&old_incarnation, "r2").and_then(|e| e.incarnation);
     let commands_before = observer.sim("r2").map_or(0, |s| s.counters.commands);
     swarm.kill_agent("r2");
     let killed = Instant::now();
@@ -147,9 +145,9 @@ async fn a_killed_agent_leaves_and_rejoins_without_a_violation() {
     );
     // r1 follows the new incarnation.
     let status = observer.status("r1").expect("r1 status");
-    let now_inc = status::peer(&status, "r2").map(|e| e["incarnation"].clone());
+    let now_inc = status::peer(&status, "r2").and_then(|e| e.incarnation);
     assert!(
-        now_inc.is_some() && now_inc != Some(old_incarnation.clone()),
-        "r1 follows r2's new incarnation (was {old_incarnation}, now {now_inc:?})"
+        now_inc.is_some() && now_inc != old_incarnation,
+        "r1 follows r2's new incarnation (was {old_incarnation:?}, now {now_inc:?})"
     );
 }

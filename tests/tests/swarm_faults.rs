@@ -9,6 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
+use homeward_agent::status::{AlarmKind, Status};
 use homeward_common::battery::ExponentialBattery;
 use homeward_common::battery::TABLE_5_1;
 use homeward_common::ids::{RobotId, StationId};
@@ -17,7 +18,6 @@ use homeward_common::wire::{self, Discharge, Estimate, Phase};
 use homeward_tests::station::StatusFeed;
 use homeward_tests::swarm::{exclusive, Recorder, Swarm, SwarmSpec, V_LB};
 use homeward_tests::{status, wait_until, Observer, DEADLINE};
-use serde_json::Value;
 use zenoh::Session;
 
 /// Table 5.2's battery, 3 robots, `δ_t` 200 s (`δ_t,cr` ≈ 249 s), clock ×40.
@@ -104,8 +104,8 @@ fn assert_safe(margins: &[(String, f64)], except: &[&str]) {
     );
 }
 
-fn counter(s: &Value, section: &str, name: &str) -> u64 {
-    s[section][name].as_u64().unwrap_or(0)
+fn suspicions(s: &Status, name: &str) -> u64 {
+    s.suspicions.get(name).copied().unwrap_or(0)
 }
 
 async fn started(swarm: &mut Swarm) -> (Recorder, Observer) {
@@ -114,7 +114,7 @@ async fn started(swarm: &mut Swarm) -> (Recorder, Observer) {
     let observer = Observer::connect(&swarm.fleet, &swarm.seed()).await;
     for r in swarm.robot_ids() {
         observer
-            .wait_status(&r, "stepping", |s| counter(s, "control", "steps") > 0)
+            .wait_status(&r, "stepping", |s| s.control.steps > 0)
             .await;
     }
     (recorder, observer)
@@ -157,13 +157,12 @@ async fn a_phantom_peer_cannot_spend_the_battery() {
     for r in ["r1", "r2"] {
         let s = observer
             .wait_status(r, "the phantom judged", |s| {
-                counter(s, "suspicions", "not_discharging") + counter(s, "suspicions", "overdue")
-                    >= 1
+                suspicions(s, "not_discharging") + suspicions(s, "overdue") >= 1
             })
             .await;
         eprintln!(
-            "{r}: phantom zz (sent {sent}): suspicions {}",
-            s["suspicions"]
+            "{r}: phantom zz (sent {sent}): suspicions {:?}",
+            s.suspicions
         );
     }
     let s3 = observer
@@ -171,7 +170,7 @@ async fn a_phantom_peer_cannot_spend_the_battery() {
             status::rejected(s, "unknown_robot") > 0
         })
         .await;
-    assert!(status::peer(&s3, "zz").is_none_or(|p| p["in_view"] == false));
+    assert!(status::peer(&s3, "zz").is_none_or(|p| !p.in_view));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -197,7 +196,7 @@ async fn a_frozen_agent_past_its_lease_drags_no_one_down() {
         observer.forget_status();
         observer
             .wait_status(peer, "r2 gone past its lease", |s| {
-                status::peer(s, "r2").is_some_and(|p| p["alive"] == false && p["in_view"] == false)
+                status::peer(s, "r2").is_some_and(|p| p.alive == Some(false) && !p.in_view)
             })
             .await;
     }
@@ -242,20 +241,15 @@ async fn a_fleet_the_station_cannot_serve_degrades_to_energy_first() {
     for r in &robots {
         let s = observer
             .wait_status(r, "the over-capacity alarm", |s| {
-                s["alarms"]
-                    .as_array()
-                    .is_some_and(|a| a.iter().any(|a| a["kind"] == "over_capacity"))
-                    && s["capacity"]["robots"] == 3
+                s.alarms.iter().any(|a| a.kind == AlarmKind::OverCapacity)
+                    && s.capacity.as_ref().is_some_and(|c| c.robots == 3)
             })
             .await;
-        let c = &s["capacity"];
-        let (cr, k) = (
-            c["delta_t_cr"].as_f64().unwrap_or(f64::NAN),
-            c["delta_t_kept"].as_f64().unwrap_or(f64::NAN),
-        );
+        let c = s.capacity.expect("the capacity seen");
+        let (cr, k) = (c.delta_t_cr, c.delta_t_kept);
         assert!(
             (cr - 249.2).abs() < 0.5 && (k - 0.95 * cr).abs() < 1e-6,
-            "{c}"
+            "{c:?}"
         );
         kept.push(k);
     }
@@ -312,12 +306,9 @@ async fn a_hijacked_incarnation_is_refused_and_the_real_robot_followed() {
             })
             .await;
         let p = status::peer(&s, "r1").expect("r1 known");
-        assert_eq!(p["incarnation"].as_u64(), Some(real));
-        assert!(
-            p["seq"].as_u64() < Some(1 << 40),
-            "the real stream is followed: {p}"
-        );
-        assert_eq!(p["in_view"], true);
+        assert_eq!(p.incarnation, Some(real));
+        assert!(p.seq < Some(1 << 40), "the real stream is followed: {p:?}");
+        assert!(p.in_view, "{p:?}");
     }
     // The station refuses them too (it kept counting r1's real arrivals: the cycles above).
     let station = StationId::new("dock").expect("id");
@@ -357,17 +348,21 @@ async fn a_robot_short_of_energy_far_away_goes_straight_home() {
     let observer = Observer::connect(&swarm.fleet, &swarm.seed()).await;
     for r in ["r1", "r3"] {
         observer
-            .wait_status(r, "stepping", |s| counter(s, "control", "steps") > 0)
+            .wait_status(r, "stepping", |s| s.control.steps > 0)
             .await;
     }
     swarm.start_robot(1);
     // The counters and the ERROR line outlast the fallback.
     let s = observer
         .wait_status("r2", "the fallback counted", |s| {
-            counter(s, "control", "short_of_energy") > 0
+            s.control.short_of_energy > 0
         })
         .await;
-    assert!(counter(&s, "control", "fallbacks") >= counter(&s, "control", "short_of_energy"));
+    assert!(
+        s.control.fallbacks >= s.control.short_of_energy,
+        "{:?}",
+        s.control
+    );
     let robots = swarm.robot_ids();
     recorder
         .wait_cycles(&mut swarm, &robots, 2, CYCLES_WAIT)

@@ -40,17 +40,13 @@ async fn three_agents_and_a_station_keep_the_guarantees_for_three_cycles() {
     // Honest peers are never quarantined: every plausibility verdict is zero.
     for r in &robots {
         let s = observer
-            .wait_status(r, "a status after the cycles", |s| {
-                s["suspicions"].is_object()
-            })
+            .wait_status(r, "a status after the cycles", |_| true)
             .await;
-        let verdicts: u64 = s["suspicions"].as_object().map_or(0, |m| {
-            m.values().filter_map(serde_json::Value::as_u64).sum()
-        });
+        let verdicts: u64 = s.suspicions.values().sum();
         assert_eq!(
             verdicts, 0,
-            "{r} suspected an honest peer: {}",
-            s["suspicions"]
+            "{r} suspected an honest peer: {:?}",
+            s.suspicions
         );
     }
 

@@ -62,49 +62,55 @@ fn usage(message: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(EXIT_USAGE)
 }
 
-/// Run the campaign; exit 0 when ES-CBF's claims hold, 1 when they do not.
-pub fn run(args: &ExploreArgs) -> ExitCode {
+/// The run parameters: the config file's (or the defaults), the flags over them.
+fn exploration_config(args: &ExploreArgs) -> Result<ExplorationConfig, String> {
     let mut exploration = match &args.config {
         None => ExplorationConfig::default(),
         Some(path) => {
-            let text = match std::fs::read_to_string(path) {
-                Ok(t) => t,
-                Err(e) => return usage(format!("cannot read `{}`: {e}", path.display())),
-            };
-            match toml::from_str::<ExplorationConfig>(&text) {
-                Ok(c) => c,
-                Err(e) => return usage(format!("`{}`: {e}", path.display())),
-            }
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("cannot read `{}`: {e}", path.display()))?;
+            toml::from_str::<ExplorationConfig>(&text)
+                .map_err(|e| format!("`{}`: {e}", path.display()))?
         }
     };
     if let Some(n) = args.sorties {
         if n == 0 {
-            return usage("--sorties must be at least 1");
+            return Err("--sorties must be at least 1".to_owned());
         }
         exploration.sorties = n;
     }
     if let Some(e) = args.e_nom {
         exploration.e_nom = e;
     }
+    Ok(exploration)
+}
+
+/// The built-in mazes the flags name (all three by default).
+fn chosen_mazes(args: &ExploreArgs) -> Result<Vec<Maze>, String> {
     let builtin = Maze::builtin();
-    let mazes: Vec<Maze> = if args.mazes.is_empty() {
-        builtin
-    } else {
-        let mut chosen = Vec::new();
-        for name in &args.mazes {
-            match builtin.iter().find(|m| &m.name == name) {
-                Some(m) => chosen.push(m.clone()),
-                None => {
+    if args.mazes.is_empty() {
+        return Ok(builtin);
+    }
+    args.mazes
+        .iter()
+        .map(|name| {
+            builtin
+                .iter()
+                .find(|m| &m.name == name)
+                .cloned()
+                .ok_or_else(|| {
                     let names: Vec<&str> = builtin.iter().map(|m| m.name.as_str()).collect();
-                    return usage(format!(
-                        "unknown maze `{name}` (built-in: {})",
-                        names.join(", ")
-                    ));
-                }
-            }
-        }
-        chosen
-    };
+                    format!("unknown maze `{name}` (built-in: {})", names.join(", "))
+                })
+        })
+        .collect()
+}
+
+/// The whole campaign, every combination validated before the first run: an unstable `v_r`
+/// or a bad `τ` is a usage error naming the value, not a failure an hour in.
+fn campaign_config(args: &ExploreArgs) -> Result<MazeCampaignConfig, String> {
+    let exploration = exploration_config(args)?;
+    let mazes = chosen_mazes(args)?;
     let return_speeds = if args.return_speeds.is_empty() {
         vec![0.1, 0.5]
     } else {
@@ -118,31 +124,27 @@ pub fn run(args: &ExploreArgs) -> ExitCode {
     let mut methods = vec![Method::EsCbf];
     methods.extend(taus.iter().map(|&tau| Method::Threshold { tau }));
     if args.seeds == 0 {
-        return usage("--seeds must be at least 1");
+        return Err("--seeds must be at least 1".to_owned());
     }
-    // Validate every combination before the first run: an unstable v_r or a bad tau is a
-    // usage error naming the value, not a failure an hour in.
     for &v_r in &return_speeds {
         let cfg = ExplorationConfig {
             v_r,
             ..exploration.clone()
         };
-        let params = cfg.homing_params(mazes[0].station);
-        match params.validate() {
-            Ok(st) => eprintln!(
-                "v_r {v_r} m/s: Lemma 12 holds (v_r <= sqrt(m0/m2) = {:.3} <= u_max = {}); \
-                 power disturbance margin Delta_p* (6.28) = {:.1} W; return priced at {:.1} J/m",
-                st.v_star, st.u_max, st.disturbance_margin, st.per_metre
-            ),
-            Err(e) => return usage(format!("--v-r {v_r}: {e}")),
-        }
+        let st = cfg
+            .homing_params(mazes[0].station)
+            .validate()
+            .map_err(|e| format!("--v-r {v_r}: {e}"))?;
+        eprintln!(
+            "v_r {v_r} m/s: Lemma 12 holds (v_r <= sqrt(m0/m2) = {:.3} <= u_max = {}); \
+             power disturbance margin Delta_p* (6.28) = {:.1} W; return priced at {:.1} J/m",
+            st.v_star, st.u_max, st.disturbance_margin, st.per_metre
+        );
     }
     for m in &methods {
-        if let Err(e) = m.policy().validate() {
-            return usage(format!("--tau: {e}"));
-        }
+        m.policy().validate().map_err(|e| format!("--tau: {e}"))?;
     }
-    let config = MazeCampaignConfig {
+    Ok(MazeCampaignConfig {
         mazes,
         seeds: (args.first_seed..args.first_seed + args.seeds).collect(),
         return_speeds,
@@ -150,6 +152,56 @@ pub fn run(args: &ExploreArgs) -> ExitCode {
         exploration,
         threads: args.threads.max(1),
         out: Some(args.out.clone()),
+    })
+}
+
+/// One line per run (or every 50 runs with `quiet`).
+fn print_progress(quiet: bool, p: &MazeProgress) {
+    let r = p.run;
+    if quiet {
+        if p.done.is_multiple_of(50) || p.done == p.total {
+            eprintln!("[{}/{}]", p.done, p.total);
+        }
+        return;
+    }
+    let eoa: Vec<String> = r.eoa.iter().map(|e| format!("{e:.0}")).collect();
+    eprintln!(
+        "[{}/{}] {:<9} {:<14} v_r {:.2} seed {:>3}: EOA [{}] J{} area {:.0} m2 ({:.1} s)",
+        p.done,
+        p.total,
+        r.maze,
+        r.method.label(),
+        r.v_r,
+        r.seed,
+        eoa.join(", "),
+        if r.violated { " VIOLATED" } else { "" },
+        r.area,
+        p.wall
+    );
+}
+
+/// Figure 6.12's plots into the output folder.
+fn write_plots(summary: &MazeCampaignSummary, out: &std::path::Path) -> Result<(), String> {
+    for (name, result) in [
+        (
+            "area.svg",
+            plots::area_boxplot(summary, &out.join("area.svg")),
+        ),
+        (
+            "eoa.svg",
+            plots::eoa_histograms(summary, &out.join("eoa.svg")),
+        ),
+    ] {
+        result.map_err(|e| format!("plot {name}: {e}"))?;
+    }
+    Ok(())
+}
+
+/// Run the campaign; exit 0 when ES-CBF's claims hold, 1 when they do not.
+pub fn run(args: &ExploreArgs) -> ExitCode {
+    let config = match campaign_config(args) {
+        Ok(c) => c,
+        Err(message) => return usage(message),
     };
     let total =
         config.mazes.len() * config.seeds.len() * config.return_speeds.len() * config.methods.len();
@@ -162,31 +214,8 @@ pub fn run(args: &ExploreArgs) -> ExitCode {
         config.threads,
         args.out.display()
     );
-    let quiet = args.quiet;
-    let progress = |p: &MazeProgress| {
-        let r = p.run;
-        if quiet {
-            if p.done.is_multiple_of(50) || p.done == p.total {
-                eprintln!("[{}/{}]", p.done, p.total);
-            }
-            return;
-        }
-        let eoa: Vec<String> = r.eoa.iter().map(|e| format!("{e:.0}")).collect();
-        eprintln!(
-            "[{}/{}] {:<9} {:<14} v_r {:.2} seed {:>3}: EOA [{}] J{} area {:.0} m2 ({:.1} s)",
-            p.done,
-            p.total,
-            r.maze,
-            r.method.label(),
-            r.v_r,
-            r.seed,
-            eoa.join(", "),
-            if r.violated { " VIOLATED" } else { "" },
-            r.area,
-            p.wall
-        );
-    };
-    let summary = match run_maze_campaign(&config, progress) {
+    let summary = match run_maze_campaign(&config, |p: &MazeProgress| print_progress(args.quiet, p))
+    {
         Ok(s) => s,
         Err(e) => {
             eprintln!("homeward-sim explore: {e}");
@@ -195,20 +224,9 @@ pub fn run(args: &ExploreArgs) -> ExitCode {
     };
     print_summary(&summary);
     if !args.no_plots {
-        for (name, result) in [
-            (
-                "area.svg",
-                plots::area_boxplot(&summary, &args.out.join("area.svg")),
-            ),
-            (
-                "eoa.svg",
-                plots::eoa_histograms(&summary, &args.out.join("eoa.svg")),
-            ),
-        ] {
-            if let Err(e) = result {
-                eprintln!("homeward-sim explore: plot {name}: {e}");
-                return ExitCode::from(EXIT_FAILURE);
-            }
+        if let Err(e) = write_plots(&summary, &args.out) {
+            eprintln!("homeward-sim explore: {e}");
+            return ExitCode::from(EXIT_FAILURE);
         }
     }
     println!(

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use clap::Args;
 use homeward_common::capacity::display_number;
 use homeward_sim::campaign::{
-    run_campaign, scenario_dir, CampaignConfig, Progress, ScenarioSummary,
+    run_campaign, scenario_dir, CampaignConfig, CampaignResult, Progress, ScenarioSummary,
 };
 use homeward_sim::scenario::{Scenario, BUILT_IN};
 
@@ -170,39 +170,33 @@ fn print_summary(s: &ScenarioSummary) {
     );
 }
 
-/// Run the subcommand.
-pub fn run(args: &SimulateArgs) -> ExitCode {
-    let mut scenarios = Vec::new();
-    for spec in &args.scenarios {
-        match load(spec).and_then(|s| resolve(args, s)) {
-            Ok(s) => scenarios.push(s),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(EXIT_USAGE);
-            }
-        }
-    }
+/// The scenarios the flags name, each once, with the flags applied.
+fn scenarios_of(args: &SimulateArgs) -> Result<Vec<Scenario>, String> {
+    let scenarios = args
+        .scenarios
+        .iter()
+        .map(|spec| load(spec).and_then(|s| resolve(args, s)))
+        .collect::<Result<Vec<_>, _>>()?;
     if args.seeds == 0 || args.threads == 0 {
-        eprintln!("error: `--seeds` and `--threads` must be at least 1");
-        return ExitCode::from(EXIT_USAGE);
+        return Err("`--seeds` and `--threads` must be at least 1".to_owned());
     }
     let mut names: Vec<&str> = scenarios.iter().map(|s| s.name.as_str()).collect();
     names.sort_unstable();
     names.dedup();
     if names.len() != scenarios.len() {
-        eprintln!("error: two scenarios share a name; give each file a distinct `name`");
-        return ExitCode::from(EXIT_USAGE);
+        return Err("two scenarios share a name; give each file a distinct `name`".to_owned());
     }
-    // Capacity check before anything starts ((5.38)–(5.40)).
+    Ok(scenarios)
+}
+
+/// The capacity check before anything starts ((5.38)–(5.40)): whether a scenario is refused
+/// (an infeasible one without `--allow-infeasible`); each violation is said.
+fn capacity_refused(args: &SimulateArgs, scenarios: &[Scenario]) -> Result<bool, String> {
     let mut refused = false;
-    for s in &scenarios {
-        let verdict = match s.capacity_verdict() {
-            Ok(v) => v,
-            Err(e) => {
-                eprintln!("error: scenario `{}`: {e}", s.name);
-                return ExitCode::from(EXIT_USAGE);
-            }
-        };
+    for s in scenarios {
+        let verdict = s
+            .capacity_verdict()
+            .map_err(|e| format!("scenario `{}`: {e}", s.name))?;
         for v in &verdict.violations {
             let what = if args.allow_infeasible {
                 "warning (--allow-infeasible)"
@@ -220,8 +214,66 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         }
         refused |= !verdict.is_feasible() && !args.allow_infeasible;
     }
-    if refused {
-        return ExitCode::from(EXIT_FAILURE);
+    Ok(refused)
+}
+
+fn print_progress(p: Progress<'_>) {
+    let r = p.run;
+    eprintln!(
+        "[{}/{}] {} seed {}: {:.0} s simulated, {} cycles, min V-V_lb {:.4} V, min sep. error {} s, overlaps {} ({:.1} s)",
+        p.done,
+        p.total,
+        r.scenario,
+        r.seed,
+        r.duration,
+        r.cycles,
+        r.min_voltage_margin,
+        r.min_separation_error
+            .map_or("-".to_string(), |e| format!("{e:.2}")),
+        r.station_overlaps,
+        p.wall
+    );
+}
+
+/// A sample run per scenario and the separation errors' box plot; a plot that fails is a
+/// warning.
+fn write_plots(args: &SimulateArgs, result: &CampaignResult, several: bool) {
+    for (run, series) in &result.samples {
+        let dir = scenario_dir(&args.out, &run.scenario, several);
+        let path = dir.join("sample_run.svg");
+        let title = format!(
+            "{} (seed {}, {} robots, delta_t {} s)",
+            run.scenario,
+            run.seed,
+            run.robots,
+            display_number(run.delta_t)
+        );
+        if let Err(e) = plots::sample_run(series, &title, &path) {
+            eprintln!("warning: {e}");
+        }
+    }
+    let path = args.out.join("separation_errors.svg");
+    if let Err(e) = plots::separation_boxplot(&result.summaries, &path) {
+        eprintln!("warning: {e}");
+    }
+}
+
+/// Run the subcommand.
+pub fn run(args: &SimulateArgs) -> ExitCode {
+    let scenarios = match scenarios_of(args) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_USAGE);
+        }
+    };
+    match capacity_refused(args, &scenarios) {
+        Ok(false) => {}
+        Ok(true) => return ExitCode::from(EXIT_FAILURE),
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_USAGE);
+        }
     }
     let cfg = CampaignConfig {
         scenarios,
@@ -236,50 +288,15 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         args.threads,
         args.out.display()
     );
-    let progress = |p: Progress<'_>| {
-        let r = p.run;
-        eprintln!(
-            "[{}/{}] {} seed {}: {:.0} s simulated, {} cycles, min V-V_lb {:.4} V, min sep. error {} s, overlaps {} ({:.1} s)",
-            p.done,
-            p.total,
-            r.scenario,
-            r.seed,
-            r.duration,
-            r.cycles,
-            r.min_voltage_margin,
-            r.min_separation_error
-                .map_or("-".to_string(), |e| format!("{e:.2}")),
-            r.station_overlaps,
-            p.wall
-        );
-    };
-    let result = match run_campaign(&cfg, &progress) {
+    let result = match run_campaign(&cfg, &print_progress) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(EXIT_FAILURE);
         }
     };
-    let several = cfg.scenarios.len() > 1;
     if !args.no_plots {
-        for (run, series) in &result.samples {
-            let dir = scenario_dir(&args.out, &run.scenario, several);
-            let path = dir.join("sample_run.svg");
-            let title = format!(
-                "{} (seed {}, {} robots, delta_t {} s)",
-                run.scenario,
-                run.seed,
-                run.robots,
-                display_number(run.delta_t)
-            );
-            if let Err(e) = plots::sample_run(series, &title, &path) {
-                eprintln!("warning: {e}");
-            }
-        }
-        let path = args.out.join("separation_errors.svg");
-        if let Err(e) = plots::separation_boxplot(&result.summaries, &path) {
-            eprintln!("warning: {e}");
-        }
+        write_plots(args, &result, cfg.scenarios.len() > 1);
     }
     for s in &result.summaries {
         print_summary(s);

@@ -17,25 +17,125 @@ pub mod status;
 use std::time::Duration;
 
 use anyhow::Context as _;
+use homeward_common::ids::{FleetId, StationId};
 use homeward_common::keys;
 use homeward_common::limits::PayloadClass;
 use homeward_common::occupancy::OccupancyEvent;
 use homeward_transport::logging::worth_logging;
 use homeward_transport::{liveliness, session, FleetClock, Inbox, Shutdown};
 use zenoh::bytes::Encoding;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
-use zenoh::query::Query;
+use zenoh::query::{Query, Queryable};
 use zenoh::sample::Locality;
 use zenoh::Session;
 
 use self::config::StationConfig;
 use self::core::{FeasibilityChange, StationCore};
 use self::journal::Journal;
+use crate::dashboard::board::Board;
 use crate::dashboard::{FeedItem, FeedSender};
 use crate::eventlog::{quarantine_path, EventLog, Opened};
 
 /// Capacity of the estimate ring channel (samples).
 const ESTIMATE_RING: usize = 1024;
+
+/// The station's Zenoh endpoints, declared once at start.
+struct Endpoints {
+    status_key: String,
+    capacity_key: String,
+    status_pub: Publisher<'static>,
+    events_pub: Publisher<'static>,
+    estimates: Inbox,
+    members: liveliness::Watch,
+    queryable: Queryable<FifoChannelHandler<Query>>,
+    _token: LivelinessToken,
+}
+
+impl Endpoints {
+    async fn declare(
+        session: &Session,
+        fleet: &FleetId,
+        station: &StationId,
+    ) -> anyhow::Result<Self> {
+        let status_key = keys::station_status(fleet, station);
+        let events_key = keys::station_events(fleet, station);
+        let capacity_key = keys::station_capacity(fleet, station);
+        let declare = |what: &'static str, key: &str, e: zenoh::Error| {
+            anyhow::anyhow!("declaring the {what} on `{key}` failed: {e}")
+        };
+        let status_pub = session
+            .declare_publisher(homeward_transport::keys::concrete(status_key.clone())?)
+            .encoding(Encoding::APPLICATION_JSON)
+            .await
+            .map_err(|e| declare("status publisher", &status_key, e))?;
+        let events_pub = session
+            .declare_publisher(homeward_transport::keys::concrete(events_key.clone())?)
+            .encoding(Encoding::APPLICATION_JSON)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(|e| declare("events publisher", &events_key, e))?;
+        let estimates = Inbox::declare(
+            session,
+            keys::estimates_all(fleet),
+            ESTIMATE_RING,
+            PayloadClass::Estimate.max_bytes(),
+            Locality::Any,
+        )
+        .await?;
+        let members = liveliness::Watch::declare(session, keys::alive_agents_all(fleet)).await?;
+        let queryable = session
+            .declare_queryable(homeward_transport::keys::concrete(capacity_key.clone())?)
+            .await
+            .map_err(|e| declare("capacity queryable", &capacity_key, e))?;
+        let _token =
+            liveliness::declare_token(session, keys::alive_station(fleet, station)).await?;
+        Ok(Self {
+            status_key,
+            capacity_key,
+            status_pub,
+            events_pub,
+            estimates,
+            members,
+            queryable,
+            _token,
+        })
+    }
+}
+
+/// Opens the durable log and replays it into `core`; the dashboard's board, restored from
+/// the same records, if the dashboard is on.
+fn open_log(
+    cfg: &StationConfig,
+    core: &mut StationCore,
+    now: f64,
+    fleet: &FleetId,
+    station: &StationId,
+) -> anyhow::Result<(Journal, Option<Board>)> {
+    let log_path = cfg.log_file();
+    let (log, opened) =
+        EventLog::open(&log_path, station.as_str()).context("opening the durable event log")?;
+    report_opened(&log_path, &opened);
+    let mismatches = core.restore(now, &opened.recovered.records);
+    if mismatches > 0 {
+        tracing::warn!(
+            mismatches,
+            "replaying the event log did not reproduce every event (configuration changed?)"
+        );
+    }
+    let journal = Journal::new(log, &opened);
+    let board = cfg.dashboard.enabled().then(|| {
+        crate::dashboard::restored_board(
+            &cfg.dashboard,
+            fleet,
+            cfg.max_robots,
+            &opened.recovered.records,
+        )
+    });
+    Ok((journal, board))
+}
 
 /// Runs the service until `shutdown` fires. Errors are setup or runtime failures (exit 1).
 pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<()> {
@@ -43,68 +143,17 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
     let core_cfg = cfg.core()?;
     let (fleet, station) = (core_cfg.fleet.clone(), core_cfg.station.clone());
     let mut core = StationCore::new(core_cfg);
-
-    let log_path = cfg.log_file();
-    let (log, opened) =
-        EventLog::open(&log_path, station.as_str()).context("opening the durable event log")?;
-    report_opened(&log_path, &opened);
-    let mismatches = core.restore(clock.now(), &opened.recovered.records);
-    if mismatches > 0 {
-        tracing::warn!(
-            mismatches,
-            "replaying the event log did not reproduce every event (configuration changed?)"
-        );
-    }
-    let mut journal = Journal::new(log, &opened);
-    let board = cfg.dashboard.enabled().then(|| {
-        crate::dashboard::restored_board(
-            &cfg.dashboard,
-            &fleet,
-            cfg.max_robots,
-            &opened.recovered.records,
-        )
-    });
-    drop(opened);
+    let (mut journal, board) = open_log(&cfg, &mut core, clock.now(), &fleet, &station)?;
 
     if cfg.member_set().is_none() {
         tracing::warn!("no fleet members configured (members or [access]): estimates of any robot id are accepted, up to max_robots");
     }
     let session = session::open(&cfg.session_settings()?).await?;
-    let status_key = keys::station_status(&fleet, &station);
-    let events_key = keys::station_events(&fleet, &station);
-    let capacity_key = keys::station_capacity(&fleet, &station);
-    let declare = |what: &'static str, key: &str, e: zenoh::Error| {
-        anyhow::anyhow!("declaring the {what} on `{key}` failed: {e}")
-    };
-    let status_pub = session
-        .declare_publisher(homeward_transport::keys::concrete(status_key.clone())?)
-        .encoding(Encoding::APPLICATION_JSON)
-        .await
-        .map_err(|e| declare("status publisher", &status_key, e))?;
-    let events_pub = session
-        .declare_publisher(homeward_transport::keys::concrete(events_key.clone())?)
-        .encoding(Encoding::APPLICATION_JSON)
-        .congestion_control(CongestionControl::Block)
-        .await
-        .map_err(|e| declare("events publisher", &events_key, e))?;
-    let estimates_key = keys::estimates_all(&fleet);
-    let mut estimates = Inbox::declare(
-        &session,
-        estimates_key,
-        ESTIMATE_RING,
-        PayloadClass::Estimate.max_bytes(),
-        Locality::Any,
-    )
-    .await?;
-    let members = liveliness::Watch::declare(&session, keys::alive_agents_all(&fleet)).await?;
-    let queryable = session
-        .declare_queryable(homeward_transport::keys::concrete(capacity_key.clone())?)
-        .await
-        .map_err(|e| declare("capacity queryable", &capacity_key, e))?;
-    let _token = liveliness::declare_token(&session, keys::alive_station(&fleet, &station)).await?;
+    let mut io = Endpoints::declare(&session, &fleet, &station).await?;
     let dashboard = match board {
         Some(board) => Some(
-            crate::dashboard::start(&cfg, board, &session, &capacity_key, shutdown.clone()).await?,
+            crate::dashboard::start(&cfg, board, &session, &io.capacity_key, shutdown.clone())
+                .await?,
         ),
         None => None,
     };
@@ -115,7 +164,7 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
     tracing::info!(
         fleet = fleet.as_str(),
         station = station.as_str(),
-        status = %status_key,
+        status = %io.status_key,
         reconnect_window_s = window,
         "station up"
     );
@@ -127,64 +176,31 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
         events.clear();
         tokio::select! {
             _ = shutdown.recv() => break Ok(()),
-            sample = estimates.recv() => {
+            sample = io.estimates.recv() => {
                 let Some(sample) = sample else { break Err(anyhow::anyhow!("estimate subscriber closed")) };
                 let payload = sample.payload().to_bytes();
                 if let Err(r) = core.on_estimate(clock.now(), sample.key_expr().as_str(), &payload, &mut events) {
                     tracing::debug!(reason = r.reason(), "estimate rejected: {r}");
                 }
             }
-            change = members.recv() => {
+            change = io.members.recv() => {
                 let Some(change) = change else { break Err(anyhow::anyhow!("liveliness watch closed")) };
-                match keys::parse_robot_from_alive_key(&fleet, &change.key) {
-                    Some(robot) => {
-                        let changes = core.on_liveliness(clock.now(), &robot, change.up, &mut events);
-                        if worth_logging(changes) {
-                            tracing::info!(robot = robot.as_str(), up = change.up, changes, "agent liveliness");
-                        }
-                    }
-                    None => tracing::debug!(key = %change.key, "ignoring liveliness key"),
-                }
+                on_liveliness(&mut core, clock.now(), &fleet, &change, &mut events);
             }
-            query = queryable.recv_async() => {
+            query = io.queryable.recv_async() => {
                 let Ok(query) = query else { break Err(anyhow::anyhow!("capacity queryable closed")) };
-                answer(&mut core, clock.now(), &capacity_key, &query).await;
+                answer(&mut core, clock.now(), &io.capacity_key, &query).await;
             }
             _ = tick.tick() => {
-                let now = clock.now();
-                core.counters_mut().estimate_inbox = estimates.stats();
-                core.tick(now, &mut events);
-                publish_events(&mut core, &mut journal, &events_pub, &mut events, feed.as_ref()).await;
-                let (st, change) = core.status(now, journal.status());
-                match change {
-                    Some(FeasibilityChange::BecameInfeasible(alarms)) => tracing::warn!(
-                        alarms = ?alarms,
-                        "INFEASIBLE: the configured delta_t cannot be kept by the fleet the station sees"
-                    ),
-                    Some(FeasibilityChange::BecameFeasible) => {
-                        tracing::info!("the configured delta_t is feasible again");
-                    }
-                    None => {}
-                }
-                match serde_json::to_vec(&st) {
-                    Ok(bytes) => {
-                        if let Err(e) = status_pub.put(bytes).await {
-                            core.counters_mut().publish_errors += 1;
-                            tracing::warn!("status put failed: {e}");
-                        }
-                    }
-                    Err(e) => tracing::error!("status does not serialise: {e}"),
-                }
-                if let Some(f) = &feed {
-                    f.send(FeedItem::Status(Box::new(st)));
-                }
+                core.counters_mut().estimate_inbox = io.estimates.stats();
+                on_tick(&mut core, clock.now(), &mut journal, &io, &mut events, feed.as_ref()).await;
             }
         }
         if !events.is_empty() {
             publish_events(
                 &mut core,
                 &mut journal,
-                &events_pub,
+                &io.events_pub,
                 &mut events,
                 feed.as_ref(),
             )
@@ -198,6 +214,66 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
     }
     close(session).await;
     result
+}
+
+/// An agent's liveliness token appeared or vanished.
+fn on_liveliness(
+    core: &mut StationCore,
+    now: f64,
+    fleet: &FleetId,
+    change: &liveliness::MembershipEvent,
+    events: &mut Vec<OccupancyEvent>,
+) {
+    match keys::parse_robot_from_alive_key(fleet, &change.key) {
+        Some(robot) => {
+            let changes = core.on_liveliness(now, &robot, change.up, events);
+            if worth_logging(changes) {
+                tracing::info!(
+                    robot = robot.as_str(),
+                    up = change.up,
+                    changes,
+                    "agent liveliness"
+                );
+            }
+        }
+        None => tracing::debug!(key = %change.key, "ignoring liveliness key"),
+    }
+}
+
+/// The status tick: the core's timers, the events they make, and the status.
+async fn on_tick(
+    core: &mut StationCore,
+    now: f64,
+    journal: &mut Journal,
+    io: &Endpoints,
+    events: &mut Vec<OccupancyEvent>,
+    feed: Option<&FeedSender>,
+) {
+    core.tick(now, events);
+    publish_events(core, journal, &io.events_pub, events, feed).await;
+    let (st, change) = core.status(now, journal.status());
+    match change {
+        Some(FeasibilityChange::BecameInfeasible(alarms)) => tracing::warn!(
+            alarms = ?alarms,
+            "INFEASIBLE: the configured delta_t cannot be kept by the fleet the station sees"
+        ),
+        Some(FeasibilityChange::BecameFeasible) => {
+            tracing::info!("the configured delta_t is feasible again");
+        }
+        None => {}
+    }
+    match serde_json::to_vec(&st) {
+        Ok(bytes) => {
+            if let Err(e) = io.status_pub.put(bytes).await {
+                core.counters_mut().publish_errors += 1;
+                tracing::warn!("status put failed: {e}");
+            }
+        }
+        Err(e) => tracing::error!("status does not serialise: {e}"),
+    }
+    if let Some(f) = feed {
+        f.send(FeedItem::Status(Box::new(st)));
+    }
 }
 
 /// Says what opening the log found (WARN for anything lost or refused).

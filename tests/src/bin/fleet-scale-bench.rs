@@ -211,7 +211,7 @@ fn statuses(observer: &Observer, robots: &[String]) -> anyhow::Result<Vec<Status
     let mut v = Vec::with_capacity(robots.len());
     let mut silent = Vec::new();
     for r in robots {
-        match observer.agent_status(r) {
+        match observer.status(r) {
             Some(s) => v.push(s),
             None => silent.push(r.as_str()),
         }
@@ -298,7 +298,7 @@ async fn start(a: &Args) -> anyhow::Result<(Swarm, Observer, Option<f64>)> {
         let linked = robots
             .iter()
             .filter(|r| {
-                observer.agent_status(r).is_some_and(|s| {
+                observer.status(r).is_some_and(|s| {
                     s.peers
                         .entries
                         .iter()

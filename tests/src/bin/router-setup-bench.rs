@@ -57,10 +57,13 @@ fn parse_args() -> anyhow::Result<Args> {
 }
 
 /// Peers an agent's status shows alive.
-fn alive_peers(status: &serde_json::Value) -> usize {
-    status["peers"]["entries"]
-        .as_array()
-        .map_or(0, |e| e.iter().filter(|p| p["alive"] == true).count())
+fn alive_peers(status: &homeward_agent::status::Status) -> usize {
+    status
+        .peers
+        .entries
+        .iter()
+        .filter(|p| p.alive == Some(true))
+        .count()
 }
 
 const DEADLINE: Duration = Duration::from_secs(180);

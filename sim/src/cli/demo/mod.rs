@@ -263,15 +263,12 @@ impl Ui {
     }
 }
 
-/// Starts the processes, monitors them until a stop condition, and returns why it stopped.
-async fn supervise(
+/// Writes the configurations and starts the station; the logs folder and every robot's two
+/// configuration files.
+fn start_station(
     plan: &Plan,
     procs: &mut Procs,
-    mon: &mut Monitor,
-    signals: &mut Signals,
-    ui: &Ui,
-    started: Instant,
-) -> anyhow::Result<Stop> {
+) -> anyhow::Result<(PathBuf, Vec<(PathBuf, PathBuf)>)> {
     let (station_cfg, agent_cfgs) = plan.write_configs()?;
     let logs = plan.out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
@@ -282,19 +279,17 @@ async fn supervise(
         &["run", "--config", &station_cfg_arg],
         logs.join("station.log"),
     )?;
+    Ok((logs, agent_cfgs))
+}
 
-    // The monitor joins the mesh through the station, like every agent.
-    let settings = ZenohSettings {
-        mode: ZenohMode::Peer,
-        connect: vec![endpoint(plan.station_port)],
-        ..ZenohSettings::default()
-    };
-    let session = homeward_transport::session::open(&settings)
-        .await
-        .context("opening the monitor's zenoh session")?;
-    let feeds = declare_feeds(&session, plan).await?;
-
-    for (r, (agent, robot)) in plan.robots.iter().zip(&agent_cfgs) {
+/// Starts every robot's agent and simulated robot.
+fn start_robots(
+    plan: &Plan,
+    procs: &mut Procs,
+    agent_cfgs: &[(PathBuf, PathBuf)],
+    logs: &Path,
+) -> anyhow::Result<()> {
+    for (r, (agent, robot)) in plan.robots.iter().zip(agent_cfgs) {
         let agent = agent.to_string_lossy().into_owned();
         procs.spawn(
             r.id.as_str(),
@@ -319,11 +314,99 @@ async fn supervise(
     if let Some(addr) = &plan.dashboard {
         eprintln!("dashboard: http://{addr}/");
     }
+    Ok(())
+}
+
+/// The supervisor's own state between ticks.
+struct Supervision<'a> {
+    plan: &'a Plan,
+    ui: &'a Ui,
+    logs: &'a Path,
+    started: Instant,
+    ticks: u32,
+    /// Every process has been seen alive.
+    up: bool,
+}
+
+impl Supervision<'_> {
+    /// One supervision tick: a child gone, the start-up budget, the table, the stop
+    /// conditions.
+    fn tick(&mut self, procs: &mut Procs, mon: &mut Monitor) -> anyhow::Result<Option<Stop>> {
+        self.ticks = self.ticks.wrapping_add(1);
+        if let Some((name, status)) = procs.reap().into_iter().next() {
+            eprintln!(
+                "{name} exited unexpectedly ({status}); its last lines:\n{}",
+                procs.log_tail(&name, 15)
+            );
+            return Ok(Some(Stop::ChildExit(name)));
+        }
+        let wall = self.started.elapsed();
+        if !self.up {
+            if mon.all_alive() {
+                self.up = true;
+                eprintln!("every process is up after {:.1} s", wall.as_secs_f64());
+            } else if wall > STARTUP_BUDGET {
+                bail!(
+                    "the fleet did not come up within {STARTUP_BUDGET:?} (station alive: {}, agents alive: {}/{}); see {}",
+                    mon.station_alive,
+                    mon.robots.values().filter(|r| r.alive).count(),
+                    mon.robots.len(),
+                    self.logs.display()
+                );
+            }
+        }
+        let now = fleet_now(self.plan);
+        mon.record(now);
+        let every = if self.ui.live && self.ui.tty {
+            TABLE_TICKS
+        } else {
+            PLAIN_TABLE_TICKS
+        };
+        if self.ticks.is_multiple_of(every) {
+            self.ui.show(&mon.table(self.plan, now, wall.as_secs_f64()));
+        }
+        if mon.min_charges() >= u64::from(self.plan.cycles) {
+            return Ok(Some(Stop::Cycles));
+        }
+        if wall > self.plan.max_wall {
+            return Ok(Some(Stop::Timeout));
+        }
+        Ok(None)
+    }
+}
+
+/// Starts the processes, monitors them until a stop condition, and returns why it stopped.
+async fn supervise(
+    plan: &Plan,
+    procs: &mut Procs,
+    mon: &mut Monitor,
+    signals: &mut Signals,
+    ui: &Ui,
+    started: Instant,
+) -> anyhow::Result<Stop> {
+    let (logs, agent_cfgs) = start_station(plan, procs)?;
+    // The monitor joins the mesh through the station, like every agent.
+    let settings = ZenohSettings {
+        mode: ZenohMode::Peer,
+        connect: vec![endpoint(plan.station_port)],
+        ..ZenohSettings::default()
+    };
+    let session = homeward_transport::session::open(&settings)
+        .await
+        .context("opening the monitor's zenoh session")?;
+    let feeds = declare_feeds(&session, plan).await?;
+    start_robots(plan, procs, &agent_cfgs, &logs)?;
 
     let mut tick = tokio::time::interval(TICK);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let mut ticks: u32 = 0;
-    let mut up = false;
+    let mut watch = Supervision {
+        plan,
+        ui,
+        logs: &logs,
+        started,
+        ticks: 0,
+        up: false,
+    };
     let stop = loop {
         tokio::select! {
             _ = signals.recv() => break Stop::Signal,
@@ -348,37 +431,8 @@ async fn supervise(
                 Err(e) => bail!("the liveliness watch closed: {e}"),
             },
             _ = tick.tick() => {
-                ticks = ticks.wrapping_add(1);
-                if let Some((name, status)) = procs.reap().into_iter().next() {
-                    eprintln!("{name} exited unexpectedly ({status}); its last lines:\n{}", procs.log_tail(&name, 15));
-                    break Stop::ChildExit(name);
-                }
-                let wall = started.elapsed();
-                if !up {
-                    if mon.all_alive() {
-                        up = true;
-                        eprintln!("every process is up after {:.1} s", wall.as_secs_f64());
-                    } else if wall > STARTUP_BUDGET {
-                        bail!(
-                            "the fleet did not come up within {STARTUP_BUDGET:?} (station alive: {}, agents alive: {}/{}); see {}",
-                            mon.station_alive,
-                            mon.robots.values().filter(|r| r.alive).count(),
-                            mon.robots.len(),
-                            logs.display()
-                        );
-                    }
-                }
-                let now = fleet_now(plan);
-                mon.record(now);
-                let every = if ui.live && ui.tty { TABLE_TICKS } else { PLAIN_TABLE_TICKS };
-                if ticks.is_multiple_of(every) {
-                    ui.show(&mon.table(plan, now, wall.as_secs_f64()));
-                }
-                if mon.min_charges() >= u64::from(plan.cycles) {
-                    break Stop::Cycles;
-                }
-                if wall > plan.max_wall {
-                    break Stop::Timeout;
+                if let Some(stop) = watch.tick(procs, mon)? {
+                    break stop;
                 }
             }
         }
