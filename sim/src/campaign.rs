@@ -54,6 +54,15 @@ pub enum CampaignError {
     Worker,
 }
 
+impl From<PoolError<CampaignError>> for CampaignError {
+    fn from(e: PoolError<CampaignError>) -> Self {
+        match e {
+            PoolError::Job(e) => e,
+            PoolError::Worker => CampaignError::Worker,
+        }
+    }
+}
+
 /// What to run and where to write it.
 #[derive(Debug, Clone)]
 pub struct CampaignConfig {
@@ -330,10 +339,7 @@ pub fn run_campaign(
             })
         },
     )
-    .map_err(|e| match e {
-        PoolError::Job(e) => e,
-        PoolError::Worker => CampaignError::Worker,
-    })?;
+    .map_err(CampaignError::from)?;
     let mut per_scenario: Vec<Vec<(RunSummary, f64)>> = vec![Vec::new(); cfg.scenarios.len()];
     let mut samples = Vec::new();
     for (job, (summary, series, wall)) in jobs.iter().zip(results) {

@@ -8,7 +8,7 @@
 use super::campaign::{write_json, CampaignError};
 use super::exploration::{run, ExplorationConfig, ExplorationRun, Method};
 use super::maze::Maze;
-use super::pool::{self, PoolError};
+use super::pool;
 use serde::{Deserialize, Serialize};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
@@ -232,10 +232,7 @@ fn run_jobs(
             wall: *wall,
         })
     })
-    .map_err(|e| match e {
-        PoolError::Job(e) => e,
-        PoolError::Worker => CampaignError::Worker,
-    })?;
+    .map_err(CampaignError::from)?;
     let run_seconds = results.iter().map(|(_, wall)| wall).sum();
     Ok((results.into_iter().map(|(r, _)| r).collect(), run_seconds))
 }

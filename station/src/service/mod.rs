@@ -192,7 +192,6 @@ pub async fn run(cfg: StationConfig, mut shutdown: Shutdown) -> anyhow::Result<(
                 answer(&mut core, clock.now(), &io.capacity_key, &query).await;
             }
             _ = tick.tick() => {
-                core.counters_mut().estimate_inbox = io.estimates.stats();
                 on_tick(&mut core, clock.now(), &mut journal, &io, &mut events, feed.as_ref()).await;
             }
         }
@@ -249,6 +248,7 @@ async fn on_tick(
     events: &mut Vec<OccupancyEvent>,
     feed: Option<&FeedSender>,
 ) {
+    core.counters_mut().estimate_inbox = io.estimates.stats();
     core.tick(now, events);
     publish_events(core, journal, &io.events_pub, events, feed).await;
     let (st, change) = core.status(now, journal.status());

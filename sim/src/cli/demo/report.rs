@@ -122,11 +122,11 @@ fn demo_summary(
     plan: &Plan,
     mon: &Monitor,
     tally: &Tally,
+    errors: Vec<f64>,
     wall: f64,
     fleet_seconds: f64,
 ) -> ScenarioSummary {
     let delta_t = plan.scenario.delta_t;
-    let errors = tally.steady_errors();
     let min_err = errors.iter().copied().min_by(f64::total_cmp);
     let min_margin = mon
         .robots
@@ -222,13 +222,14 @@ pub(super) fn build_report(
     procs: &Procs,
 ) -> anyhow::Result<Report> {
     let tally = Tally::of(&logged_events(plan, mon)?);
-    let summary = demo_summary(plan, mon, &tally, wall, fleet_seconds);
+    let errors = tally.steady_errors();
     let tol = plan.tolerance.tol;
-    let separations_below_tol = tally.steady_errors().iter().filter(|e| **e < -tol).count();
+    let separations_below_tol = errors.iter().filter(|e| **e < -tol).count();
+    let summary = demo_summary(plan, mon, &tally, errors, wall, fleet_seconds);
     Ok(Report {
         demo: DemoSection {
             stopped_by: stopped_by.to_owned(),
-            completed: mon.min_charges() >= u64::from(plan.cycles),
+            completed: summary.runs_completed == 1,
             cycles_requested: plan.cycles,
             wall_seconds: wall,
             speedup: plan.speedup,
