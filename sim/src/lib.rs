@@ -7,6 +7,8 @@
 //! The simulation modules are deterministic: time advances by the caller's `dt`, randomness
 //! comes from seeded generators, so the same seed gives bit-identical runs.
 //!
+//! * [`drive`]: Appendix A's differential-drive robot with motor dynamics and a two-capacitor
+//!   battery drained by its motor currents (A.1)–(A.7), and the Figure A.1 study.
 //! * [`plant`]: bodies (single integrator, unicycle (5.44)), true batteries, the dock.
 //! * [`mission`]: the missions of section 5.7 and their first QP (5.49)/(5.53).
 //! * [`gossip`]: delayed, lossy exchange of arrival estimates.
@@ -24,6 +26,7 @@
 
 pub mod battery_campaign;
 pub mod campaign;
+pub mod drive;
 pub mod exploration;
 pub mod explore;
 pub mod fleet;

@@ -1,6 +1,7 @@
 //! `homeward-sim`: Homeward's lab. `robot` runs one simulated robot behind the robot I/O keys;
 //! `demo` runs a whole fleet (a station, agents and simulated robots) on this machine;
-//! `simulate` and `explore` run the thesis's FW1 and FW2 campaigns in one process.
+//! `simulate` and `explore` run the thesis's FW1 and FW2 campaigns in one process;
+//! `drive-study` runs Appendix A's differential-drive robot with motor dynamics.
 //!
 //! Exit codes: 0 success, [`EXIT_FAILURE`] (1) when the command ran but its answer is "no" (a
 //! claim failed, a child died), [`EXIT_USAGE`] (2) for invalid arguments or input files.
@@ -40,6 +41,9 @@ enum Command {
     /// FW1 with true batteries unlike the model (mismatch, spread, noise, ageing, sag), the
     /// online estimator off and on, side by side.
     BatteryCampaign(Box<cli::battery::BatteryArgs>),
+    /// Appendix A's differential-drive robot with motor dynamics and a two-capacitor battery
+    /// round the rounded square for several handle distances l; current-limit figures.
+    DriveStudy(Box<cli::drive::DriveArgs>),
 }
 
 fn main() -> ExitCode {
@@ -69,6 +73,10 @@ fn main() -> ExitCode {
         Command::BatteryCampaign(args) => {
             homeward_transport::logging::init_tool();
             cli::battery::run(&args)
+        }
+        Command::DriveStudy(args) => {
+            homeward_transport::logging::init_tool();
+            cli::drive::run(&args)
         }
     }
 }

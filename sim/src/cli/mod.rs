@@ -2,6 +2,7 @@
 
 pub mod battery;
 pub mod demo;
+pub mod drive;
 pub mod explore;
 pub mod robot;
 pub mod simulate;
