@@ -52,14 +52,15 @@ fn print(report: &StudyReport) {
         "rounded square (A.8): alpha {} m, beta {}, omega {} rad/s, K_d {} 1/s, K_p {} V s/rad, {:.1} s, dt {:.1e} s",
         c.path.alpha, c.path.beta, c.path.omega, c.k_d, c.params.k_p, c.duration, c.dt
     );
-    println!("| l (m) | RMS error (m) | RMS centre error (m) | mean dV_o/dt (mV/s) | V_o drop (mV) | peak I_t (A) | mean I_t (A) | peak |V| (V) |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| l (m) | RMS error (m) | RMS centre error (m) | RMS yaw rate (rad/s) | mean dV_o/dt (mV/s) | V_o drop (mV) | peak I_t (A) | mean I_t (A) | peak |V| (V) |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for r in &report.runs {
         println!(
-            "| {} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} | {:.3} | {:.1} |",
+            "| {} | {:.4} | {:.4} | {:.3} | {:.4} | {:.3} | {:.3} | {:.3} | {:.1} |",
             r.handle,
             r.rms_error,
             r.rms_centre_error,
+            r.rms_yaw_rate,
             1e3 * r.voltage_rate,
             1e3 * r.voltage_drop,
             r.peak_total_current,

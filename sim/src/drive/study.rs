@@ -135,6 +135,8 @@ pub struct HandleRun {
     pub rms_centre_error: f64,
     /// m, largest `‖p − x_d‖`.
     pub max_error: f64,
+    /// rad/s, RMS yaw rate `θ̇`: one lap needs 2π of turning; weaving adds to it.
+    pub rms_yaw_rate: f64,
     /// V/s, mean `dV_o/dt`: the least-squares slope of `V_o` over the run.
     pub voltage_rate: f64,
     /// V, `V_o(0) − V_o(T)`.
@@ -157,6 +159,7 @@ struct Tally {
     err2: f64,
     centre2: f64,
     max_err: f64,
+    yaw2: f64,
     // Least-squares sums of V_o against t.
     st: f64,
     sv: f64,
@@ -176,6 +179,7 @@ impl Tally {
         self.err2 += e * e;
         self.centre2 += (plant.robot().position - target).norm_squared();
         self.max_err = self.max_err.max(e);
+        self.yaw2 += plant.params().yaw_rate(&plant.robot().wheel_speeds).powi(2);
         self.st += t;
         self.sv += v;
         self.stt += t * t;
@@ -252,6 +256,7 @@ pub fn run_handle(cfg: &StudyConfig, handle: f64) -> Result<HandleRun, DriveErro
         rms_error: (tally.err2 / tally.n).sqrt(),
         rms_centre_error: (tally.centre2 / tally.n).sqrt(),
         max_error: tally.max_err,
+        rms_yaw_rate: (tally.yaw2 / tally.n).sqrt(),
         voltage_rate: tally.slope(),
         voltage_drop: v0 - plant.output_voltage(),
         peak_total_current: tally.peak_it,
