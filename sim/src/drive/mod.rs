@@ -178,6 +178,28 @@ impl DrivePlant {
         Ok(())
     }
 
+    /// Advance by any `dt` (s) under `u` (m/s), in equal sub-steps no coarser than
+    /// [`Self::default_step`]: for callers on a slower clock, e.g. a fleet simulator's step.
+    pub fn advance(&mut self, u: &Vector2<f64>, dt: f64) -> Result<(), DriveError> {
+        if !(dt.is_finite() && dt >= 0.0) {
+            return Err(DriveError::Step {
+                dt,
+                max: f64::INFINITY,
+            });
+        }
+        let n = (dt / self.default_step()).ceil().max(1.0);
+        let h = dt / n;
+        for _ in 0..n as u64 {
+            self.step(u, h)?;
+        }
+        Ok(())
+    }
+
+    /// A battery swap: both capacitors back to `volts` (V); the robot keeps its motion.
+    pub fn recharge(&mut self, volts: f64) {
+        self.battery = BatteryState::charged(volts);
+    }
+
     fn vector(&self) -> PlantVector {
         let mut x = PlantVector::zeros();
         x.fixed_rows_mut::<9>(0).copy_from(&self.robot.to_vector());

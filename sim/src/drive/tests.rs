@@ -243,3 +243,21 @@ fn the_voltage_declines_faster_the_smaller_the_handle() {
         "rates {rates:?}"
     );
 }
+
+#[test]
+fn advance_sub_steps_a_slow_clock_like_the_default_step() {
+    let (mut a, mut b) = (plant(0.1, 0.3), plant(0.1, 0.3));
+    let u = Vector2::new(0.2, -0.1);
+    let dt = a.default_step();
+    for _ in 0..10 {
+        a.advance(&u, 0.05).expect("advance");
+    }
+    run(&mut b, u, 0.5, dt);
+    assert!((a.time() - 0.5).abs() < 1e-12);
+    assert!((a.robot().position - b.robot().position).norm() < 1e-9);
+    assert!((a.output_voltage() - b.output_voltage()).abs() < 1e-9);
+    assert!(a.output_voltage() < CHOSEN_INITIAL_VOLTAGE);
+    a.recharge(CHOSEN_INITIAL_VOLTAGE);
+    assert_eq!(*a.battery(), BatteryState::charged(CHOSEN_INITIAL_VOLTAGE));
+    assert!(a.advance(&u, f64::NAN).is_err());
+}
