@@ -323,6 +323,7 @@ pub struct StudyReport {
 pub fn straight_at_limit(cfg: &StudyConfig) -> Result<CurrentLimit, DriveError> {
     let p = &cfg.params;
     let bound = p.speed_bound(cfg.i_max);
+    // Any handle: a command along the heading asks for no turning.
     let mut plant = DrivePlant::new(
         *p,
         cfg.battery,
