@@ -4,6 +4,10 @@
 
 use homeward_common::battery::ExponentialBattery;
 use homeward_common::Vec2;
+
+use crate::drive::battery::{BatteryState, TwoCapacitorParams, CHOSEN_INITIAL_VOLTAGE};
+use crate::drive::motor::{DriveParams, RobotState};
+use crate::drive::DrivePlant;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -21,6 +25,25 @@ pub enum Kinematics {
         /// m, handle distance `ℓ`.
         handle: f64,
     },
+    /// Appendix A's differential drive with motor dynamics (`crate::drive`, (A.1)–(A.7)): the
+    /// handle point follows `u` through the wheel-speed loop, and the true battery is the
+    /// two-capacitor model drained by the motor currents, in place of the exponential law.
+    DifferentialDrive {
+        /// m, handle distance `ℓ`.
+        handle: f64,
+    },
+}
+
+impl Kinematics {
+    /// m, the handle distance of a unicycle or differential drive.
+    pub fn handle(&self) -> Option<f64> {
+        match *self {
+            Kinematics::SingleIntegrator => None,
+            Kinematics::Unicycle { handle } | Kinematics::DifferentialDrive { handle } => {
+                Some(handle)
+            }
+        }
+    }
 }
 
 /// The robot body: pose and kinematics.
@@ -33,15 +56,55 @@ pub struct Body {
     pub kinematics: Kinematics,
     /// m/s, speed limit on the controlled point.
     pub speed_limit: f64,
+    /// The motor-and-battery plant of a [`Kinematics::DifferentialDrive`] body.
+    drive: Option<DrivePlant>,
 }
 
 impl Body {
     pub fn new(position: Vec2, heading: f64, kinematics: Kinematics, speed_limit: f64) -> Self {
+        let drive = match kinematics {
+            Kinematics::DifferentialDrive { handle } => {
+                // At rest, the handle point on `position`; the caller's battery sets the voltage.
+                let centre = position - handle * Vec2::new(heading.cos(), heading.sin());
+                DrivePlant::new(
+                    DriveParams::APPENDIX_A,
+                    TwoCapacitorParams::TABLE_A2,
+                    handle,
+                    RobotState::at_rest(centre, heading),
+                    BatteryState::charged(CHOSEN_INITIAL_VOLTAGE),
+                )
+                .inspect_err(|e| tracing::warn!("differential drive not built: {e}"))
+                .ok()
+            }
+            _ => None,
+        };
         Self {
             position,
             heading,
             kinematics,
             speed_limit,
+            drive,
+        }
+    }
+
+    /// The differential drive's plant, if this body has one.
+    pub fn drive(&self) -> Option<&DrivePlant> {
+        self.drive.as_ref()
+    }
+
+    /// Put the controlled point at `p` (walls and obstacles push the body back); a
+    /// differential drive's plant moves with it.
+    pub fn place(&mut self, p: Vec2) {
+        if let Some(d) = self.drive.as_mut() {
+            d.translate(&(p - self.position));
+        }
+        self.position = p;
+    }
+
+    /// A battery swap to `volts` (V) for a differential drive's battery; no-op otherwise.
+    pub fn recharge(&mut self, volts: f64) {
+        if let Some(d) = self.drive.as_mut() {
+            d.recharge(volts);
         }
     }
 
@@ -59,7 +122,7 @@ impl Body {
     pub fn unicycle_inputs(&self, u: Vec2) -> Option<(f64, f64)> {
         match self.kinematics {
             Kinematics::SingleIntegrator => None,
-            Kinematics::Unicycle { handle } => {
+            Kinematics::Unicycle { handle } | Kinematics::DifferentialDrive { handle } => {
                 let (s, c) = self.heading.sin_cos();
                 Some((c * u.x + s * u.y, (-s * u.x + c * u.y) / handle))
             }
@@ -92,7 +155,27 @@ impl Body {
                 self.position = p1;
                 applied
             }
+            Kinematics::DifferentialDrive { .. } => self.advance_drive(u, dt),
         }
+    }
+
+    /// The differential drive's step: the plant sub-steps `dt` at `L/R/5`.
+    fn advance_drive(&mut self, u: Vec2, dt: f64) -> Vec2 {
+        let Some(d) = self.drive.as_mut() else {
+            return Vec2::zeros();
+        };
+        if let Err(e) = d.advance(&u, dt) {
+            tracing::warn!("differential drive step failed: {e}");
+        }
+        let p1 = d.handle_point();
+        self.heading = d.robot().heading;
+        let applied = if dt > 0.0 {
+            (p1 - self.position) / dt
+        } else {
+            Vec2::zeros()
+        };
+        self.position = p1;
+        applied
     }
 }
 
@@ -119,6 +202,15 @@ impl BatteryPlant {
     /// Discharge exactly for `dt` seconds (5.6).
     pub fn discharge(&mut self, dt: f64) {
         self.voltage = self.truth.discharge(self.voltage, dt);
+    }
+
+    /// Discharge for `dt` seconds as `body` drew: a differential drive's terminal voltage
+    /// (A.7) if it has one (its plant already advanced), (5.6) otherwise.
+    pub fn discharge_with(&mut self, body: &Body, dt: f64) {
+        match body.drive() {
+            Some(d) => self.voltage = d.output_voltage(),
+            None => self.discharge(dt),
+        }
     }
 
     /// Battery swap: back to `V0`.
@@ -212,6 +304,46 @@ mod tests {
         let u = Vec2::new(0.1, -0.05);
         let applied = b.advance(u, 1e-4);
         assert!((applied - u).norm() < 1e-4, "{applied:?}");
+    }
+
+    #[test]
+    fn a_differential_drive_follows_the_command_and_its_currents_drain_the_battery() {
+        let kin = Kinematics::DifferentialDrive { handle: 0.1 };
+        let mut body = Body::new(Vec2::new(1.0, 0.5), 0.0, kin, 0.5);
+        let mut battery = BatteryPlant::full(TABLE_5_1.battery(), 0.0);
+        body.recharge(battery.voltage);
+        // At rest with no command nothing moves and nothing drains.
+        for _ in 0..5 {
+            body.advance(Vec2::zeros(), 0.1);
+            battery.discharge_with(&body, 0.1);
+        }
+        assert_eq!(body.position, Vec2::new(1.0, 0.5));
+        assert_eq!(battery.voltage, 8.1);
+        // Along the heading at 0.3 m/s for 3 s: the handle point moves along x (the wheels
+        // lag the command by ~0.24 s and settle at 0.95 of it) and the motors drain the pack.
+        for _ in 0..30 {
+            body.advance(Vec2::new(0.3, 0.0), 0.1);
+            battery.discharge_with(&body, 0.1);
+        }
+        let moved = body.position - Vec2::new(1.0, 0.5);
+        assert!(
+            moved.x > 0.7 && moved.x < 0.9 && moved.y.abs() < 1e-9,
+            "{moved:?}"
+        );
+        assert!(
+            battery.voltage < 8.1 - 1e-4 && battery.voltage > 8.0,
+            "{}",
+            battery.voltage
+        );
+        // Pushed back by a wall, the plant moves with the body.
+        body.place(Vec2::new(1.5, 0.5));
+        let drive = body.drive().expect("a differential drive has a plant");
+        assert!((drive.handle_point() - body.position).norm() < 1e-12);
+        body.recharge(8.1);
+        assert_eq!(
+            *body.drive().expect("plant").battery(),
+            BatteryState::charged(8.1)
+        );
     }
 
     #[test]

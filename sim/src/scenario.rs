@@ -565,7 +565,7 @@ impl Scenario {
         self.truth()?;
         positive("body.radius", self.body.radius)?;
         non_negative("body.initial_spacing", self.body.initial_spacing)?;
-        if let Kinematics::Unicycle { handle } = self.body.kinematics {
+        if let Some(handle) = self.body.kinematics.handle() {
             positive("body.kinematics.handle", handle)?;
         }
         positive("obstacles.radius", self.obstacles.radius)?;

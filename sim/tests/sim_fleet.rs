@@ -191,3 +191,21 @@ fn unicycle_robots_run_the_same_missions() {
     assert!(!csv.is_empty());
     assert!(!r.voltage_violation);
 }
+
+#[test]
+fn differential_drive_robots_run_on_their_motor_driven_batteries() {
+    let mut s = fast("random_walk", 3, 4.0, 0.95, 1);
+    s.body.kinematics = homeward_sim::plant::Kinematics::DifferentialDrive { handle: 0.05 };
+    s.max_time = 30.0;
+    let (r, _) = run(&s, 2);
+    assert!(r.steps >= 299, "{}", r.steps);
+    // The voltage is Appendix A's battery drained by the motor currents: it falls.
+    let v0 = s.battery.v0;
+    let margin_at_start = v0 - s.battery.v_lb;
+    assert!(
+        r.min_voltage_margin < margin_at_start,
+        "{}",
+        r.min_voltage_margin
+    );
+    assert!(r.min_voltage_margin.is_finite() && !r.voltage_violation);
+}

@@ -70,7 +70,7 @@ type PlantVector = SVector<f64, 11>;
 
 /// The energy-augmented differential-drive robot under the closed loop (A.5), its battery
 /// (A.7) fed by the total motor current (A.6).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DrivePlant {
     params: DriveParams,
     battery_params: TwoCapacitorParams,
@@ -193,6 +193,11 @@ impl DrivePlant {
             self.step(u, h)?;
         }
         Ok(())
+    }
+
+    /// Move the robot by `offset` (m), e.g. pushed back out of a wall; nothing else changes.
+    pub fn translate(&mut self, offset: &Vector2<f64>) {
+        self.robot.position += offset;
     }
 
     /// A battery swap: both capacitors back to `volts` (V); the robot keeps its motion.

@@ -133,7 +133,7 @@ fn constant_current_drains_z1_at_the_a16_rate() {
 #[test]
 fn at_rest_with_no_command_nothing_moves_and_nothing_drains() {
     let mut p = plant(0.1, 1.1);
-    let before = p.clone();
+    let before = p;
     let dt = p.default_step();
     run(&mut p, Vector2::zeros(), 2.0, dt);
     assert_eq!(p.robot(), before.robot());

@@ -197,7 +197,7 @@ impl Fleet {
             }
             let heading = match s.body.kinematics {
                 Kinematics::SingleIntegrator => 0.0,
-                Kinematics::Unicycle { .. } => *heading,
+                Kinematics::Unicycle { .. } | Kinematics::DifferentialDrive { .. } => *heading,
             };
             let v_m = initial_v_m[k];
             let battery = BatteryPlant::full(truths[k], s.truth.noise_std);
@@ -213,7 +213,11 @@ impl Fleet {
                 })?;
             robots.push(Robot {
                 agent,
-                body: Body::new(*p, heading, s.body.kinematics, s.agent.u_max),
+                body: {
+                    let mut body = Body::new(*p, heading, s.body.kinematics, s.agent.u_max);
+                    body.recharge(battery.voltage);
+                    body
+                },
                 measured: battery.voltage,
                 estimator,
                 load: 0.0,
@@ -346,7 +350,9 @@ impl Fleet {
             self.positions[k] = r.body.position;
             self.headings[k] = match r.body.kinematics {
                 Kinematics::SingleIntegrator => None,
-                Kinematics::Unicycle { .. } => Some(r.body.heading),
+                Kinematics::Unicycle { .. } | Kinematics::DifferentialDrive { .. } => {
+                    Some(r.body.heading)
+                }
             };
             self.charging[k] = r.dock != Dock::Free;
         }
@@ -498,16 +504,17 @@ impl Fleet {
                     };
                 }
             }
-            r.body.position = p;
+            r.body.place(p);
             // Docked robots run on the station's power: no discharge while held.
             if !r.dock.holding() {
-                r.battery.discharge(dt);
+                r.battery.discharge_with(&r.body, dt);
             }
             let inside = station.contains(p);
             let was_free = r.dock == Dock::Free;
             r.load = self.commands[k].norm();
             if r.dock.update(t1, inside, t_ch) {
                 r.battery.swap();
+                r.body.recharge(r.battery.voltage);
                 r.battery.age(self.scenario.truth.ageing);
                 self.summary.charges[k] += 1;
             }

@@ -185,7 +185,7 @@ impl Validate for RobotConfig {
                 format!("must be finite and >= 0, got {}", self.noise_std),
             ));
         }
-        if let Kinematics::Unicycle { handle } = self.kinematics {
+        if let Some(handle) = self.kinematics.handle() {
             positive("kinematics.handle", handle)?;
         }
         positive("u_max", self.u_max)?;

@@ -74,7 +74,11 @@ impl VoltageRobot {
             battery.voltage = v;
         }
         Ok(Self {
-            body: Body::new(start, 0.0, cfg.kinematics, cfg.u_max),
+            body: {
+                let mut body = Body::new(start, 0.0, cfg.kinematics, cfg.u_max);
+                body.recharge(battery.voltage);
+                body
+            },
             battery,
             dock: Dock::Free,
             mission,
@@ -105,11 +109,12 @@ impl VoltageRobot {
         self.body.advance(u, dt);
         // Docked robots run on the station's power, as in the simulator's fleet runner.
         if !self.dock.holding() {
-            self.battery.discharge(dt);
+            self.battery.discharge_with(&self.body, dt);
         }
         let inside = self.inside();
         if self.dock.update(now, inside, self.t_ch) {
             self.battery.swap();
+            self.body.recharge(self.battery.voltage);
             self.charges += 1;
         }
     }
@@ -123,7 +128,9 @@ impl VoltageRobot {
     pub fn nominal(&mut self, now: f64, dt: f64) -> Result<Vec2, MissionError> {
         let heading = match self.body.kinematics {
             Kinematics::SingleIntegrator => None,
-            Kinematics::Unicycle { .. } => Some(self.body.heading),
+            Kinematics::Unicycle { .. } | Kinematics::DifferentialDrive { .. } => {
+                Some(self.body.heading)
+            }
         };
         let (position, inside) = (self.body.position, self.inside());
         solo_nominal(&mut self.mission, now, dt, position, heading, inside)
