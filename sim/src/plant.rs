@@ -344,6 +344,11 @@ mod tests {
             *body.drive().expect("plant").battery(),
             BatteryState::charged(8.1)
         );
+        // How a scenario or robot configuration names it.
+        let named: Kinematics =
+            serde_json::from_str(r#"{"type": "differential_drive", "handle": 0.1}"#).expect("json");
+        assert_eq!(named, kin);
+        assert_eq!(named.handle(), Some(0.1));
     }
 
     #[test]
