@@ -409,7 +409,7 @@ pub async fn run(cfg: AgentConfig, session: Session, mut shutdown: Shutdown) -> 
     if let Some(p) = core.path() {
         let st = p.stability();
         tracing::info!(
-            e_nom = p.params().e_nom,
+            e_nom = p.params().settings.e_nom,
             v_r = st.v_r,
             v_star = st.v_star,
             u_max = st.u_max,

@@ -9,7 +9,7 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT}
 use homeward_common::agent::{table_5_1_params, Agent, OwnState, PeerView, StepInput};
 use homeward_common::filter::exact::ExactQp;
 use homeward_common::filter::{Objective, Resolution, Row};
-use homeward_common::homing::{Homing, HomingInput, HomingParams, ReturnPolicy};
+use homeward_common::homing::{Homing, HomingInput, HomingParams};
 use homeward_common::wire::Phase;
 use homeward_common::Vec2;
 use rand::{Rng, SeedableRng};
@@ -229,7 +229,7 @@ fn run_homing() {
         Vec2::new(0.0, 0.0),
     ];
     let params = HomingParams::default();
-    let mut base = Homing::new(params, ReturnPolicy::EsCbf, waypoints[0]).expect("valid");
+    let mut base = Homing::new(params, waypoints[0]).expect("valid");
     base.offer(&waypoints, waypoints[0], 0.0, 40.0);
     let length = base.path().expect("a path").length();
     let (mut t_step, mut t_bare, mut t_exact) = (Vec::new(), Vec::new(), Vec::new());
@@ -240,7 +240,7 @@ fn run_homing() {
         let mut homing = base.clone();
         // Energy left close to the price of the way home: the reference has to move.
         let price = 88.8 * length + 3000.0;
-        let energy = params.e_nom - price * rng.gen_range(0.95..1.05);
+        let energy = params.settings.e_nom - price * rng.gen_range(0.95..1.05);
         let angle = rng.gen_range(0.0..std::f64::consts::TAU);
         let input = HomingInput {
             position: waypoints[0] + 0.2 * Vec2::new(angle.cos(), angle.sin()),

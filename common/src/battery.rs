@@ -5,13 +5,13 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::check::{finite, positive, ValueError};
+
 /// Why a set of battery parameters was refused. Every variant names the parameter.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BatteryError {
-    #[error("battery parameter `{name}` must be a finite number (got {value})")]
-    NotFinite { name: &'static str, value: f64 },
-    #[error("battery parameter `{name}` must be positive (got {value})")]
-    NotPositive { name: &'static str, value: f64 },
+    #[error(transparent)]
+    Value(#[from] ValueError),
     #[error(
         "`v_lb` = {v_lb} V must exceed the model floor `v0 - k_b` = {floor} V \
          (the exponential model never discharges below v0 - k_b)"
@@ -32,41 +32,30 @@ pub enum BatteryError {
     },
 }
 
-/// Check that `value` is finite; name it in the error otherwise.
-pub(crate) fn finite(name: &'static str, value: f64) -> Result<f64, BatteryError> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(BatteryError::NotFinite { name, value })
-    }
-}
-
-/// Check that `value` is finite and strictly positive.
-pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64, BatteryError> {
-    finite(name, value)?;
-    if value > 0.0 {
-        Ok(value)
-    } else {
-        Err(BatteryError::NotPositive { name, value })
-    }
-}
-
-/// A battery of the thesis's parameter tables: the exponential model (5.6) and `V_lb`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BatteryTable {
-    /// V, full voltage `V0`.
+/// A robot's discharge model (5.6) with its lower bound `V_lb`: the thesis's parameter tables,
+/// what an estimate advertises (so the station can compute capacity, (5.38)–(5.41)), a
+/// scenario's `[battery]` and the station's `[capacity_discharge]`.
+///
+/// Valid parameters (checked by the wire's `Validate`, and by [`ExponentialBattery::new`] with
+/// [`ExponentialBattery::check_lower_bound`]): all finite and > 0, and `v0 − k_b < v_lb < v0`.
+/// Decoding is strict (every field required, none unknown); a config that lets fields default
+/// to a table says so where it embeds this type.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Discharge {
+    /// V, full-battery voltage `V0`.
     pub v0: f64,
-    /// V, amplitude `k_b`.
+    /// V, model amplitude `k_b`.
     pub k_b: f64,
-    /// 1/s, rate `k_e`.
+    /// 1/s, model rate `k_e`.
     pub k_e: f64,
-    /// V, lowest admissible voltage `V_lb`.
+    /// V, lowest admissible voltage `V_lb` (the threshold never to be crossed).
     pub v_lb: f64,
 }
 
 /// Table 5.1 (the coverage campaign, and the defaults): `V0` 8.1 V, `k_b` 1.1911 V,
 /// `k_e` 0.0012 1/s, `V_lb` 7.2 V.
-pub const TABLE_5_1: BatteryTable = BatteryTable {
+pub const TABLE_5_1: Discharge = Discharge {
     v0: 8.1,
     k_b: 1.1911,
     k_e: 0.0012,
@@ -74,15 +63,29 @@ pub const TABLE_5_1: BatteryTable = BatteryTable {
 };
 
 /// Table 5.2 (the random walk): Table 5.1 with `k_e` 0.00195 1/s.
-pub const TABLE_5_2: BatteryTable = BatteryTable {
+pub const TABLE_5_2: Discharge = Discharge {
     k_e: 0.00195,
     ..TABLE_5_1
 };
 
-impl BatteryTable {
-    /// The table's model.
+impl Discharge {
+    /// The model of one of the thesis's tables (which are valid).
     pub fn battery(&self) -> ExponentialBattery {
         ExponentialBattery::new(self.v0, self.k_b, self.k_e).expect("the thesis's tables are valid")
+    }
+
+    /// The model, validated (a [`Discharge`] read from a file or the network may be invalid).
+    pub fn build(&self) -> Result<ExponentialBattery, BatteryError> {
+        ExponentialBattery::new(self.v0, self.k_b, self.k_e)
+    }
+
+    /// The model without its lower bound, as an agent's `[model.battery]` carries it.
+    pub fn settings(&self) -> BatterySettings {
+        BatterySettings {
+            v0: self.v0,
+            k_b: self.k_b,
+            k_e: self.k_e,
+        }
     }
 
     /// The table's `V0` and `k_b` with another `k_e`, validated.
@@ -346,14 +349,15 @@ mod tests {
     fn invalid_parameters_are_named() {
         assert_eq!(
             ExponentialBattery::new(8.1, 1.1911, 0.0),
-            Err(BatteryError::NotPositive {
+            Err(BatteryError::Value(ValueError {
                 name: "k_e",
-                value: 0.0
-            })
+                value: 0.0,
+                rule: crate::check::POSITIVE,
+            }))
         );
         assert!(matches!(
             ExponentialBattery::new(f64::NAN, 1.0, 0.1),
-            Err(BatteryError::NotFinite { name: "v0", .. })
+            Err(BatteryError::Value(ValueError { name: "v0", .. }))
         ));
         let b = table_5_1();
         assert!(matches!(
@@ -362,7 +366,7 @@ mod tests {
         ));
         assert!(matches!(
             b.check_lower_bound(-1.0),
-            Err(BatteryError::NotPositive { name: "v_lb", .. })
+            Err(BatteryError::Value(ValueError { name: "v_lb", .. }))
         ));
         assert!(matches!(
             b.check_voltage("voltage", 6.0),

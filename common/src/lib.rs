@@ -12,6 +12,7 @@ pub mod agent;
 pub mod battery;
 pub mod capacity;
 pub mod cbf;
+pub mod check;
 pub mod estimator;
 pub mod filter;
 pub mod homing;

@@ -4,13 +4,13 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::check::{finite, positive, ValueError};
+
 /// Why a power model or a return speed was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PowerError {
-    #[error("`{name}` must be finite (got {value})")]
-    NotFinite { name: &'static str, value: f64 },
-    #[error("`{name}` = {value} must be positive")]
-    NotPositive { name: &'static str, value: f64 },
+    #[error(transparent)]
+    Value(#[from] ValueError),
     #[error(
         "return speed v_r = {v_r} m/s exceeds sqrt(m0/m2) = {v_star:.4} m/s (Lemma 12): the \
          robot could not keep up with the reference point; lower v_r"
@@ -26,22 +26,6 @@ pub enum PowerError {
          (m'_u1 + 2 m'_u2 omega_max = {slope:.4}): lower `omega_max` to the fit's valid range"
     )]
     TurningPowerDecreasing { omega_max: f64, slope: f64 },
-}
-
-fn finite(name: &'static str, value: f64) -> Result<f64, PowerError> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(PowerError::NotFinite { name, value })
-    }
-}
-
-fn positive(name: &'static str, value: f64) -> Result<f64, PowerError> {
-    if finite(name, value)? > 0.0 {
-        Ok(value)
-    } else {
-        Err(PowerError::NotPositive { name, value })
-    }
 }
 
 /// `P(u) = m0 + m1‖u‖ + m2‖u‖²` (6.5), watts, with every coefficient positive.
@@ -266,7 +250,7 @@ mod tests {
         ));
         assert!(matches!(
             p.check_return(-0.1, 1.0),
-            Err(PowerError::NotPositive { name: "v_r", .. })
+            Err(PowerError::Value(ValueError { name: "v_r", .. }))
         ));
     }
 

@@ -291,6 +291,7 @@ mod invariants {
     use super::*;
     use homeward_common::agent::{AgentParams, StepError};
     use homeward_common::battery::{BatteryError, ExponentialBattery};
+    use homeward_common::check::ValueError;
     use proptest::prelude::*;
 
     proptest! {
@@ -427,10 +428,10 @@ mod invariants {
         };
         assert!(matches!(
             step(&mut agent, nan_pos, Vec2::zeros()),
-            Err(StepError::NotFinite {
+            Err(StepError::Value(ValueError {
                 name: "position.x",
                 ..
-            })
+            }))
         ));
         let negative = OwnState {
             voltage: -1.0,
@@ -438,10 +439,10 @@ mod invariants {
         };
         assert!(matches!(
             step(&mut agent, negative, Vec2::zeros()),
-            Err(StepError::NotPositive {
+            Err(StepError::Value(ValueError {
                 name: "voltage",
                 ..
-            })
+            }))
         ));
         let below_floor = OwnState { voltage: 6.5, ..ok };
         assert!(matches!(
@@ -453,10 +454,10 @@ mod invariants {
         ));
         assert!(matches!(
             step(&mut agent, ok, Vec2::new(0.0, f64::INFINITY)),
-            Err(StepError::NotFinite {
+            Err(StepError::Value(ValueError {
                 name: "u_nom.y",
                 ..
-            })
+            }))
         ));
         let peers = [PeerView {
             id: "x",
@@ -494,10 +495,10 @@ mod invariants {
         p.gains.beta_s = 1.0;
         assert!(matches!(
             Agent::new("r", p),
-            Err(StepError::NotFinite {
+            Err(StepError::Value(ValueError {
                 name: "delta_t",
                 ..
-            })
+            }))
         ));
     }
 

@@ -452,7 +452,7 @@ fn check_recorded(objective: &Objective, rows: &[Row], clarabel_tol: f64, what: 
 #[test]
 fn the_exact_solver_solves_the_agents_own_problems() {
     use homeward_common::agent::{table_5_1_params, Agent, OwnState, PeerView, StepInput};
-    use homeward_common::homing::{Homing, HomingInput, HomingParams, ReturnPolicy};
+    use homeward_common::homing::{Homing, HomingInput, HomingParams};
     use homeward_common::wire::Phase;
     use homeward_common::Vec2;
     const IDS: [&str; 6] = ["r1", "r2", "r3", "r4", "r5", "r6"];
@@ -510,7 +510,7 @@ fn the_exact_solver_solves_the_agents_own_problems() {
         Vec2::new(0.0, 0.0),
     ];
     let params = HomingParams::default();
-    let mut base = Homing::new(params, ReturnPolicy::EsCbf, waypoints[0]).expect("valid");
+    let mut base = Homing::new(params, waypoints[0]).expect("valid");
     base.offer(&waypoints, waypoints[0], 0.0, 40.0);
     let length = base.path().expect("a path").length();
     let mut worst = 0.0f64;
@@ -520,7 +520,7 @@ fn the_exact_solver_solves_the_agents_own_problems() {
         let angle = rng.gen_range(0.0..std::f64::consts::TAU);
         let input = HomingInput {
             position: waypoints[0] + 0.2 * Vec2::new(angle.cos(), angle.sin()),
-            energy: params.e_nom - price * rng.gen_range(0.95..1.05),
+            energy: params.settings.e_nom - price * rng.gen_range(0.95..1.05),
             power: rng.gen_range(30.0..120.0),
             nominal: 0.5 * Vec2::new(angle.sin(), -angle.cos()),
         };

@@ -3,7 +3,7 @@
 
 use homeward_common::cbf::ChargingStation;
 use homeward_common::homing::{
-    Admission, Homing, HomingInput, HomingParams, ReturnPolicy, RobotModel,
+    Admission, Homing, HomingInput, HomingParams, HomingSettings, RobotModel,
 };
 use homeward_common::path::TurningReserve;
 use homeward_common::power::{PowerModel, UnicyclePower};
@@ -14,15 +14,19 @@ use proptest::prelude::*;
 const DT: f64 = 0.05;
 
 fn params(robot: RobotModel, e_nom: f64, v_r: f64) -> HomingParams {
+    let d = HomingParams::default();
     HomingParams {
-        e_nom,
-        v_r,
+        settings: HomingSettings {
+            e_nom,
+            v_r,
+            robot,
+            ..d.settings
+        },
         station: ChargingStation {
             center: Vec2::zeros(),
             radius: 1.0,
         },
-        robot,
-        ..HomingParams::default()
+        ..d
     }
 }
 
@@ -51,8 +55,8 @@ fn run_single_integrator(
     nominal: impl Fn(Vec2) -> Vec2,
     t_max: f64,
 ) -> Run {
-    let power = p.robot.linear();
-    let mut homing = Homing::new(p, ReturnPolicy::EsCbf, start).expect("valid test input");
+    let power = p.settings.robot.linear();
+    let mut homing = Homing::new(p, start).expect("valid test input");
     let mut offered = vec![start];
     offered.extend_from_slice(rest);
     assert_eq!(
@@ -88,7 +92,7 @@ fn run_single_integrator(
         if !homing.arrived(x) {
             left = true;
         } else if left {
-            run.eoa = Some(p.e_nom - energy);
+            run.eoa = Some(p.settings.e_nom - energy);
             break;
         }
     }
@@ -104,12 +108,15 @@ fn single_robot_on_a_fixed_path_returns_inside_its_budget() {
     let run = run_single_integrator(p, Vec2::new(6.0, 7.0), &rest, |_| away, 400.0);
     let eoa = run.eoa.expect("the robot came home");
     assert!(
-        run.min_h_e >= -1e-6 * p.e_nom,
+        run.min_h_e >= -1e-6 * p.settings.e_nom,
         "h_e fell to {}",
         run.min_h_e
     );
     assert!(eoa >= 0.0, "arrived with {eoa} J over the budget");
-    assert!(eoa <= 0.02 * p.e_nom, "arrived with {eoa} J unused");
+    assert!(
+        eoa <= 0.02 * p.settings.e_nom,
+        "arrived with {eoa} J unused"
+    );
     assert!(run.max_s > 0.9, "the reference did go home");
     assert_eq!(run.fallbacks, 0);
 }
@@ -118,8 +125,8 @@ fn single_robot_on_a_fixed_path_returns_inside_its_budget() {
 fn admission_refuses_a_path_that_would_break_h_e_and_extends_by_spc() {
     let p = params(single_integrator(), 2000.0, 0.5);
     let start = Vec2::new(5.0, 0.0);
-    let mut homing = Homing::new(p, ReturnPolicy::EsCbf, start).expect("valid test input");
-    let per_metre = p.robot.linear().per_metre(p.v_r);
+    let mut homing = Homing::new(p, start).expect("valid test input");
+    let per_metre = p.settings.robot.linear().per_metre(p.settings.v_r);
     // 1500 J consumed: the straight 5 m home needs ≈ 5·88 J, a 30 m detour ≈ 2600 J.
     let energy = 1500.0;
     let detour = [
@@ -133,7 +140,7 @@ fn admission_refuses_a_path_that_would_break_h_e_and_extends_by_spc() {
         .expect("valid test input")
         .waypoints()
         .to_vec();
-    let admission = homing.offer(&detour, start, energy, p.robot.linear().power(0.5));
+    let admission = homing.offer(&detour, start, energy, p.settings.robot.linear().power(0.5));
     let Admission::Sequential { h_e } = admission else {
         panic!("admitted a path that breaks h_e: {admission:?}");
     };
@@ -143,9 +150,9 @@ fn admission_refuses_a_path_that_would_break_h_e_and_extends_by_spc() {
     assert!((after.length() - 5.0).abs() < 1e-12, "SPC kept the length");
     // A short enough path is admitted.
     let short = [start, Vec2::new(2.0, 1.0), Vec2::zeros()];
-    assert!(p.e_nom - energy - per_metre * (5.5 - p.delta_m()) > 0.0);
+    assert!(p.settings.e_nom - energy - per_metre * (5.5 - p.delta_m()) > 0.0);
     assert_eq!(
-        homing.offer(&short, start, energy, p.robot.linear().power(0.5)),
+        homing.offer(&short, start, energy, p.settings.robot.linear().power(0.5)),
         Admission::Admitted
     );
     assert_eq!(homing.counters().sequential, 1);
@@ -155,7 +162,7 @@ fn admission_refuses_a_path_that_would_break_h_e_and_extends_by_spc() {
 fn frozen_paths_refuse_new_plans() {
     let p = params(single_integrator(), 600.0, 0.5);
     let start = Vec2::new(8.0, 0.0);
-    let mut homing = Homing::new(p, ReturnPolicy::EsCbf, start).expect("valid test input");
+    let mut homing = Homing::new(p, start).expect("valid test input");
     // Little energy left: the reference must move at once.
     let mut x = start;
     for _ in 0..100 {
@@ -195,7 +202,7 @@ fn unicycle_reaches_the_station_inside_its_budget() {
         heading: 1.0,
     };
     let start = pose.handle_point(map.handle);
-    let mut homing = Homing::new(p, ReturnPolicy::EsCbf, start).expect("valid test input");
+    let mut homing = Homing::new(p, start).expect("valid test input");
     let plan = [
         start,
         Vec2::new(8.0, 8.0),
@@ -230,7 +237,7 @@ fn unicycle_reaches_the_station_inside_its_budget() {
         pose.advance(v, w, DT);
         t += DT;
         if homing.arrived(pose.handle_point(map.handle)) {
-            eoa = Some(p.e_nom - energy);
+            eoa = Some(p.settings.e_nom - energy);
             break;
         }
     }
@@ -239,20 +246,21 @@ fn unicycle_reaches_the_station_inside_its_budget() {
         eoa >= 0.0,
         "arrived {eoa} J over budget (min h_e {min_h_e})"
     );
-    assert!(eoa <= 0.05 * p.e_nom, "arrived with {eoa} J unused");
-    assert!(min_h_e >= -0.01 * p.e_nom, "h_e fell to {min_h_e}");
+    assert!(
+        eoa <= 0.05 * p.settings.e_nom,
+        "arrived with {eoa} J unused"
+    );
+    assert!(min_h_e >= -0.01 * p.settings.e_nom, "h_e fell to {min_h_e}");
 }
 
 #[test]
 fn unstable_return_speeds_are_refused_with_the_limit() {
     let p = params(single_integrator(), 4000.0, 0.95);
-    let err = Homing::new(p, ReturnPolicy::EsCbf, Vec2::new(3.0, 0.0)).expect_err("refused");
+    let err = Homing::new(p, Vec2::new(3.0, 0.0)).expect_err("refused");
     assert!(err.to_string().contains("Lemma 12"), "{err}");
-    let p = HomingParams {
-        tracking: 1.5,
-        ..params(single_integrator(), 4000.0, 0.5)
-    };
-    let err = Homing::new(p, ReturnPolicy::EsCbf, Vec2::new(3.0, 0.0)).expect_err("refused");
+    let mut p = params(single_integrator(), 4000.0, 0.5);
+    p.settings.tracking = 1.5;
+    let err = Homing::new(p, Vec2::new(3.0, 0.0)).expect_err("refused");
     assert!(err.to_string().contains("tracking"), "{err}");
 }
 
@@ -276,14 +284,14 @@ proptest! {
         let rest = [Vec2::new(corner.0, corner.1), Vec2::zeros()];
         // The claim is about robots that start in the safe set: a path home longer than the
         // budget allows is refused by (6.47a), and such a case proves nothing here.
-        let mut probe = Homing::new(p, ReturnPolicy::EsCbf, start).expect("valid test input");
+        let mut probe = Homing::new(p, start).expect("valid test input");
         let plan = [start, rest[0], rest[1]];
         prop_assume!(
-            probe.offer(&plan, start, 0.0, p.robot.linear().power(0.5)) == Admission::Admitted
+            probe.offer(&plan, start, 0.0, p.settings.robot.linear().power(0.5)) == Admission::Admitted
         );
         let away = 0.6 * Vec2::new(heading.cos(), heading.sin());
         let run = run_single_integrator(p, start, &rest, |_| away, 600.0);
-        prop_assert!(run.min_h_e >= -1e-6 * p.e_nom, "h_e fell to {}", run.min_h_e);
+        prop_assert!(run.min_h_e >= -1e-6 * p.settings.e_nom, "h_e fell to {}", run.min_h_e);
         let eoa = run.eoa.expect("came home");
         prop_assert!(eoa >= 0.0, "{} J over budget", -eoa);
     }
@@ -295,13 +303,11 @@ fn on_the_way_home_the_robot_follows_the_reference_not_the_mission() {
     let start = Vec2::new(8.0, 0.0);
     let mut runs = Vec::new();
     for return_nominal in [ReturnNominal::Reference, ReturnNominal::Mission] {
-        let p = HomingParams {
-            return_nominal,
-            ..params(single_integrator(), 1500.0, 0.5)
-        };
-        let mut homing = Homing::new(p, ReturnPolicy::EsCbf, start).expect("valid");
+        let mut p = params(single_integrator(), 1500.0, 0.5);
+        p.settings.return_nominal = return_nominal;
+        let mut homing = Homing::new(p, start).expect("valid");
         let (mut x, mut energy, mut sideways) = (start, 0.0, 0.0f64);
-        let power = p.robot.linear();
+        let power = p.settings.robot.linear();
         for _ in 0..2000 {
             // The mission pulls sideways, across the straight path home.
             let step = homing.step(
@@ -326,7 +332,7 @@ fn on_the_way_home_the_robot_follows_the_reference_not_the_mission() {
             }
         }
         assert!(homing.arrived(x), "{return_nominal:?}: came home");
-        runs.push((sideways, p.e_nom - energy));
+        runs.push((sideways, p.settings.e_nom - energy));
     }
     let ((ref_side, ref_eoa), (mission_side, mission_eoa)) = (runs[0], runs[1]);
     assert!(

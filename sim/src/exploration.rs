@@ -10,7 +10,8 @@ use super::maze::Maze;
 use super::planner::HomingPlanner;
 use homeward_common::cbf::ChargingStation;
 use homeward_common::homing::{
-    Admission, Homing, HomingError, HomingInput, HomingParams, ReturnPolicy, RobotModel,
+    Admission, Homing, HomingError, HomingInput, HomingParams, HomingSettings, ReturnPolicy,
+    RobotModel,
 };
 use homeward_common::path::TurningReserve;
 use homeward_common::power::UnicyclePower;
@@ -55,9 +56,9 @@ pub struct ExplorationConfig {
     pub drive: HandleMap,
     /// What the energy row is fed as the current power `P`.
     pub power_feed: PowerFeed,
-    /// The filter's settings; station, energy, speeds and robot model are overwritten from
-    /// the fields above.
-    pub homing: HomingParams,
+    /// The filter's settings. `e_nom`, `v_r`, `tracking` and the robot model come from the
+    /// fields above, the policy from the run's method.
+    pub homing: HomingSettings,
 }
 
 impl Default for ExplorationConfig {
@@ -80,7 +81,7 @@ impl Default for ExplorationConfig {
             power: UnicyclePower::default(),
             drive: HandleMap::default(),
             power_feed: PowerFeed::Measured,
-            homing: HomingParams::default(),
+            homing: HomingSettings::default(),
         }
     }
 }
@@ -89,22 +90,24 @@ impl ExplorationConfig {
     /// The filter parameters for a maze whose station is at `station`.
     pub fn homing_params(&self, station: Vec2) -> HomingParams {
         HomingParams {
-            e_nom: self.e_nom,
-            v_r: self.v_r,
+            settings: HomingSettings {
+                e_nom: self.e_nom,
+                v_r: self.v_r,
+                tracking: self.tracking,
+                robot: RobotModel::Unicycle {
+                    power: self.power,
+                    reserve: TurningReserve {
+                        handle: self.drive.handle,
+                        ..TurningReserve::default()
+                    },
+                },
+                ..self.homing
+            },
             u_max: self.u_max,
             station: ChargingStation {
                 center: station,
                 radius: self.station_radius,
             },
-            tracking: self.tracking,
-            robot: RobotModel::Unicycle {
-                power: self.power,
-                reserve: TurningReserve {
-                    handle: self.drive.handle,
-                    ..TurningReserve::default()
-                },
-            },
-            ..self.homing
         }
     }
 }
@@ -198,14 +201,15 @@ pub fn run(
     seed: u64,
 ) -> Result<ExplorationRun, ExplorationError> {
     check_periods(config)?;
-    let params = config.homing_params(maze.station);
+    let mut params = config.homing_params(maze.station);
+    params.settings.policy = method.policy();
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_f00d);
     let handle = config.drive.handle;
     let mut pose = Pose {
         centre: maze.start,
         heading: rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
     };
-    let mut homing = Homing::new(params, method.policy(), pose.handle_point(handle))?;
+    let mut homing = Homing::new(params, pose.handle_point(handle))?;
     let mut knowledge = Knowledge::new(&maze.grid);
     knowledge.mark_free_disc(maze.start, 1.5);
     knowledge.mark_free_disc(maze.station, 1.5);

@@ -4,6 +4,7 @@
 //! `max_age`.
 
 use super::scenario::ScenarioError;
+use homeward_common::check::{non_negative, positive};
 use homeward_common::wire::Phase;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -38,16 +39,9 @@ impl Default for GossipConfig {
 impl GossipConfig {
     pub fn validate(&self) -> Result<(), ScenarioError> {
         for (name, value) in [("gossip.delay", self.delay), ("gossip.period", self.period)] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ScenarioError::Negative { name, value });
-            }
+            non_negative(name, value)?;
         }
-        if !(self.max_age.is_finite() && self.max_age > 0.0) {
-            return Err(ScenarioError::NotPositive {
-                name: "gossip.max_age",
-                value: self.max_age,
-            });
-        }
+        positive("gossip.max_age", self.max_age)?;
         if !(self.drop_rate.is_finite() && (0.0..1.0).contains(&self.drop_rate)) {
             return Err(ScenarioError::DropRate(self.drop_rate));
         }

@@ -10,6 +10,7 @@
 //! * [`plant`]: bodies (single integrator, unicycle (5.44)), true batteries, the dock.
 //! * [`mission`]: the missions of section 5.7 and their first QP (5.49)/(5.53).
 //! * [`gossip`]: delayed, lossy exchange of arrival estimates.
+//! * [`launch`]: child processes and loopback ports, shared by the demo and the test harness.
 //! * [`scenario`]: every parameter of a fleet, and the built-in scenarios.
 //! * [`fleet`]: the lockstep runner of one scenario and seed.
 //! * [`campaign`]: scenarios × seeds, outputs and summaries.
@@ -28,6 +29,7 @@ pub mod exploration;
 pub mod explore;
 pub mod fleet;
 pub mod gossip;
+pub mod launch;
 pub mod maze;
 pub mod maze_campaign;
 pub mod mission;

@@ -7,62 +7,30 @@ use super::mission::{Arena, CollisionAvoidance, MissionConfig, MissionKind, Rand
 use super::plant::Kinematics;
 use homeward_common::agent::{AgentParams, Gains};
 use homeward_common::battery::ExponentialBattery;
-use homeward_common::battery::{BatterySettings, TABLE_5_1, TABLE_5_2};
+use homeward_common::battery::{TABLE_5_1, TABLE_5_2};
 use homeward_common::capacity::{
     CapacityError, ExponentialCapacity, HeterogeneousCapacity, RobotDischarge, Verdict,
 };
 use homeward_common::cbf::ChargingStation;
+use homeward_common::check::{non_negative, positive, ValueError};
 use homeward_common::estimator::EstimatorSettings;
 use homeward_common::ids::RobotId;
 pub use homeward_common::site::StationSite;
-use homeward_common::site::TABLE_5_3_T_CH;
+use homeward_common::site::{COVERAGE_DELTA_T, TABLE_5_3_T_CH};
 use homeward_common::wire::Discharge;
-use serde::{Deserialize, Serialize};
+use serde::{de, Deserialize, Deserializer, Serialize};
 
-/// The robot's discharge model (5.6) and its lower bound; the agent uses exactly this model.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BatteryConfig {
-    /// V, full voltage `V0`. Default 8.1 (Table 5.1).
-    pub v0: f64,
-    /// V, `k_b`. Default 1.1911 (Table 5.1).
-    pub k_b: f64,
-    /// 1/s, `k_e`. Default 0.0012 (Table 5.1; Table 5.2: 0.00195).
-    pub k_e: f64,
-    /// V, `V_lb`. Default 7.2.
-    pub v_lb: f64,
-}
-
-impl BatteryConfig {
-    /// The model without its lower bound, as an agent's configuration carries it.
-    pub fn settings(&self) -> BatterySettings {
-        BatterySettings {
-            v0: self.v0,
-            k_b: self.k_b,
-            k_e: self.k_e,
-        }
-    }
-
-    /// As an estimate advertises it.
-    pub fn discharge(&self) -> Discharge {
-        Discharge {
-            v0: self.v0,
-            k_b: self.k_b,
-            k_e: self.k_e,
-            v_lb: self.v_lb,
-        }
-    }
-}
-
-impl Default for BatteryConfig {
-    fn default() -> Self {
-        Self {
-            v0: TABLE_5_1.v0,
-            k_b: TABLE_5_1.k_b,
-            k_e: TABLE_5_1.k_e,
-            v_lb: TABLE_5_1.v_lb,
-        }
-    }
+/// A scenario's `[battery]`: the robot's discharge model (5.6) and its lower bound, which the
+/// agent uses exactly. Fields left out take Table 5.1's values; an unknown field is refused.
+fn battery_over_table_5_1<'de, D: Deserializer<'de>>(d: D) -> Result<Discharge, D::Error> {
+    let given = serde_json::Map::deserialize(d)?;
+    let serde_json::Value::Object(mut table) =
+        serde_json::to_value(TABLE_5_1).map_err(de::Error::custom)?
+    else {
+        return Err(de::Error::custom("Table 5.1 does not serialise as a map"));
+    };
+    table.extend(given);
+    serde_json::from_value(serde_json::Value::Object(table)).map_err(de::Error::custom)
 }
 
 /// The true battery of the simulated robots, relative to the model.
@@ -221,7 +189,8 @@ pub struct Scenario {
     pub record_period: f64,
     /// s, desired separation of consecutive arrivals `δ_t`. Default 165 (coverage).
     pub delta_t: f64,
-    pub battery: BatteryConfig,
+    #[serde(deserialize_with = "battery_over_table_5_1")]
+    pub battery: Discharge,
     pub truth: TruthConfig,
     pub agent: AgentConfig,
     pub station: StationSite,
@@ -250,8 +219,8 @@ impl Default for Scenario {
             max_time: 0.0,
             dt: 0.1,
             record_period: 1.0,
-            delta_t: 165.0,
-            battery: BatteryConfig::default(),
+            delta_t: COVERAGE_DELTA_T,
+            battery: TABLE_5_1,
             truth: TruthConfig::default(),
             agent: AgentConfig::default(),
             station: StationSite::default(),
@@ -280,10 +249,8 @@ pub const BUILT_IN: [&str; 4] = [
 pub enum ScenarioError {
     #[error("unknown built-in scenario `{0}` (known: coverage, random_walk, random_walk_obstacles, waypoint)")]
     Unknown(String),
-    #[error("`{name}` = {value} must be finite and positive")]
-    NotPositive { name: &'static str, value: f64 },
-    #[error("`{name}` = {value} must be finite and non-negative")]
-    Negative { name: &'static str, value: f64 },
+    #[error(transparent)]
+    Value(#[from] ValueError),
     #[error("`robots` must be at least 1")]
     NoRobots,
     #[error("`cycles` must be at least 1")]
@@ -296,8 +263,6 @@ pub enum ScenarioError {
         value: f64,
         most: f64,
     },
-    #[error(transparent)]
-    Estimator(homeward_common::estimator::SettingsError),
     #[error("`truth.{name}` = {value} must be above -1 (the true parameter must stay positive)")]
     Mismatch { name: &'static str, value: f64 },
     #[error("the station (radius {radius} m at ({x}, {y})) must lie inside the arena")]
@@ -310,22 +275,6 @@ pub enum ScenarioError {
     Capacity(#[from] CapacityError),
     #[error("the true battery is invalid: {0}")]
     Truth(homeward_common::battery::BatteryError),
-}
-
-fn positive(name: &'static str, value: f64) -> Result<f64, ScenarioError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(value)
-    } else {
-        Err(ScenarioError::NotPositive { name, value })
-    }
-}
-
-fn non_negative(name: &'static str, value: f64) -> Result<f64, ScenarioError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(value)
-    } else {
-        Err(ScenarioError::Negative { name, value })
-    }
 }
 
 impl Scenario {
@@ -342,10 +291,7 @@ impl Scenario {
         let walk = |name: &str, obstacles: usize| Scenario {
             name: name.to_string(),
             delta_t: 105.0,
-            battery: BatteryConfig {
-                k_e: TABLE_5_2.k_e,
-                ..BatteryConfig::default()
-            },
+            battery: TABLE_5_2,
             obstacles: ObstacleConfig {
                 count: obstacles,
                 ..ObstacleConfig::default()
@@ -371,10 +317,7 @@ impl Scenario {
                 name: name.to_string(),
                 robots: 3,
                 delta_t: 220.0,
-                battery: BatteryConfig {
-                    k_e: TABLE_5_2.k_e,
-                    ..BatteryConfig::default()
-                },
+                battery: TABLE_5_2,
                 station: StationSite {
                     t_ch: TABLE_5_3_T_CH,
                     ..StationSite::default()
@@ -531,7 +474,7 @@ impl Scenario {
         positive("dt", self.dt)?;
         non_negative("record_period", self.record_period)?;
         positive("delta_t", self.delta_t)?;
-        non_negative("station.t_ch", self.station.t_ch)?;
+        self.station.validate()?;
         non_negative("truth.noise_std", self.truth.noise_std)?;
         non_negative("truth.sag", self.truth.sag)?;
         non_negative("delta_t_true_share", self.delta_t_true_share)?;
@@ -545,9 +488,7 @@ impl Scenario {
                 return Err(ScenarioError::TooLarge { name, value, most });
             }
         }
-        self.estimator
-            .validate()
-            .map_err(ScenarioError::Estimator)?;
+        self.estimator.validate()?;
         for (name, value) in [
             (
                 "k_e_mismatch",
@@ -627,6 +568,24 @@ mod tests {
     }
 
     #[test]
+    fn a_partial_battery_table_keeps_table_5_1_for_the_rest() {
+        let s: Scenario = toml::from_str("[battery]\nk_e = 0.002\n").expect("parses");
+        assert_eq!(
+            s.battery,
+            Discharge {
+                k_e: 0.002,
+                ..TABLE_5_1
+            }
+        );
+        let s: Scenario = toml::from_str("robots = 2\n").expect("parses");
+        assert_eq!(s.battery, TABLE_5_1);
+        let e = toml::from_str::<Scenario>("[battery]\nke = 0.1\n").expect_err("unknown field");
+        assert!(e.to_string().contains("ke"), "{e}");
+        let e = toml::from_str::<Scenario>("[battery]\nk_e = \"x\"\n").expect_err("a string");
+        assert!(e.to_string().contains("battery"), "{e}");
+    }
+
+    #[test]
     fn bad_values_are_named() {
         let s = Scenario {
             dt: 0.0,
@@ -634,7 +593,7 @@ mod tests {
         };
         assert!(matches!(
             s.validate(),
-            Err(ScenarioError::NotPositive { name: "dt", .. })
+            Err(ScenarioError::Value(ValueError { name: "dt", .. }))
         ));
         let s = Scenario {
             truth: TruthConfig {

@@ -18,6 +18,7 @@ use homeward_common::capacity::{
     capacity_report, display_number, CapacityError, CapacityModel, CapacityQuery, CapacityReport,
     FleetDischarge, RobotCapacity, RobotDischarge,
 };
+use homeward_common::check::ValueError;
 use homeward_common::ids::RobotId;
 use homeward_common::site::TABLE_5_1_T_CH;
 
@@ -314,12 +315,11 @@ fn compute(args: &CapacityArgs, query: &CapacityQuery) -> Result<CapacityReport,
     })
 }
 
-/// "invalid --k-e: battery parameter `k_e` must be positive (got -1)".
+/// "invalid --k-e: `k_e` = -1: must be finite and > 0".
 fn flag_error(err: &CapacityError) -> UsageError {
     let flag = match err {
         CapacityError::Battery(b) => match b {
-            BatteryError::NotFinite { name, .. }
-            | BatteryError::NotPositive { name, .. }
+            BatteryError::Value(ValueError { name, .. })
             | BatteryError::VoltageBelowFloor { name, .. } => {
                 format!("--{}", name.replace('_', "-"))
             }

@@ -157,7 +157,7 @@ fn negative_k_e_exits_2_naming_it() {
     assert_eq!(out.status.code(), Some(2));
     let err = stderr(&out);
     assert!(
-        err.contains("invalid --k-e: battery parameter `k_e` must be positive (got -1)"),
+        err.contains("invalid --k-e: `k_e` = -1: must be finite and > 0"),
         "{err}"
     );
     assert!(stdout(&out).is_empty());

@@ -38,12 +38,12 @@ pub use fleet::{robot_args, Fleet};
 pub use forge::forged_estimate;
 pub use observer::{robot, status, Observer, Seen};
 
-use std::collections::HashSet;
+use homeward_sim::launch::{Launched, Stdout};
 use std::future::Future;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
-use std::sync::{Mutex, OnceLock};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 /// Generous default deadline for a condition on a loaded 2-core machine.
@@ -60,23 +60,10 @@ pub fn unique(prefix: &str) -> String {
     )
 }
 
-/// A port on 127.0.0.1 free for TCP and for UDP (QUIC), never the same twice in this process.
+/// A port on 127.0.0.1 free for TCP and for UDP (QUIC), never the same twice in this process
+/// (the shared launcher's, as the demo picks its ports).
 pub fn free_port() -> u16 {
-    static GIVEN: OnceLock<Mutex<HashSet<u16>>> = OnceLock::new();
-    let given = GIVEN.get_or_init(|| Mutex::new(HashSet::new()));
-    loop {
-        let port = std::net::TcpListener::bind("127.0.0.1:0")
-            .and_then(|l| l.local_addr())
-            .map(|a| a.port())
-            .expect("bind an ephemeral port on 127.0.0.1");
-        if std::net::UdpSocket::bind(("127.0.0.1", port)).is_err() {
-            continue;
-        }
-        let mut g = given.lock().unwrap_or_else(|e| e.into_inner());
-        if g.insert(port) {
-            return port;
-        }
-    }
+    homeward_sim::launch::free_port().expect("bind an ephemeral port on 127.0.0.1")
 }
 
 /// `target/<profile>/`: the parent of the directory holding the running test executable.
@@ -178,24 +165,18 @@ fn build_workspace_bins() -> PathBuf {
     dir
 }
 
-/// A child process, killed and reaped on drop. Its stderr goes to a log file.
+/// A child process of a test, launched by the shared launcher: killed and reaped on drop, its
+/// stderr in a log file that is removed unless the test panicked.
 pub struct Child {
-    name: String,
-    child: std::process::Child,
-    log: PathBuf,
-    status: Option<ExitStatus>,
+    launched: Launched,
 }
 
 impl Child {
     /// Spawns `bin args…`, stdout discarded, stderr to `<tmp>/<name>.log`.
     pub fn spawn(name: &str, bin: &Path, args: &[String], env: &[(&str, &str)]) -> Self {
         let log = std::env::temp_dir().join(format!("{}.log", unique(name)));
-        let file = std::fs::File::create(&log).expect("create child log");
         let mut cmd = Command::new(bin);
-        cmd.args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(file);
+        cmd.args(args);
         // The children must see only what the test gives them.
         for (k, _) in std::env::vars() {
             if k.starts_with("HOMEWARD_") {
@@ -206,65 +187,40 @@ impl Child {
         for (k, v) in env {
             cmd.env(k, v);
         }
-        let child = cmd
-            .spawn()
+        let launched = Launched::spawn(name, cmd, log, Stdout::Discard)
             .unwrap_or_else(|e| panic!("spawn {}: {e}", bin.display()));
-        Self {
-            name: name.to_owned(),
-            child,
-            log,
-            status: None,
-        }
+        Self { launched }
     }
 
     /// The child's name.
     pub fn name(&self) -> &str {
-        &self.name
+        self.launched.name()
     }
 
     /// The OS process id.
     pub fn pid(&self) -> u32 {
-        self.child.id()
+        self.launched.pid()
     }
 
     /// Sends a signal by name (`TERM`, `INT`, `STOP`, `CONT`) with `kill(1)`.
     pub fn signal(&self, sig: &str) {
-        let ok = Command::new("kill")
-            .args([format!("-{sig}"), self.pid().to_string()])
-            .status()
-            .map(|s| s.success())
-            .unwrap_or(false);
+        let ok = self.launched.signal(sig).unwrap_or(false);
         assert!(ok, "kill -{sig} {} failed", self.pid());
     }
 
     /// SIGKILL and reap.
     pub fn kill(&mut self) {
-        let _ = self.child.kill();
-        if let Ok(s) = self.child.wait() {
-            self.status = Some(s);
-        }
+        self.launched.kill();
     }
 
     /// The exit status if the process has ended.
     pub fn try_status(&mut self) -> Option<ExitStatus> {
-        if self.status.is_none() {
-            self.status = self.child.try_wait().ok().flatten();
-        }
-        self.status
+        self.launched.try_status()
     }
 
     /// Waits (polling) up to `timeout` for the exit; `None` if still running.
     pub fn wait_timeout(&mut self, timeout: Duration) -> Option<ExitStatus> {
-        let end = Instant::now() + timeout;
-        loop {
-            if let Some(s) = self.try_status() {
-                return Some(s);
-            }
-            if Instant::now() >= end {
-                return None;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        self.launched.wait_timeout(timeout)
     }
 
     /// Writes every thread's stack of the running child next to its log (with `gdb`, if the
@@ -273,7 +229,7 @@ impl Child {
         if self.try_status().is_some() {
             return None;
         }
-        let out = self.log.with_extension("stacks.txt");
+        let out = self.launched.log_path().with_extension("stacks.txt");
         let pid = self.pid().to_string();
         let dump = Command::new("timeout")
             .args([
@@ -295,26 +251,23 @@ impl Child {
 
     /// The child's stderr so far.
     pub fn log(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
+        self.launched.log()
     }
 
     /// The last `n` lines of the log.
     pub fn log_tail(&self, n: usize) -> String {
-        let log = self.log();
-        let lines: Vec<&str> = log.lines().collect();
-        lines[lines.len().saturating_sub(n)..].join("\n")
+        self.launched.log_tail(n)
     }
 }
 
 impl Drop for Child {
     fn drop(&mut self) {
-        if self.try_status().is_none() {
-            self.kill();
-        }
+        self.launched.kill();
+        let log = self.launched.log_path();
         if !std::thread::panicking() {
-            let _ = std::fs::remove_file(&self.log);
+            let _ = std::fs::remove_file(log);
         } else {
-            eprintln!("--- {} log kept at {}", self.name, self.log.display());
+            eprintln!("--- {} log kept at {}", self.name(), log.display());
         }
     }
 }

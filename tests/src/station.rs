@@ -188,11 +188,7 @@ impl StationUnderTest {
     /// The records of the durable log, read from the file; lines whose checksum or form is
     /// wrong (a write torn by a kill) are left out.
     pub fn log_records(&self) -> Vec<LogRecord> {
-        std::fs::read_to_string(&self.log_path)
-            .unwrap_or_default()
-            .lines()
-            .filter_map(|l| decode_line(l).ok())
-            .collect()
+        read_log(&self.log_path)
     }
 
     /// Queries the capacity with `params` (e.g. `robots=8;delta_t=120`): the reply or the
@@ -335,10 +331,7 @@ impl<T: DeserializeOwned> Feed<T> {
 
 /// Table 5.1's battery with discharge rate `k_e`.
 pub fn discharge(k_e: f64) -> Discharge {
-    Discharge {
-        k_e,
-        ..Discharge::of_table(&TABLE_5_1)
-    }
+    Discharge { k_e, ..TABLE_5_1 }
 }
 
 /// A scripted robot: publishes valid estimates of its own choosing on its estimate key.
@@ -434,4 +427,14 @@ impl FakeAgent {
 /// station's past (the station stamps liveliness departures with its own clock).
 pub fn script_base() -> f64 {
     homeward_transport::clock::wall_unix_now() - 3600.0
+}
+
+/// The records of a station's durable log file, through the log's own line decoder: lines
+/// whose checksum or form is wrong (a write torn by a kill) are left out.
+pub fn read_log(path: &Path) -> Vec<LogRecord> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| decode_line(l).ok())
+        .collect()
 }

@@ -25,7 +25,7 @@ use homeward_common::ids::FleetId;
 use homeward_common::keys;
 use homeward_common::occupancy::{ArrivalTracker, OccupancyConfig, OccupancyEvent, Separation};
 use homeward_common::wire::{self, Phase};
-use homeward_station::eventlog::{decode_line, LogRecord};
+use homeward_station::eventlog::LogRecord;
 use homeward_transport::{ZenohMode, ZenohSettings};
 use zenoh::Session;
 
@@ -542,11 +542,7 @@ impl Swarm {
 
     /// The station's durable log, one JSON value per good line.
     pub fn log_records(&self) -> Vec<LogRecord> {
-        std::fs::read_to_string(&self.log_path)
-            .unwrap_or_default()
-            .lines()
-            .filter_map(|l| decode_line(l).ok())
-            .collect()
+        crate::station::read_log(&self.log_path)
     }
 }
 

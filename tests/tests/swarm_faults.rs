@@ -48,7 +48,7 @@ fn pinned(robot: &str, incarnation: u64, seq: u64, stamp: f64, t_a: f64) -> Esti
         discharge: Discharge {
             k_e: SPEC.k_e,
             v_lb: V_LB,
-            ..Discharge::of_table(&TABLE_5_1)
+            ..TABLE_5_1
         },
     }
 }

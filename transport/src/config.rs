@@ -20,6 +20,7 @@
 
 use std::path::{Path, PathBuf};
 
+use homeward_common::check::ValueError;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
@@ -63,9 +64,21 @@ pub enum ConfigError {
         /// The rule broken, with the offending value.
         reason: String,
     },
+    /// A number out of its range (the core's range checks, named by the dotted field path).
+    #[error(transparent)]
+    Range(#[from] ValueError),
 }
 
 impl ConfigError {
+    /// The dotted path of the field refused, for a range or cross-field error.
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            Self::Invalid { field, .. } => Some(field),
+            Self::Range(e) => Some(e.name),
+            _ => None,
+        }
+    }
+
     /// An [`ConfigError::Invalid`] for `field`.
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Self::Invalid {

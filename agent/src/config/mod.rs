@@ -9,13 +9,12 @@ use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::agent::{AgentParams, Gains};
 pub use homeward_common::battery::BatterySettings;
 use homeward_common::battery::{ExponentialBattery, TABLE_5_1};
+use homeward_common::check::{loop_rate, non_negative, positive, ValueError};
 use homeward_common::estimator::power::PowerFitSettings;
 use homeward_common::estimator::EstimatorSettings;
-use homeward_common::homing::{
-    HomingError, HomingGains, HomingParams, ReturnNominal, ReturnPolicy, RobotModel,
-};
+use homeward_common::homing::{HomingError, HomingParams, HomingSettings};
 use homeward_common::ids::{FleetId, RobotId};
-use homeward_common::path::{PathError, Smoothing};
+use homeward_common::path::PathError;
 use homeward_common::peers::{PeerSite, PeerTableConfig};
 use homeward_common::power::{PowerError, ReturnStability};
 use homeward_common::site::StationSite;
@@ -66,7 +65,7 @@ pub struct AgentConfig {
     /// The charging station.
     pub station: StationSettings,
     /// FW2 (`mode = "path"`).
-    pub path: PathSettings,
+    pub path: HomingSettings,
     /// Zenoh.
     pub zenoh: ZenohSettings,
     /// The fleet's members by role (`[access]`: `robots`, `stations`, `dashboards`,
@@ -93,7 +92,7 @@ impl Default for AgentConfig {
             state_dir: None,
             power_fit: PowerFitSettings::default(),
             station: StationSettings::default(),
-            path: PathSettings::default(),
+            path: HomingSettings::default(),
             zenoh: ZenohSettings::default(),
             access: None,
             log: LogSettings::default(),
@@ -111,75 +110,10 @@ pub enum Mode {
     Path,
 }
 
-/// `[path]`: FW2's parameters, the core's `HomingParams` without the station (from
-/// `[station]`) and the speed limit (`model.u_max`), plus the return policy. Validated
-/// (Lemma 12 included) only when `mode = "path"`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PathSettings {
-    /// J, the energy budget `E_nom`. Default 12000.
-    pub e_nom: f64,
-    /// m/s, return speed `v_r` of the reference; `v_r ≤ sqrt(m0/m2) ≤ model.u_max`
-    /// (Lemma 12). Default 0.5.
-    pub v_r: f64,
-    /// m, tracking distance `d`, `0 < d < station.radius` (6.19). Default 0.15.
-    pub tracking: f64,
-    /// m, `δ_m ≤ δ − d` (6.30). Unset (default): `max(0, δ − d − lag_slack)`.
-    pub delta_m: Option<f64>,
-    /// m, lag beyond `d` the return still tolerates (a turning unicycle trails the reference
-    /// by more than `d`). Default 0.3.
-    pub lag_slack: f64,
-    /// 1/s, class-K gains `gamma_e`, `gamma_b`, `gamma_d` of (6.16), (6.18), (6.20). Default 1.
-    pub gains: HomingGains,
-    /// 1/s, `k_w` of (6.37). Default 10.
-    pub track_gain: f64,
-    /// m, the path freezes once the reference is this far along it (6.38); `< tracking`.
-    /// Default 0.05.
-    pub freeze_distance: f64,
-    /// `κ` of SPC (6.43), in (0, 1). Default 0.9.
-    pub kappa: f64,
-    /// J, kept back from `E_nom` for sampling (`P dt` per tick). Default 10.
-    pub energy_margin: f64,
-    /// Path smoothing (6.6)–(6.10): `sharpness` 1/m (10), `end_stretch` (20).
-    pub smoothing: Smoothing,
-    /// Motion and power model: `{ type = "unicycle", power = {...}, reserve = {...} }`
-    /// (default: the Scout Mini fit (6.75) + 20 W, handle 0.3 m) or
-    /// `{ type = "single_integrator", power = { m0, m1, m2 } }`.
-    pub robot: RobotModel,
-    /// `{ type = "es_cbf" }` (default) or `{ type = "threshold", tau = 0.3 }` (baseline 6.76).
-    pub policy: ReturnPolicy,
-    /// The nominal once the path is frozen: `"reference"` (default, follow the reference) or
-    /// `"mission"` (keep `u_nom`, as (6.41) is written).
-    pub return_nominal: ReturnNominal,
-}
-
-impl Default for PathSettings {
-    fn default() -> Self {
-        let h = HomingParams::default();
-        Self {
-            e_nom: h.e_nom,
-            v_r: h.v_r,
-            // Below the default station radius (0.3 m): (6.19) needs d < δ.
-            tracking: 0.15,
-            delta_m: h.delta_m,
-            lag_slack: h.lag_slack,
-            gains: h.gains,
-            track_gain: h.track_gain,
-            freeze_distance: h.freeze_distance,
-            kappa: h.kappa,
-            energy_margin: h.energy_margin,
-            smoothing: h.smoothing,
-            robot: h.robot,
-            policy: ReturnPolicy::EsCbf,
-            return_nominal: h.return_nominal,
-        }
-    }
-}
-
 /// The configuration field a core FW2 error is about.
 fn homing_field(e: &HomingError) -> String {
     match e {
-        HomingError::Invalid { field, .. } => match *field {
+        HomingError::Value(ValueError { name: field, .. }) => match *field {
             "station.radius" => "station.radius".to_owned(),
             f if f.starts_with("station.center") => "station.center".to_owned(),
             "tau" => "path.policy.tau".to_owned(),
@@ -188,16 +122,14 @@ fn homing_field(e: &HomingError) -> String {
         HomingError::Power(p) => match p {
             PowerError::ReturnSpeedUnstable { .. } => "path.v_r".to_owned(),
             PowerError::SpeedLimitTooLow { .. } => "model.u_max".to_owned(),
-            PowerError::NotFinite { name, .. } | PowerError::NotPositive { name, .. } => {
-                match *name {
-                    "v_r" => "path.v_r".to_owned(),
-                    "u_max" => "model.u_max".to_owned(),
-                    n => format!("path.robot.{n}"),
-                }
-            }
+            PowerError::Value(ValueError { name, .. }) => match *name {
+                "v_r" => "path.v_r".to_owned(),
+                "u_max" => "model.u_max".to_owned(),
+                n => format!("path.robot.{n}"),
+            },
             PowerError::TurningPowerDecreasing { .. } => "path.robot.power.omega_max".to_owned(),
         },
-        HomingError::Path(PathError::NotPositive { name, .. }) => {
+        HomingError::Path(PathError::Value(ValueError { name, .. })) => {
             match name.strip_prefix("turning.") {
                 Some(rest) => format!("path.robot.reserve.{rest}"),
                 None => format!("path.{name}"),
@@ -408,42 +340,9 @@ impl Default for ModelSettings {
 /// schedules the initial `V_m` and the capacity limit `δ_t,cr` of the robots in view).
 pub type StationSettings = StationSite;
 
-fn rate(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 && v <= 1000.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must be in (0, 1000] Hz, got {v}"),
-        ))
-    }
-}
-
-fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must be finite and > 0, got {v}"),
-        ))
-    }
-}
-
 fn battery(b: &BatterySettings, field: &str) -> Result<ExponentialBattery, ConfigError> {
     b.build()
         .map_err(|e| ConfigError::invalid(field, e.to_string()))
-}
-
-fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must be finite and >= 0, got {v}"),
-        ))
-    }
 }
 
 impl AgentConfig {
@@ -472,7 +371,6 @@ impl AgentConfig {
 
     /// FW2's parameters (validated, Lemma 12 included) and Lemma 12's figures.
     pub fn homing_params(&self) -> Result<(HomingParams, ReturnStability), ConfigError> {
-        let p = &self.path;
         let Some(u_max) = self.model.u_max else {
             return Err(ConfigError::invalid(
                 "model.u_max",
@@ -480,26 +378,11 @@ impl AgentConfig {
             ));
         };
         let h = HomingParams {
-            e_nom: p.e_nom,
-            v_r: p.v_r,
+            settings: self.path,
             u_max,
             station: self.station.charging_station(),
-            tracking: p.tracking,
-            delta_m: p.delta_m,
-            lag_slack: p.lag_slack,
-            gains: p.gains,
-            track_gain: p.track_gain,
-            freeze_distance: p.freeze_distance,
-            kappa: p.kappa,
-            energy_margin: p.energy_margin,
-            smoothing: p.smoothing,
-            robot: p.robot,
-            return_nominal: p.return_nominal,
         };
         let stability = h
-            .validate()
-            .map_err(|e| ConfigError::invalid(homing_field(&e), e.to_string()))?;
-        p.policy
             .validate()
             .map_err(|e| ConfigError::invalid(homing_field(&e), e.to_string()))?;
         Ok((h, stability))
@@ -616,14 +499,8 @@ impl DaemonConfig for AgentConfig {
 impl Validate for AgentConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         self.clock.validate("clock")?;
-        for settings in [self.estimator.validate(), self.power_fit.validate()] {
-            settings.map_err(|e| {
-                ConfigError::invalid(
-                    format!("{}.{}", e.section, e.name),
-                    format!("{} (got {})", e.why, e.value),
-                )
-            })?;
-        }
+        self.estimator.validate()?;
+        self.power_fit.validate()?;
         if self.power_fit.enabled && self.mode != Mode::Path {
             return Err(ConfigError::invalid(
                 "power_fit.enabled",
@@ -637,16 +514,16 @@ impl Validate for AgentConfig {
             ));
         }
         let c = &self.control;
-        rate("control.rate_hz", c.rate_hz)?;
+        loop_rate("control.rate_hz", c.rate_hz)?;
         positive("control.telemetry_timeout_s", c.telemetry_timeout_s)?;
         positive("control.nominal_timeout_s", c.nominal_timeout_s)?;
         non_negative("control.max_input_future_s", c.max_input_future_s)?;
         positive("control.frozen_after_s", c.frozen_after_s)?;
         positive("control.command_ttl_s", c.command_ttl_s)?;
-        rate("gossip.rate_hz", self.gossip.rate_hz)?;
-        rate("status.rate_hz", self.status.rate_hz)?;
+        loop_rate("gossip.rate_hz", self.gossip.rate_hz)?;
+        loop_rate("status.rate_hz", self.status.rate_hz)?;
         self.validate_peers()?;
-        positive("station.t_ch", self.station.t_ch)?;
+        self.station.validate()?;
         if self.model.fleet_size == 0 {
             return Err(ConfigError::invalid("model.fleet_size", "must be >= 1"));
         }

@@ -1,6 +1,7 @@
 //! Tests of the agent's configuration: layering, validation and the refusals.
 
 use super::*;
+use homeward_common::homing::RobotModel;
 use homeward_transport::config::{Loader, Override};
 
 #[test]

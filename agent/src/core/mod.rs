@@ -351,7 +351,7 @@ impl AgentCore {
             .map(|t| Vec2::new(t.position[0], t.position[1]));
         let (station, v_r) = match &self.framework {
             Framework::Voltage(v) => (v.params().station, v.params().v_r),
-            Framework::Path(p) => (p.params().station, p.params().v_r),
+            Framework::Path(p) => (p.params().station, p.params().settings.v_r),
         };
         let policy = self.cfg.control.on_telemetry_loss;
         let (u, mode) = match (policy, known) {

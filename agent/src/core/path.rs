@@ -86,15 +86,15 @@ impl PathMode {
     pub fn new(cfg: &AgentConfig) -> Result<Self, ConfigError> {
         let (params, stability) = cfg.homing_params()?;
         // The first path starts at the robot: reset on the first telemetry.
-        let homing = Homing::new(params, cfg.path.policy, params.station.center)
+        let homing = Homing::new(params, params.station.center)
             .map_err(|e| ConfigError::invalid("path", e.to_string()))?;
         let power_fit = cfg
             .power_fit
             .enabled
-            .then(|| PowerFit::new(params.robot.linear(), cfg.power_fit))
+            .then(|| PowerFit::new(params.settings.robot.linear(), cfg.power_fit))
             .transpose()
             .map_err(|e| ConfigError::invalid(format!("power_fit.{}", e.name), e.to_string()))?;
-        let map = match params.robot {
+        let map = match params.settings.robot {
             RobotModel::Unicycle { reserve, .. } => Some(HandleMap {
                 handle: reserve.handle,
                 ..HandleMap::default()
@@ -152,7 +152,12 @@ impl PathMode {
             .map(|p| Vec2::new(p[0], p[1]))
             .collect();
         // (6.47b) is checked at the nominal command: P(u_nom) of the straight-line model.
-        let nominal_power = self.params.robot.linear().power(self.nominal.norm());
+        let nominal_power = self
+            .params
+            .settings
+            .robot
+            .linear()
+            .power(self.nominal.norm());
         let admission =
             self.homing
                 .offer(&waypoints, sensed.position, sensed.energy, nominal_power);
@@ -229,7 +234,7 @@ impl PathMode {
         let inside = self.homing.arrived(sensed.position);
         if inside && self.was_inside == Some(false) {
             self.arrivals += 1;
-            let eoa = self.params.e_nom - sensed.energy;
+            let eoa = self.params.settings.e_nom - sensed.energy;
             self.energy_on_arrival = Some(eoa);
             if eoa < 0.0 {
                 tracing::error!(eoa, "arrived over the energy budget");
@@ -331,7 +336,7 @@ impl PathMode {
 
     /// W, the power model at the last command: `P_u(v, ω)` (6.51) or `P(‖u‖)` (6.5).
     fn model_power(&self) -> f64 {
-        match (self.params.robot, self.vw) {
+        match (self.params.settings.robot, self.vw) {
             (RobotModel::Unicycle { power, .. }, Some((v, w))) => power.power(v, w),
             (robot, _) => robot.linear().power(self.command.norm()),
         }
@@ -345,7 +350,7 @@ impl PathMode {
             heading: self.sensed.and_then(|s| s.heading),
             energy: self.sensed.map(|s| s.energy),
             power: self.sensed.map(|s| s.power),
-            e_nom: self.params.e_nom,
+            e_nom: self.params.settings.e_nom,
             policy: self.homing.policy(),
             step: self.step,
             min_h_e: self.min_h_e,
@@ -403,7 +408,7 @@ mod tests {
     fn the_power_fit_learns_from_the_reported_power() {
         use homeward_common::estimator::power::Lemma12;
         let mut p = with(&["power_fit.enabled=true", "path.v_r=0.5"]);
-        let configured = p.params().robot.linear();
+        let configured = p.params().settings.robot.linear();
         let heavy = homeward_common::power::PowerModel {
             m2: 4.0 * configured.m2,
             ..configured

@@ -6,7 +6,7 @@ use crate::status::AlarmKind;
 use homeward_common::battery::ExponentialBattery;
 use homeward_common::battery::TABLE_5_1;
 use homeward_common::ids::FleetId;
-use homeward_common::wire::{Discharge, Phase};
+use homeward_common::wire::Phase;
 use homeward_transport::config::{Loader, Override};
 
 fn config(sets: &[&str]) -> AgentConfig {
@@ -237,7 +237,7 @@ fn a_robot_short_of_energy_is_sent_home_at_full_speed_with_an_alarm() {
 
 /// An honest-looking peer estimate (consistent `t_a`) of `robot` at `stamp`.
 fn peer_estimate(robot: &str, seq: u64, stamp: f64, voltage: f64, v_m: f64) -> (String, Vec<u8>) {
-    let d = Discharge::of_table(&TABLE_5_1);
+    let d = TABLE_5_1;
     let b = ExponentialBattery::new(d.v0, d.k_b, d.k_e).expect("valid");
     let id = RobotId::new(robot).expect("id");
     let e = Estimate {

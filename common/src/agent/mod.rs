@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 mod params;
 
-use params::{finite, positive};
+use crate::check::{finite, non_negative, positive};
 pub use params::{table_5_1_params, AgentParams, Gains, StepError};
 
 /// The robot's own state at the start of the step.
@@ -277,13 +277,7 @@ impl Agent {
     pub fn set_reserve(&mut self, reserve: Option<Reserve>) -> Result<(), StepError> {
         if let Some(r) = reserve {
             r.battery.check_lower_bound(self.params.v_lb)?;
-            finite("reserve.voltage_margin", r.voltage_margin)?;
-            if r.voltage_margin < 0.0 {
-                return Err(StepError::NotPositive {
-                    name: "reserve.voltage_margin",
-                    value: r.voltage_margin,
-                });
-            }
+            non_negative("reserve.voltage_margin", r.voltage_margin)?;
         }
         self.reserve = reserve;
         Ok(())

@@ -5,6 +5,7 @@ use super::arrival_voltage;
 use crate::battery::TABLE_5_1;
 use crate::battery::{BatteryError, ExponentialBattery};
 use crate::cbf::{CbfError, ChargingStation};
+use crate::check::{finite, non_negative, positive, ValueError};
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -77,10 +78,8 @@ pub enum StepError {
     Battery(#[from] BatteryError),
     #[error(transparent)]
     Barrier(#[from] CbfError),
-    #[error("`{name}` must be finite (got {value})")]
-    NotFinite { name: &'static str, value: f64 },
-    #[error("`{name}` = {value} must be positive")]
-    NotPositive { name: &'static str, value: f64 },
+    #[error(transparent)]
+    Value(#[from] ValueError),
     #[error("`{name}` = {value} must lie in [{lo}, {hi}]")]
     OutOfRange {
         name: &'static str,
@@ -96,33 +95,11 @@ pub enum StepError {
     PeerNotFinite { peer: String },
 }
 
-pub(super) fn finite(name: &'static str, value: f64) -> Result<f64, StepError> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(StepError::NotFinite { name, value })
-    }
-}
-
-pub(super) fn positive(name: &'static str, value: f64) -> Result<f64, StepError> {
-    if finite(name, value)? > 0.0 {
-        Ok(value)
-    } else {
-        Err(StepError::NotPositive { name, value })
-    }
-}
-
 impl AgentParams {
     /// Check every parameter; the error names the first bad one.
     pub fn validate(&self) -> Result<(), StepError> {
         self.battery.check_lower_bound(self.v_lb)?;
-        finite("v_lb_margin", self.v_lb_margin)?;
-        if self.v_lb_margin < 0.0 {
-            return Err(StepError::NotPositive {
-                name: "v_lb_margin",
-                value: self.v_lb_margin,
-            });
-        }
+        non_negative("v_lb_margin", self.v_lb_margin)?;
         finite("v_m_max", self.v_m_max)?;
         if !(self.v_m_max > self.v_m_floor() && self.v_m_max < self.battery.v0()) {
             return Err(StepError::UpperGuard {

@@ -32,7 +32,7 @@ impl HeterogeneousCapacity {
         t_ch: f64,
         robots: Vec<RobotDischarge>,
     ) -> Result<Self, CapacityError> {
-        crate::battery::positive("v0", v0)?;
+        crate::check::positive("v0", v0).map_err(BatteryError::from)?;
         let t_ch = check_t_ch(t_ch)?;
         check_robots(robots.len() as u64)?;
         let mut seen = BTreeSet::new();
@@ -51,9 +51,9 @@ impl HeterogeneousCapacity {
             if let Err(source) = robot.battery.check_lower_bound(v_lb) {
                 // A `v_lb` that is bad for everyone is the fleet's error, not the robot's.
                 return Err(match source {
-                    BatteryError::NotFinite { .. }
-                    | BatteryError::NotPositive { .. }
-                    | BatteryError::LowerBoundAboveFull { .. } => CapacityError::Battery(source),
+                    BatteryError::Value(_) | BatteryError::LowerBoundAboveFull { .. } => {
+                        CapacityError::Battery(source)
+                    }
                     _ => CapacityError::Robot {
                         id: robot.id,
                         source,

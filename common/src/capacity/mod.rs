@@ -90,11 +90,8 @@ fn check_robots(robots: u64) -> Result<u32, CapacityError> {
 }
 
 fn check_t_ch(t_ch: f64) -> Result<f64, CapacityError> {
-    if t_ch.is_finite() && t_ch >= 0.0 {
-        Ok(t_ch)
-    } else {
-        Err(CapacityError::ChargingTime { value: t_ch })
-    }
+    crate::site::check_charging_time("t_ch", t_ch)
+        .map_err(|e| CapacityError::ChargingTime { value: e.value })
 }
 
 /// Check a requested separation: finite and positive.

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::battery::TABLE_5_1;
+use crate::check::ValueError;
 
 fn rel_close(got: f64, want: f64, rel: f64) -> bool {
     ((got - want) / want).abs() <= rel
@@ -417,17 +418,17 @@ fn capacity_invalid_inputs_are_named() {
     ));
     assert!(matches!(
         HeterogeneousCapacity::new(8.1, -7.2, 25.0, vec![robot("a", 0.0012, TABLE_5_1.k_b)]),
-        Err(CapacityError::Battery(BatteryError::NotPositive {
+        Err(CapacityError::Battery(BatteryError::Value(ValueError {
             name: "v_lb",
             ..
-        }))
+        })))
     ));
     assert!(matches!(
         HeterogeneousCapacity::new(f64::NAN, 7.2, 25.0, vec![robot("a", 0.0012, TABLE_5_1.k_b)]),
-        Err(CapacityError::Battery(BatteryError::NotFinite {
+        Err(CapacityError::Battery(BatteryError::Value(ValueError {
             name: "v0",
             ..
-        }))
+        })))
     ));
     assert!(matches!(
         HeterogeneousCapacity::new(8.1, 7.2, -3.0, vec![robot("a", 0.0012, TABLE_5_1.k_b)]),

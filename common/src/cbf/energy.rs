@@ -1,7 +1,8 @@
 //! The energy-sufficiency barrier `h_s` (5.7)–(5.9) with a moving `V_m` (5.31).
 
-use super::{finite, positive, Barrier, CbfError};
+use super::{Barrier, CbfError};
 use crate::battery::ExponentialBattery;
+use crate::check::{finite, positive};
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -114,17 +115,17 @@ mod tests {
         ));
         assert!(matches!(
             energy_barrier(&b, &s, 0.1, Vec2::new(f64::NAN, 0.0), 7.9, 7.3),
-            Err(CbfError::NotFinite {
+            Err(CbfError::Value(crate::check::ValueError {
                 name: "position.x",
                 ..
-            })
+            }))
         ));
         assert!(matches!(
             energy_barrier(&b, &s, 0.1, Vec2::new(1.0, 0.0), -1.0, 7.3),
-            Err(CbfError::NotPositive {
+            Err(CbfError::Value(crate::check::ValueError {
                 name: "voltage",
                 ..
-            })
+            }))
         ));
     }
 }

@@ -13,6 +13,8 @@ pub use coordination::{
 };
 pub use energy::{energy_barrier, ChargingStation};
 
+use crate::check::ValueError;
+
 /// A barrier function evaluated at the current state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Barrier {
@@ -39,28 +41,10 @@ impl Barrier {
 /// Why a barrier could not be evaluated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CbfError {
-    #[error("`{name}` must be finite (got {value})")]
-    NotFinite { name: &'static str, value: f64 },
     #[error("the robot is at the station centre (distance {distance} m): the return direction is undefined")]
     ZeroDistance { distance: f64 },
-    #[error("`{name}` = {value} must be positive")]
-    NotPositive { name: &'static str, value: f64 },
+    #[error(transparent)]
+    Value(#[from] ValueError),
     #[error(transparent)]
     Battery(#[from] crate::battery::BatteryError),
-}
-
-pub(crate) fn finite(name: &'static str, value: f64) -> Result<f64, CbfError> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(CbfError::NotFinite { name, value })
-    }
-}
-
-pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64, CbfError> {
-    if finite(name, value)? > 0.0 {
-        Ok(value)
-    } else {
-        Err(CbfError::NotPositive { name, value })
-    }
 }

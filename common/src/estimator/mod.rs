@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::Reserve;
 use crate::battery::{BatteryError, ExponentialBattery};
+use crate::check::{non_negative, positive, require, ValueError};
 use filter::{Correction, VoltageLevel};
 use fit::{DischargeFit, FitPrior};
 
@@ -103,126 +104,67 @@ impl Default for EstimatorSettings {
     }
 }
 
-/// A setting out of range, named with its section (`estimator`, `power_fit`).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{section}.{name} = {value}: {why}")]
-pub struct SettingsError {
-    pub section: &'static str,
-    pub name: &'static str,
-    pub value: f64,
-    pub why: &'static str,
-}
-
-impl SettingsError {
-    /// `Ok` when `ok` holds and `value` is finite; the named error otherwise.
-    pub(crate) fn check(
-        section: &'static str,
-        name: &'static str,
-        value: f64,
-        ok: bool,
-        why: &'static str,
-    ) -> Result<(), SettingsError> {
-        if ok && value.is_finite() {
-            Ok(())
-        } else {
-            Err(SettingsError {
-                section,
-                name,
-                value,
-                why,
-            })
-        }
-    }
-}
-
 impl EstimatorSettings {
     /// Check every setting; the error names the first bad one.
-    pub fn validate(&self) -> Result<(), SettingsError> {
-        let check = |name, value: f64, ok: bool, why| {
-            SettingsError::check("estimator", name, value, ok, why)
-        };
-        check(
-            "k_e_range",
+    pub fn validate(&self) -> Result<(), ValueError> {
+        require(
+            "estimator.k_e_range",
             self.k_e_range,
             self.k_e_range > 0.0 && self.k_e_range <= 2.0,
             "must lie in (0, 2]",
         )?;
-        check(
-            "k_b_std",
-            self.k_b_std,
-            self.k_b_std > 0.0,
-            "must be positive",
-        )?;
-        check("v0_std", self.v0_std, self.v0_std > 0.0, "must be positive")?;
-        check(
-            "sag_std",
-            self.sag_std,
-            self.sag_std > 0.0,
-            "must be positive",
-        )?;
-        check(
-            "noise_floor",
-            self.noise_floor,
-            self.noise_floor > 0.0,
-            "must be positive",
-        )?;
-        check(
-            "noise_std",
+        positive("estimator.k_b_std", self.k_b_std)?;
+        positive("estimator.v0_std", self.v0_std)?;
+        positive("estimator.sag_std", self.sag_std)?;
+        positive("estimator.noise_floor", self.noise_floor)?;
+        require(
+            "estimator.noise_std",
             self.noise_std,
             self.noise_std >= self.noise_floor,
             "must be at least noise_floor",
         )?;
-        check(
-            "forgetting",
+        require(
+            "estimator.forgetting",
             self.forgetting,
             self.forgetting > 0.0 && self.forgetting <= 1.0,
             "must lie in (0, 1]",
         )?;
         let g = self.grid_points as f64;
-        check(
-            "grid_points",
+        require(
+            "estimator.grid_points",
             g,
             (9..=401).contains(&self.grid_points),
             "must lie in 9..=401",
         )?;
-        check(
-            "credible_mass",
+        require(
+            "estimator.credible_mass",
             self.credible_mass,
             self.credible_mass > 0.5 && self.credible_mass < 1.0,
             "must lie in (0.5, 1)",
         )?;
-        check(
-            "bound_sigmas",
-            self.bound_sigmas,
-            self.bound_sigmas >= 0.0,
-            "must be >= 0",
-        )?;
-        check(
-            "window_s",
-            self.window_s,
-            self.window_s > 0.0,
-            "must be positive",
-        )?;
-        check(
-            "gate_sigmas",
+        non_negative("estimator.bound_sigmas", self.bound_sigmas)?;
+        positive("estimator.window_s", self.window_s)?;
+        require(
+            "estimator.gate_sigmas",
             self.gate_sigmas,
             self.gate_sigmas >= 2.0,
             "must be >= 2",
         )?;
-        check(
-            "ageing_allowance",
-            self.ageing_allowance,
-            self.ageing_allowance >= 0.0,
-            "must be >= 0",
-        )?;
-        check(
-            "spacing_guard",
+        non_negative("estimator.ageing_allowance", self.ageing_allowance)?;
+        require(
+            "estimator.spacing_guard",
             self.spacing_guard,
             (0.0..=MAX_SPACING_GUARD).contains(&self.spacing_guard),
             "must lie in [0, 0.2]",
         )?;
         let r = f64::from(self.refit_every);
-        check("refit_every", r, self.refit_every >= 1, "must be >= 1")
+        require(
+            "estimator.refit_every",
+            r,
+            self.refit_every >= 1,
+            "must be >= 1",
+        )?;
+        Ok(())
     }
 
     fn prior(&self, configured: &ExponentialBattery) -> FitPrior {

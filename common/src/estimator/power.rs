@@ -22,7 +22,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::SettingsError;
+use crate::check::{non_negative, positive, ValueError};
 use crate::power::PowerModel;
 
 /// Pseudo-samples of the noise prior.
@@ -66,40 +66,13 @@ impl Default for PowerFitSettings {
 
 impl PowerFitSettings {
     /// Check every setting; the error names the first bad one.
-    pub fn validate(&self) -> Result<(), SettingsError> {
-        let check = |name, value: f64, ok: bool, why| {
-            SettingsError::check("power_fit", name, value, ok, why)
-        };
-        check(
-            "prior_share",
-            self.prior_share,
-            self.prior_share > 0.0,
-            "must be positive",
-        )?;
-        check(
-            "memory_s",
-            self.memory_s,
-            self.memory_s > 0.0,
-            "must be positive",
-        )?;
-        check(
-            "noise_w",
-            self.noise_w,
-            self.noise_w > 0.0,
-            "must be positive",
-        )?;
-        check(
-            "bound_sigmas",
-            self.bound_sigmas,
-            self.bound_sigmas >= 0.0,
-            "must be >= 0",
-        )?;
-        check(
-            "max_turn_rate",
-            self.max_turn_rate,
-            self.max_turn_rate > 0.0,
-            "must be positive",
-        )
+    pub fn validate(&self) -> Result<(), ValueError> {
+        positive("power_fit.prior_share", self.prior_share)?;
+        positive("power_fit.memory_s", self.memory_s)?;
+        positive("power_fit.noise_w", self.noise_w)?;
+        non_negative("power_fit.bound_sigmas", self.bound_sigmas)?;
+        positive("power_fit.max_turn_rate", self.max_turn_rate)?;
+        Ok(())
     }
 }
 
@@ -175,7 +148,7 @@ pub struct PowerFit {
 
 impl PowerFit {
     /// A fit with the configured model as its prior.
-    pub fn new(prior: PowerModel, settings: PowerFitSettings) -> Result<Self, SettingsError> {
+    pub fn new(prior: PowerModel, settings: PowerFitSettings) -> Result<Self, ValueError> {
         settings.validate()?;
         Ok(Self {
             settings,

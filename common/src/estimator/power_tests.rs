@@ -119,5 +119,8 @@ fn implausible_and_turning_samples_are_left_out_and_counted() {
         ..PowerFitSettings::default()
     };
     let e = PowerFit::new(configured(), bad).expect_err("refused");
-    assert_eq!(e.to_string(), "power_fit.memory_s = 0: must be positive");
+    assert_eq!(
+        e.to_string(),
+        "`power_fit.memory_s` = 0: must be finite and > 0"
+    );
 }

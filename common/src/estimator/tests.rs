@@ -82,18 +82,27 @@ fn default_settings_are_valid_and_bad_ones_are_named() {
         forgetting: 0.0,
         ..EstimatorSettings::default()
     };
-    assert_eq!(bad.validate().map_err(|e| e.name), Err("forgetting"));
+    assert_eq!(
+        bad.validate().map_err(|e| e.name),
+        Err("estimator.forgetting")
+    );
     let bad = EstimatorSettings {
         noise_std: f64::NAN,
         ..EstimatorSettings::default()
     };
-    assert_eq!(bad.validate().map_err(|e| e.name), Err("noise_std"));
+    assert_eq!(
+        bad.validate().map_err(|e| e.name),
+        Err("estimator.noise_std")
+    );
     for guard in [-0.01, 0.25] {
         let bad = EstimatorSettings {
             spacing_guard: guard,
             ..EstimatorSettings::default()
         };
-        assert_eq!(bad.validate().map_err(|e| e.name), Err("spacing_guard"));
+        assert_eq!(
+            bad.validate().map_err(|e| e.name),
+            Err("estimator.spacing_guard")
+        );
     }
 }
 

@@ -105,7 +105,6 @@ pub struct HomingCounters {
 #[derive(Debug, Clone)]
 pub struct Homing {
     params: HomingParams,
-    policy: ReturnPolicy,
     stability: ReturnStability,
     filter: SafetyFilter,
     path: Option<Track>,
@@ -144,16 +143,16 @@ struct Track {
 
 impl Track {
     fn new(raw: Vec<Vec2>, params: &HomingParams) -> Result<Self, PathError> {
-        let smooth = SmoothPath::new(&raw, params.smoothing)?;
+        let smooth = SmoothPath::new(&raw, params.settings.smoothing)?;
         let mut turn = TurnProfile::default();
-        if let RobotModel::Unicycle { power, reserve } = &params.robot {
+        if let RobotModel::Unicycle { power, reserve } = &params.settings.robot {
             turn.rebuild(
                 &smooth,
                 power,
                 reserve,
-                params.v_r,
-                params.tracking,
-                params.tracking + params.lag_slack,
+                params.settings.v_r,
+                params.settings.tracking,
+                params.settings.tracking + params.settings.lag_slack,
             );
         }
         Ok(Self { raw, smooth, turn })
@@ -161,14 +160,14 @@ impl Track {
 
     fn refresh(&mut self, params: &HomingParams) -> Result<(), PathError> {
         self.smooth.rebuild(&self.raw)?;
-        if let RobotModel::Unicycle { power, reserve } = &params.robot {
+        if let RobotModel::Unicycle { power, reserve } = &params.settings.robot {
             self.turn.rebuild(
                 &self.smooth,
                 power,
                 reserve,
-                params.v_r,
-                params.tracking,
-                params.tracking + params.lag_slack,
+                params.settings.v_r,
+                params.settings.tracking,
+                params.settings.tracking + params.settings.lag_slack,
             );
         }
         Ok(())
@@ -178,16 +177,10 @@ impl Track {
 impl Homing {
     /// A controller for a robot at `position`; its first path is the straight line home,
     /// until a planner offers one.
-    pub fn new(
-        params: HomingParams,
-        policy: ReturnPolicy,
-        position: Vec2,
-    ) -> Result<Self, HomingError> {
+    pub fn new(params: HomingParams, position: Vec2) -> Result<Self, HomingError> {
         let stability = params.validate()?;
-        policy.validate()?;
         let mut homing = Self {
             params,
-            policy,
             stability,
             filter: SafetyFilter::new(FilterSettings::default()),
             path: None,
@@ -208,7 +201,7 @@ impl Homing {
     }
 
     pub fn policy(&self) -> ReturnPolicy {
-        self.policy
+        self.params.settings.policy
     }
 
     /// Lemma 12's figures for this configuration.
@@ -237,12 +230,12 @@ impl Homing {
 
     /// `ζ(s)` (6.38): the path no longer follows the robot.
     pub fn frozen(&self) -> bool {
-        match self.policy {
+        match self.params.settings.policy {
             ReturnPolicy::Threshold { .. } => self.baseline_eta.is_some(),
             ReturnPolicy::EsCbf => self
                 .path
                 .as_ref()
-                .is_some_and(|t| self.s * t.smooth.length() > self.params.freeze_distance),
+                .is_some_and(|t| self.s * t.smooth.length() > self.params.settings.freeze_distance),
         }
     }
 
@@ -267,7 +260,7 @@ impl Homing {
     /// `h_e` (6.15)/(6.56) of `track` at `s` with energy `energy` consumed. The rows enforce
     /// `h_e − energy_margin ≥ 0`.
     fn energy_barrier(&self, track: &Track, s: f64, energy: f64) -> f64 {
-        self.params.e_nom - energy - price(&self.params, track, s)
+        self.params.settings.e_nom - energy - price(&self.params, track, s)
     }
 
     /// Algorithm 2: admit `candidate` (robot first, station last) if the path is not frozen
@@ -297,15 +290,15 @@ impl Homing {
                 };
             }
         };
-        if self.policy == ReturnPolicy::EsCbf {
+        if self.params.settings.policy == ReturnPolicy::EsCbf {
             {
                 let h_e = self.energy_barrier(&track, self.s, energy);
                 // (6.47b) with η_nom = 0 and L̇ = 0 (w_1 is at the robot).
-                let h = h_e - self.params.energy_margin;
-                let ok = h >= 0.0 && -nominal_power >= -self.params.gains.gamma_e * h;
+                let h = h_e - self.params.settings.energy_margin;
+                let ok = h >= 0.0 && -nominal_power >= -self.params.settings.gains.gamma_e * h;
                 if !ok && self.path.is_some() {
                     self.counters.sequential += 1;
-                    let kappa = self.params.kappa;
+                    let kappa = self.params.settings.kappa;
                     if let Some(current) = self.path.as_mut() {
                         if current.raw.len() < crate::wire::MAX_PATH_WAYPOINTS {
                             current.raw = sequential_path(&current.raw, kappa);
@@ -335,14 +328,16 @@ impl Homing {
             // At the station centre: nothing to guard.
             return self.pass_through(input);
         };
-        let linear = p.robot.linear();
-        let c = linear.per_metre(p.v_r);
+        let linear = p.settings.robot.linear();
+        let c = linear.per_metre(p.settings.v_r);
         let l = track.smooth.length();
         let s = self.s;
 
-        if let ReturnPolicy::Threshold { tau } = self.policy {
-            if self.baseline_eta.is_none() && (p.e_nom - input.energy) / p.e_nom <= tau {
-                self.baseline_eta = Some(p.v_r / l);
+        if let ReturnPolicy::Threshold { tau } = self.params.settings.policy {
+            if self.baseline_eta.is_none()
+                && (p.settings.e_nom - input.energy) / p.settings.e_nom <= tau
+            {
+                self.baseline_eta = Some(p.settings.v_r / l);
             }
         }
         let frozen = self.frozen();
@@ -355,7 +350,7 @@ impl Homing {
         let xi = if frozen {
             Vec2::zeros()
         } else {
-            -p.track_gain * (w1 - x)
+            -p.settings.track_gain * (w1 - x)
         };
         let first = track.smooth.waypoints()[1] - track.smooth.waypoints()[0];
         let l_dot = if first.norm() > 0.0 {
@@ -366,23 +361,23 @@ impl Homing {
         let scratch = self.scratch.get_or_insert_with(|| track.clone());
         let (dxr_dt, dprice_dt) = path_drift(&p, track, scratch, xi, s);
 
-        let reserve_power = match p.robot {
+        let reserve_power = match p.settings.robot {
             RobotModel::Unicycle { .. } => track.turn.power(s),
             RobotModel::SingleIntegrator { .. } => 0.0,
         };
-        let delta_tilde = match p.robot {
+        let delta_tilde = match p.settings.robot {
             RobotModel::Unicycle { .. } => track.turn.value(s),
             RobotModel::SingleIntegrator { .. } => 0.0,
         };
         let h_e = self.energy_barrier(track, s, input.energy);
         let h_b = s;
-        let h_d = 0.5 * (p.tracking * p.tracking - e.norm_squared());
+        let h_d = 0.5 * (p.settings.tracking * p.settings.tracking - e.norm_squared());
 
         // Rows over z = [η, u_x, u_y].
         self.rows.clear();
         let tracking_row = Row {
             a: [e.dot(&tangent), -e.x, -e.y],
-            rhs: -p.gains.gamma_d * h_d - e.dot(&dxr_dt),
+            rhs: -p.settings.gains.gamma_d * h_d - e.dot(&dxr_dt),
             class: RowClass::PathTracking,
             stages: 0,
         };
@@ -406,7 +401,7 @@ impl Homing {
         };
         // Fallback command: follow the reference's velocity and close the gap, `ė = −γ_d e`,
         // which satisfies the tracking row whenever the speed limit allows it.
-        let follow = tangent * fallback_eta + dxr_dt - p.gains.gamma_d * e;
+        let follow = tangent * fallback_eta + dxr_dt - p.settings.gains.gamma_d * e;
         let chase = if follow.norm() > p.u_max {
             follow * (p.u_max / follow.norm())
         } else {
@@ -428,7 +423,7 @@ impl Homing {
         self.s = (s + eta * dt).clamp(0.0, 1.0);
         if !frozen {
             if let Some(track) = self.path.as_mut() {
-                track.raw[0] = x + (w1 - x) * (-p.track_gain * dt).exp();
+                track.raw[0] = x + (w1 - x) * (-p.settings.track_gain * dt).exp();
                 if track.refresh(&p).is_err() {
                     // w_1 reached the station: keep the last good smoothing.
                     track.raw[0] = w1;
@@ -448,7 +443,7 @@ impl Homing {
             l_dot,
             reserve: reserve_power,
             frozen,
-            returning: match self.policy {
+            returning: match self.params.settings.policy {
                 ReturnPolicy::EsCbf => eta > 0.0 && s > 0.0 || frozen,
                 ReturnPolicy::Threshold { .. } => self.baseline_eta.is_some(),
             },
@@ -466,13 +461,13 @@ impl Homing {
         h_b: f64,
     ) -> (f64, u8, f64) {
         let p = self.params;
-        match (self.policy, self.baseline_eta) {
+        match (self.params.settings.policy, self.baseline_eta) {
             (ReturnPolicy::EsCbf, _) => {
                 // (6.36)/(6.57): (cL + δ̃) η ≥ −γ_e h_e + P + c L̇ (1 − s), the last term
                 // measured with the reserve's own drift (see `path_drift`).
                 self.rows.push(Row {
                     a: [energy.price, 0.0, 0.0],
-                    rhs: -p.gains.gamma_e * (energy.h_e - p.energy_margin)
+                    rhs: -p.settings.gains.gamma_e * (energy.h_e - p.settings.energy_margin)
                         + energy.power
                         + energy.dprice_dt,
                     class: RowClass::PathEnergy,
@@ -480,7 +475,7 @@ impl Homing {
                 });
                 self.rows.push(Row {
                     a: [1.0, 0.0, 0.0],
-                    rhs: -p.gains.gamma_b * h_b,
+                    rhs: -p.settings.gains.gamma_b * h_b,
                     class: RowClass::PathProgress,
                     stages: 0b1,
                 });
@@ -491,7 +486,7 @@ impl Homing {
                 // Fallback: the reference keeps the pace the energy row demands (never
                 // backwards), and the robot chases it at full speed.
                 let energy_row = self.rows[0];
-                let pace = (energy_row.rhs / energy_row.a[0]).max(-p.gains.gamma_b * h_b);
+                let pace = (energy_row.rhs / energy_row.a[0]).max(-p.settings.gains.gamma_b * h_b);
                 (0.0, 1, pace)
             }
             (ReturnPolicy::Threshold { .. }, eta_b) => {
@@ -524,7 +519,7 @@ impl Homing {
         dxr_dt: Vec2,
     ) -> Vec2 {
         let p = self.params;
-        match (p.return_nominal, frozen) {
+        match (p.settings.return_nominal, frozen) {
             (ReturnNominal::Reference, true) => {
                 // Trail the reference by `d` along the path, the regime Proposition 2 prices
                 // (`δ_m = δ − d`): closing the gap instead would arrive early and waste
@@ -534,9 +529,9 @@ impl Homing {
                 } else {
                     Vec2::zeros()
                 };
-                let trail = x_r - p.tracking * along;
-                let follow =
-                    tangent * self.last_eta + dxr_dt - p.gains.gamma_d * (input.position - trail);
+                let trail = x_r - p.settings.tracking * along;
+                let follow = tangent * self.last_eta + dxr_dt
+                    - p.settings.gains.gamma_d * (input.position - trail);
                 if follow.norm() > p.u_max {
                     follow * (p.u_max / follow.norm())
                 } else {
@@ -597,9 +592,9 @@ impl Homing {
             eta: 0.0,
             s: self.s,
             reference: [input.position.x, input.position.y],
-            h_e: self.params.e_nom - input.energy,
+            h_e: self.params.settings.e_nom - input.energy,
             h_b: self.s,
-            h_d: 0.5 * self.params.tracking * self.params.tracking,
+            h_d: 0.5 * self.params.settings.tracking * self.params.settings.tracking,
             length: 0.0,
             remaining: 0.0,
             l_dot: 0.0,
@@ -614,8 +609,12 @@ impl Homing {
 /// J, what the barrier reserves for the way home from `p(s)`:
 /// `(P(v_r)/v_r)(L(1 − s) − δ_m) + ∫_s^1 δ̃` (6.15)/(6.56).
 fn price(params: &HomingParams, track: &Track, s: f64) -> f64 {
-    let c = params.robot.linear().per_metre(params.v_r);
-    let reserve = match params.robot {
+    let c = params
+        .settings
+        .robot
+        .linear()
+        .per_metre(params.settings.v_r);
+    let reserve = match params.settings.robot {
         RobotModel::Unicycle { .. } => track.turn.integral(s),
         RobotModel::SingleIntegrator { .. } => 0.0,
     };

@@ -21,8 +21,8 @@ pub enum PathError {
     NotFinite { index: usize },
     #[error("the path has zero length: every waypoint is at the same place")]
     ZeroLength,
-    #[error("`{name}` = {value} must be positive and finite")]
-    NotPositive { name: &'static str, value: f64 },
+    #[error(transparent)]
+    Value(#[from] crate::check::ValueError),
 }
 
 /// The logistic function `1/(1 + e^{−x})`, evaluated without overflow for any `x`: only

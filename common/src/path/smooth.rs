@@ -39,9 +39,7 @@ impl Smoothing {
             ("smoothing.sharpness", self.sharpness),
             ("smoothing.end_stretch", self.end_stretch),
         ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(PathError::NotPositive { name, value });
-            }
+            crate::check::positive(name, value)?;
         }
         Ok(())
     }

@@ -54,9 +54,7 @@ impl TurningReserve {
             ("turning.eps_omega", self.eps_omega),
             ("turning.sharpness", self.sharpness),
         ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(PathError::NotPositive { name, value });
-            }
+            crate::check::positive(name, value)?;
         }
         Ok(())
     }

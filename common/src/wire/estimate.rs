@@ -15,45 +15,18 @@ pub enum Phase {
     Charging,
 }
 
-/// The exponential discharge model `V(t) = V0 + k_b (e^{−k_e (t−t0)} − 1)` (5.6) the robot
-/// runs with, advertised so the station can compute its capacity figures ((5.38)–(5.41)).
-///
-/// Valid parameters: all finite and > 0, and `v0 − k_b < v_lb < v0`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Discharge {
-    /// V, full-battery voltage `V0`.
-    pub v0: f64,
-    /// V, model amplitude `k_b`.
-    pub k_b: f64,
-    /// 1/s, model rate `k_e`.
-    pub k_e: f64,
-    /// V, lowest admissible voltage `V_lb` (the threshold never to be crossed).
-    pub v_lb: f64,
-}
-
-impl Discharge {
-    /// The model of one of the thesis's tables ([`crate::battery::TABLE_5_1`], …).
-    pub const fn of_table(t: &crate::battery::BatteryTable) -> Self {
-        Self {
-            v0: t.v0,
-            k_b: t.k_b,
-            k_e: t.k_e,
-            v_lb: t.v_lb,
-        }
-    }
-
-    fn check_finite(&self) -> Result<(), WireError> {
-        finite("discharge.v0", self.v0)?;
-        finite("discharge.k_b", self.k_b)?;
-        finite("discharge.k_e", self.k_e)?;
-        finite("discharge.v_lb", self.v_lb)
-    }
+/// Every number of a [`Discharge`] finite (checked before any range, so NaN reads as NaN).
+fn discharge_finite(d: &Discharge) -> Result<(), WireError> {
+    finite("discharge.v0", d.v0)?;
+    finite("discharge.k_b", d.k_b)?;
+    finite("discharge.k_e", d.k_e)?;
+    finite("discharge.v_lb", d.v_lb)?;
+    Ok(())
 }
 
 impl Validate for Discharge {
     fn validate(&self) -> Result<(), WireError> {
-        self.check_finite()?;
+        discharge_finite(self)?;
         positive("discharge.v0", self.v0)?;
         positive("discharge.k_b", self.k_b)?;
         positive("discharge.k_e", self.k_e)?;
@@ -121,7 +94,7 @@ impl Estimate {
         finite("voltage", self.voltage)?;
         finite("v_m", self.v_m)?;
         finite("t_a", self.t_a)?;
-        self.discharge.check_finite()?;
+        discharge_finite(&self.discharge)?;
 
         stamp(self.stamp)?;
         position(["position[0]", "position[1]"], self.position)?;

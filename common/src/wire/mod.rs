@@ -46,6 +46,7 @@
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use crate::check::{finite, non_negative, positive, ValueError, FINITE};
 use crate::ids::{check_id, IdError, IdKind, RobotId};
 
 mod estimate;
@@ -53,6 +54,7 @@ mod robot_io;
 #[cfg(test)]
 mod tests;
 
+pub use crate::battery::Discharge;
 pub use estimate::*;
 pub use robot_io::*;
 
@@ -118,6 +120,18 @@ pub enum WireError {
     Id(#[from] IdError),
 }
 
+/// A NaN or ∞ is [`WireError::NonFinite`] (its own refusal reason); any other value out of
+/// range is [`WireError::Invalid`].
+impl From<ValueError> for WireError {
+    fn from(e: ValueError) -> Self {
+        if e.rule == FINITE || !e.value.is_finite() {
+            WireError::NonFinite { field: e.name }
+        } else {
+            invalid(e.name, format!("{}, got {}", e.rule, e.value))
+        }
+    }
+}
+
 /// A message that can check itself: finite numbers, physically possible values. Used by
 /// [`decode_json`] after parsing and by [`encode_json`] before sending.
 pub trait Validate {
@@ -128,36 +142,8 @@ pub trait Validate {
 // ---------------------------------------------------------------------------------------------
 // Field checks
 
-fn finite(field: &'static str, x: f64) -> Result<(), WireError> {
-    if x.is_finite() {
-        Ok(())
-    } else {
-        Err(WireError::NonFinite { field })
-    }
-}
-
 fn invalid(field: &'static str, reason: String) -> WireError {
     WireError::Invalid { field, reason }
-}
-
-/// Finite and > 0.
-fn positive(field: &'static str, x: f64) -> Result<(), WireError> {
-    finite(field, x)?;
-    if x > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, format!("must be > 0, got {x}")))
-    }
-}
-
-/// Finite and ≥ 0.
-fn non_negative(field: &'static str, x: f64) -> Result<(), WireError> {
-    finite(field, x)?;
-    if x >= 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, format!("must be >= 0, got {x}")))
-    }
 }
 
 /// Finite and |x| ≤ max.
@@ -174,7 +160,8 @@ fn bounded(field: &'static str, x: f64, max: f64, unit: &str) -> Result<(), Wire
 }
 
 fn stamp(x: f64) -> Result<(), WireError> {
-    non_negative("stamp", x)
+    non_negative("stamp", x)?;
+    Ok(())
 }
 
 fn position(field: [&'static str; 2], p: [f64; 2]) -> Result<(), WireError> {

@@ -14,7 +14,7 @@ pub(crate) fn sample() -> Estimate {
         v_m: 7.4,
         t_a: 310.2,
         phase: Phase::Mission,
-        discharge: Discharge::of_table(&TABLE_5_1),
+        discharge: TABLE_5_1,
     }
 }
 

@@ -9,6 +9,7 @@
 //! The API is deliberately small: [`MissionConfig`] (serde, strict) → [`Mission::new`] →
 //! [`Mission::nominal`] once per robot and control step, given a [`WorldView`].
 
+use homeward_common::check::{positive, ValueError};
 use homeward_common::filter::{
     FilterSettings, Objective, Resolution, Row, RowClass, SafetyFilter, SpeedLimit,
 };
@@ -244,8 +245,8 @@ pub struct MissionConfig {
 /// Invalid mission configuration or input.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MissionError {
-    #[error("mission parameter `{name}` = {value} must be finite and positive")]
-    NotPositive { name: &'static str, value: f64 },
+    #[error(transparent)]
+    Value(#[from] ValueError),
     #[error("`station.delta_safe` = {delta_safe} m must be at least the charging radius {radius} m (5.48)")]
     KeepOutInsideStation { delta_safe: f64, radius: f64 },
     #[error("`random_walk.sensors` must be at least 1")]
@@ -256,14 +257,6 @@ pub enum MissionError {
     ShortView { got: usize, needed: usize },
     #[error("waypoint ({x}, {y}) lies outside the arena")]
     WaypointOutside { x: f64, y: f64 },
-}
-
-fn positive(name: &'static str, value: f64) -> Result<(), MissionError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(MissionError::NotPositive { name, value })
-    }
 }
 
 impl MissionConfig {

@@ -4,6 +4,7 @@
 
 use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::battery::BatterySettings;
+use homeward_common::check::{loop_rate, positive};
 use homeward_common::homing::RobotModel;
 use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::site::StationSite;
@@ -138,31 +139,11 @@ impl RobotConfig {
     }
 }
 
-fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must be finite and > 0, got {v}"),
-        ))
-    }
-}
-
 impl Validate for RobotConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         self.clock.validate("clock")?;
-        for (field, v) in [
-            ("rate_hz", self.rate_hz),
-            ("status_rate_hz", self.status_rate_hz),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v <= 1000.0) {
-                return Err(ConfigError::invalid(
-                    field,
-                    format!("must be in (0, 1000] Hz, got {v}"),
-                ));
-            }
-        }
+        loop_rate("rate_hz", self.rate_hz)?;
+        loop_rate("status_rate_hz", self.status_rate_hz)?;
         let battery = self
             .battery
             .build()
@@ -189,8 +170,7 @@ impl Validate for RobotConfig {
             positive("kinematics.handle", handle)?;
         }
         positive("u_max", self.u_max)?;
-        positive("station.radius", self.station.radius)?;
-        positive("station.t_ch", self.station.t_ch)?;
+        self.station.validate()?;
         let arena = &self.arena;
         if !(arena.min[0] < arena.max[0] && arena.min[1] < arena.max[1]) {
             return Err(ConfigError::invalid(

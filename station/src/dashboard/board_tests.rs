@@ -6,7 +6,7 @@ use homeward_agent::status::StateView;
 use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::keys;
 use homeward_common::occupancy::OccupancyEvent;
-use homeward_common::wire::{self, CommandMode, Discharge, Estimate, Phase};
+use homeward_common::wire::{self, CommandMode, Estimate, Phase};
 
 use super::board::{Binding, Board, BoardConfig};
 use crate::eventlog::LogRecord;
@@ -46,7 +46,7 @@ fn heard(core: &mut StationCore, robot: &str, seq: u64, stamp: f64, voltage: f64
         v_m: V_M,
         t_a,
         phase: Phase::Mission,
-        discharge: Discharge::of_table(&TABLE_5_1),
+        discharge: TABLE_5_1,
     };
     let key = keys::estimate(&FleetId::new(FLEET).expect("id"), &e.robot);
     let mut events = Vec::new();

@@ -6,10 +6,11 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 
 use homeward_common::access::{rules_for, AccessSettings};
+use homeward_common::check::{finite, non_negative, positive, require};
 use homeward_common::ids::{FleetId, RobotId, StationId};
 use homeward_common::occupancy::OccupancyConfig;
 use homeward_common::peers::PeerTableConfig;
-use homeward_common::site::TABLE_5_1_T_CH;
+use homeward_common::site::{check_charging_time, COVERAGE_DELTA_T, TABLE_5_1_T_CH};
 use homeward_common::wire::{Discharge, Validate as _};
 use homeward_transport::config::Validate;
 use homeward_transport::logging::LogSettings;
@@ -108,7 +109,7 @@ impl Default for StationConfig {
             position: [0.0, 0.0],
             radius: 0.3,
             t_ch: TABLE_5_1_T_CH,
-            delta_t: 165.0,
+            delta_t: COVERAGE_DELTA_T,
             queue_ring: 0.3,
             queue_dwell: 5.0,
             stale_after: 10.0,
@@ -132,69 +133,20 @@ impl Default for StationConfig {
     }
 }
 
-fn check(
-    field: &str,
-    ok: bool,
-    rule: &str,
-    value: impl std::fmt::Display,
-) -> Result<(), ConfigError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(ConfigError::invalid(field, format!("{rule}, got {value}")))
-    }
-}
-
 impl Validate for StationConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         FleetId::new(self.fleet.as_str())
             .map_err(|e| ConfigError::invalid("fleet", e.to_string()))?;
         StationId::new(self.station.as_str())
             .map_err(|e| ConfigError::invalid("station", e.to_string()))?;
-        for (i, p) in self.position.iter().enumerate() {
-            check(
-                &format!("position[{i}]"),
-                p.is_finite(),
-                "must be finite",
-                p,
-            )?;
-        }
-        check(
-            "radius",
-            self.radius.is_finite() && self.radius > 0.0,
-            "must be finite and > 0 m",
-            self.radius,
-        )?;
-        check(
-            "t_ch",
-            self.t_ch.is_finite() && self.t_ch >= 0.0,
-            "must be finite and >= 0 s",
-            self.t_ch,
-        )?;
-        check(
-            "delta_t",
-            self.delta_t.is_finite() && self.delta_t > 0.0,
-            "must be finite and > 0 s",
-            self.delta_t,
-        )?;
-        check(
-            "queue_ring",
-            self.queue_ring.is_finite() && self.queue_ring >= 0.0,
-            "must be finite and >= 0 m",
-            self.queue_ring,
-        )?;
-        check(
-            "queue_dwell",
-            self.queue_dwell.is_finite() && self.queue_dwell >= 0.0,
-            "must be finite and >= 0 s",
-            self.queue_dwell,
-        )?;
-        check(
-            "stale_after",
-            self.stale_after.is_finite() && self.stale_after > 0.0,
-            "must be finite and > 0 s",
-            self.stale_after,
-        )?;
+        finite("position", self.position[0])?;
+        finite("position", self.position[1])?;
+        positive("radius", self.radius)?;
+        check_charging_time("t_ch", self.t_ch)?;
+        positive("delta_t", self.delta_t)?;
+        non_negative("queue_ring", self.queue_ring)?;
+        non_negative("queue_dwell", self.queue_dwell)?;
+        positive("stale_after", self.stale_after)?;
         for (i, m) in self.members.iter().enumerate() {
             RobotId::new(m.as_str())
                 .map_err(|e| ConfigError::invalid(format!("members[{i}]"), e.to_string()))?;
@@ -203,41 +155,22 @@ impl Validate for StationConfig {
             return Err(ConfigError::invalid("max_robots", "must be at least 1"));
         }
         if let Some(f) = self.max_future_s {
-            check(
-                "max_future_s",
-                f.is_finite() && f >= 0.0,
-                "must be finite and >= 0 s",
-                f,
-            )?;
+            non_negative("max_future_s", f)?;
         }
-        check(
-            "gossip_rate_hz",
-            self.gossip_rate_hz.is_finite() && self.gossip_rate_hz > 0.0,
-            "must be finite and > 0 Hz",
-            self.gossip_rate_hz,
-        )?;
+        positive("gossip_rate_hz", self.gossip_rate_hz)?;
         if let Some(w) = self.reconnect_window_s {
-            check(
-                "reconnect_window_s",
-                w.is_finite() && w >= 0.0,
-                "must be finite and >= 0 s",
-                w,
-            )?;
+            non_negative("reconnect_window_s", w)?;
         }
-        check(
+        let rate = self.status_rate_hz;
+        require(
             "status_rate_hz",
-            self.status_rate_hz.is_finite()
-                && self.status_rate_hz > 0.0
-                && self.status_rate_hz <= 100.0,
+            rate,
+            rate > 0.0 && rate <= 100.0,
             "must be in (0, 100] Hz",
-            self.status_rate_hz,
         )?;
-        check(
-            "stats_window",
-            self.stats_window >= 1,
-            "must be at least 1",
-            self.stats_window,
-        )?;
+        if self.stats_window == 0 {
+            return Err(ConfigError::invalid("stats_window", "must be at least 1"));
+        }
         if let Some(d) = &self.capacity_discharge {
             d.validate()
                 .map_err(|e| ConfigError::invalid("capacity_discharge", e.to_string()))?;

@@ -10,10 +10,7 @@ fn log() -> LogStatus {
 }
 
 fn disc(k_e: f64) -> Discharge {
-    Discharge {
-        k_e,
-        ..Discharge::of_table(&TABLE_5_1)
-    }
+    Discharge { k_e, ..TABLE_5_1 }
 }
 
 fn core() -> StationCore {

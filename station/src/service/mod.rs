@@ -63,8 +63,9 @@ impl Endpoints {
         let status_key = keys::station_status(fleet, station);
         let events_key = keys::station_events(fleet, station);
         let capacity_key = keys::station_capacity(fleet, station);
+        // `anyhow!` of zenoh's boxed error keeps it as the source, under our context.
         let declare = |what: &'static str, key: &str, e: zenoh::Error| {
-            anyhow::anyhow!("declaring the {what} on `{key}` failed: {e}")
+            anyhow::anyhow!(e).context(format!("declaring the {what} on `{key}` failed"))
         };
         let status_pub = session
             .declare_publisher(homeward_transport::keys::concrete(status_key.clone())?)

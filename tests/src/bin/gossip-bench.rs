@@ -29,7 +29,7 @@ use homeward_common::battery::TABLE_5_1;
 use homeward_common::ids::{FleetId, RobotId};
 use homeward_common::keys;
 use homeward_common::peers::{PeerTable, PeerTableConfig};
-use homeward_common::wire::{self, Discharge, Estimate, Phase};
+use homeward_common::wire::{self, Estimate, Phase};
 use homeward_tests::bench::{self, summary};
 use homeward_tests::pki::Pki;
 use homeward_transport::clock::wall_unix_now;
@@ -244,7 +244,7 @@ async fn measure(a: &Args, pki: Option<&Pki>) -> anyhow::Result<serde_json::Valu
         // (5.20) of the voltage and V_m below: a self-consistent estimate, as agents send.
         t_a: TABLE_5_1.battery().arrival_time(7.9, 7.4),
         phase: Phase::Mission,
-        discharge: Discharge::of_table(&TABLE_5_1),
+        discharge: TABLE_5_1,
     };
     let mut buf = Vec::with_capacity(128);
     let half = Duration::from_micros(a.interval_us / 2);

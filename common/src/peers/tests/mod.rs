@@ -14,10 +14,10 @@ mod sequence;
 mod verdicts;
 
 /// Table 5.1 of the thesis.
-const TABLE_5_1: Discharge = Discharge::of_table(&crate::battery::TABLE_5_1);
+const TABLE_5_1: Discharge = crate::battery::TABLE_5_1;
 
 /// Table 5.2 of the thesis: the faster discharge.
-const TABLE_5_2: Discharge = Discharge::of_table(&crate::battery::TABLE_5_2);
+const TABLE_5_2: Discharge = crate::battery::TABLE_5_2;
 
 fn id(s: &str) -> RobotId {
     RobotId::new(s).expect("valid id")

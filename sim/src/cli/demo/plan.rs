@@ -166,10 +166,9 @@ pub(super) fn find_bin(name: &str, flag: &str, explicit: Option<&Path>) -> anyho
     })
 }
 
-/// A free TCP port on 127.0.0.1 (bound, read, released).
+/// A free port on 127.0.0.1 (the shared launcher's).
 pub(super) fn free_port() -> anyhow::Result<u16> {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").context("binding 127.0.0.1:0")?;
-    Ok(l.local_addr().context("reading the bound port")?.port())
+    homeward_sim::launch::free_port().context("finding a free port on 127.0.0.1")
 }
 
 pub(super) fn endpoint(port: u16) -> String {
@@ -316,7 +315,7 @@ fn station_config(s: StationSpec<'_>) -> StationConfig {
         stale_after: (10.0 * s.gossip_period).max(10.0),
         status_rate_hz: 2.0,
         log_path: Some(s.args.out.join("station-events.log")),
-        capacity_discharge: Some(scenario.battery.discharge()),
+        capacity_discharge: Some(scenario.battery),
         zenoh: peer_session(s.port, None),
         clock: s.clock,
         dashboard: DashboardSettings {

@@ -1,21 +1,21 @@
-//! The demo's child processes: started in their own process groups, SIGKILLed and reaped on drop.
+//! The demo's child processes: started in their own process groups through the shared
+//! launcher ([`crate::launch`]), SIGKILLed and reaped on drop.
 
 use super::*;
+use homeward_sim::launch::{Launched, Stdout};
 
 /// One child process.
 pub(super) struct Proc {
-    pub(super) name: String,
-    pub(super) child: Option<Child>,
-    pub(super) log: PathBuf,
-    pub(super) status: Option<ExitStatus>,
+    launched: Launched,
     /// The demo asked it to stop (an exit is expected).
-    pub(super) stopping: bool,
+    stopping: bool,
 }
 
-/// Every child of the demo; SIGKILLed and reaped on drop (errors and panics included).
+/// Every child of the demo; each is SIGKILLed and reaped when dropped (errors and panics
+/// included).
 #[derive(Default)]
 pub(super) struct Procs {
-    pub(super) procs: Vec<Proc>,
+    procs: Vec<Proc>,
 }
 
 impl Procs {
@@ -26,24 +26,16 @@ impl Procs {
         args: &[&str],
         log: PathBuf,
     ) -> anyhow::Result<()> {
-        let out = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
-        let err = out.try_clone().context("duplicating the log file handle")?;
-        let child = Command::new(program)
-            .args(args)
+        let mut cmd = Command::new(program);
+        cmd.args(args)
             .env_remove("RUST_LOG")
-            .stdin(Stdio::null())
-            .stdout(out)
-            .stderr(err)
             // Its own process group: a terminal's Ctrl-C reaches the demo only, which stops
             // the children in order.
-            .process_group(0)
-            .spawn()
+            .process_group(0);
+        let launched = Launched::spawn(name, cmd, log, Stdout::Log)
             .with_context(|| format!("starting {name} (`{}`)", program.display()))?;
         self.procs.push(Proc {
-            name: name.to_owned(),
-            child: Some(child),
-            log,
-            status: None,
+            launched,
             stopping: false,
         });
         Ok(())
@@ -53,33 +45,31 @@ impl Procs {
     pub(super) fn reap(&mut self) -> Vec<(String, ExitStatus)> {
         let mut gone = Vec::new();
         for p in &mut self.procs {
-            let Some(c) = p.child.as_mut() else { continue };
-            if let Ok(Some(status)) = c.try_wait() {
-                p.status = Some(status);
-                p.child = None;
+            if let Some(status) = p.launched.try_status() {
                 if !p.stopping {
-                    gone.push((p.name.clone(), status));
+                    // Reported once: from now on its exit is known.
+                    p.stopping = true;
+                    gone.push((p.launched.name().to_owned(), status));
                 }
             }
         }
         gone
     }
 
+    /// Children not seen to exit (by [`Self::reap`] or [`Self::kill_all`]).
     pub(super) fn running(&self) -> usize {
-        self.procs.iter().filter(|p| p.child.is_some()).count()
+        self.procs
+            .iter()
+            .filter(|p| p.launched.exited().is_none())
+            .count()
     }
 
-    /// SIGTERM to every running child (`kill -TERM`: std has no safe signal call).
+    /// SIGTERM to every running child.
     pub(super) fn terminate(&mut self) {
         for p in &mut self.procs {
-            if let Some(c) = &p.child {
+            if p.launched.exited().is_none() {
                 p.stopping = true;
-                let _ = Command::new("kill")
-                    .arg("-TERM")
-                    .arg(c.id().to_string())
-                    .stdout(Stdio::null())
-                    .stderr(Stdio::null())
-                    .status();
+                let _ = p.launched.signal("TERM");
             }
         }
     }
@@ -87,35 +77,26 @@ impl Procs {
     /// SIGKILL and reap every running child.
     pub(super) fn kill_all(&mut self) {
         for p in &mut self.procs {
-            if let Some(mut c) = p.child.take() {
-                p.stopping = true;
-                let _ = c.kill();
-                if let Ok(s) = c.wait() {
-                    p.status = Some(s);
-                }
-            }
+            p.stopping = true;
+            p.launched.kill();
         }
     }
 
     pub(super) fn log_tail(&self, name: &str, lines: usize) -> String {
-        let Some(p) = self.procs.iter().find(|p| p.name == name) else {
-            return String::new();
-        };
-        let text = std::fs::read_to_string(&p.log).unwrap_or_default();
-        let all: Vec<&str> = text.lines().collect();
-        all[all.len().saturating_sub(lines)..].join("\n")
+        self.procs
+            .iter()
+            .find(|p| p.launched.name() == name)
+            .map(|p| p.launched.log_tail(lines))
+            .unwrap_or_default()
     }
 
     pub(super) fn exit_codes(&self) -> BTreeMap<String, Option<i32>> {
         self.procs
             .iter()
-            .map(|p| (p.name.clone(), p.status.and_then(|s| s.code())))
+            .map(|p| {
+                let code = p.launched.exited().and_then(|s| s.code());
+                (p.launched.name().to_owned(), code)
+            })
             .collect()
-    }
-}
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        self.kill_all();
     }
 }
