@@ -47,7 +47,7 @@ impl Kinematics {
 }
 
 /// The robot body: pose and kinematics.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Body {
     /// m, the controlled point (the handle point for a unicycle).
     pub position: Vec2,
@@ -56,8 +56,9 @@ pub struct Body {
     pub kinematics: Kinematics,
     /// m/s, speed limit on the controlled point.
     pub speed_limit: f64,
-    /// The motor-and-battery plant of a [`Kinematics::DifferentialDrive`] body.
-    drive: Option<DrivePlant>,
+    /// The motor-and-battery plant of a [`Kinematics::DifferentialDrive`] body (boxed: the
+    /// other bodies of a fleet stay small).
+    drive: Option<Box<DrivePlant>>,
 }
 
 impl Body {
@@ -75,6 +76,7 @@ impl Body {
                 )
                 .inspect_err(|e| tracing::warn!("differential drive not built: {e}"))
                 .ok()
+                .map(Box::new)
             }
             _ => None,
         };
@@ -89,7 +91,7 @@ impl Body {
 
     /// The differential drive's plant, if this body has one.
     pub fn drive(&self) -> Option<&DrivePlant> {
-        self.drive.as_ref()
+        self.drive.as_deref()
     }
 
     /// Put the controlled point at `p` (walls and obstacles push the body back); a

@@ -111,7 +111,7 @@ pub fn run(args: &DriveArgs) -> ExitCode {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e}");
-            let usage = matches!(e, DriveError::Parameter { .. } | DriveError::Step { .. });
+            let usage = matches!(e, DriveError::Parameter(_) | DriveError::Step { .. });
             return ExitCode::from(if usage { EXIT_USAGE } else { EXIT_FAILURE });
         }
     };

@@ -59,7 +59,7 @@ impl TwoCapacitorParams {
             ("r_e", self.r_e),
             ("r_t", self.r_t),
         ] {
-            super::positive(name, value)?;
+            homeward_common::check::positive(name, value)?;
         }
         Ok(())
     }

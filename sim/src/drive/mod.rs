@@ -12,6 +12,7 @@
 //! of it (RK4's real-axis stability limit is 2.79 `L/R`; tests check the closed loop's
 //! eigenvalues stay inside RK4's region at the default step). See `docs/drive.md`.
 
+use homeward_common::check::{positive, ValueError};
 use nalgebra::{SVector, Vector2};
 
 pub mod battery;
@@ -26,8 +27,8 @@ use motor::{DriveParams, RobotState, RobotVector};
 /// Errors of the drive plant and its study.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DriveError {
-    #[error("`{name}` = {value} must be finite and positive")]
-    Parameter { name: &'static str, value: f64 },
+    #[error(transparent)]
+    Parameter(#[from] ValueError),
     #[error(
         "step {dt} s must be positive and at most {max} s (half the electrical time constant L/R)"
     )]
@@ -36,15 +37,6 @@ pub enum DriveError {
     NonFinite { time: f64 },
     #[error("the reduced inertia SᵀMS is singular")]
     Singular,
-}
-
-/// Check one parameter is finite and positive.
-fn positive(name: &'static str, value: f64) -> Result<(), DriveError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(DriveError::Parameter { name, value })
-    }
 }
 
 /// The largest step, as a share of `L/R`.

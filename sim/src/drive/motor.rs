@@ -112,14 +112,9 @@ impl DriveParams {
             ("k_p", self.k_p),
         ];
         for (name, value) in positive {
-            super::positive(name, value)?;
+            homeward_common::check::positive(name, value)?;
         }
-        if !(self.com_offset.is_finite() && self.com_offset >= 0.0) {
-            return Err(DriveError::Parameter {
-                name: "com_offset",
-                value: self.com_offset,
-            });
-        }
+        homeward_common::check::non_negative("com_offset", self.com_offset)?;
         Ok(())
     }
 

@@ -230,8 +230,8 @@ fn start_on_path(cfg: &StudyConfig, handle: f64) -> Result<DrivePlant, DriveErro
 
 /// Track the rounded square with handle distance `handle` (m) for `cfg.duration`.
 pub fn run_handle(cfg: &StudyConfig, handle: f64) -> Result<HandleRun, DriveError> {
-    super::positive("k_d", cfg.k_d)?;
-    super::positive("duration", cfg.duration)?;
+    homeward_common::check::positive("k_d", cfg.k_d)?;
+    homeward_common::check::positive("duration", cfg.duration)?;
     let mut plant = start_on_path(cfg, handle)?;
     let v0 = plant.output_voltage();
     let steps = (cfg.duration / cfg.dt).round() as u64;
@@ -370,7 +370,7 @@ pub fn dominant_mode(b: &TwoCapacitorParams, i_max: f64) -> DominantMode {
 
 /// Run the whole study.
 pub fn run_study(cfg: &StudyConfig) -> Result<StudyReport, DriveError> {
-    super::positive("i_max", cfg.i_max)?;
+    homeward_common::check::positive("i_max", cfg.i_max)?;
     let mut runs = Vec::with_capacity(cfg.handles.len());
     for &l in &cfg.handles {
         tracing::debug!(handle = l, "drive study: running");
