@@ -10,8 +10,8 @@ use super::maze::Maze;
 use super::planner::HomingPlanner;
 use homeward_common::cbf::ChargingStation;
 use homeward_common::homing::{
-    Admission, Homing, HomingError, HomingInput, HomingParams, HomingSettings, ReturnPolicy,
-    RobotModel,
+    Admission, Homing, HomingError, HomingInput, HomingParams, HomingSettings, HomingStep,
+    ReturnPolicy, RobotModel,
 };
 use homeward_common::path::TurningReserve;
 use homeward_common::power::UnicyclePower;
@@ -234,15 +234,16 @@ pub fn run(
         let nominal = explorer.nominal(t, x, &knowledge);
         if t >= next_plan {
             next_plan = t + config.replan_period;
-            match planner.plan(&knowledge, x, maze.station) {
-                Some(path) => {
-                    let nominal_power = config.power.linear().power(nominal.norm());
-                    match homing.offer(&path, x, energy, nominal_power) {
-                        Admission::Invalid { .. } => out.plan_failures += 1,
-                        Admission::Admitted | Admission::Sequential { .. } | Admission::Frozen => {}
-                    }
-                }
-                None => out.plan_failures += 1,
+            let nominal_power = config.power.linear().power(nominal.norm());
+            if !offer_plan(
+                &planner,
+                &knowledge,
+                &mut homing,
+                maze.station,
+                x,
+                (energy, nominal_power),
+            ) {
+                out.plan_failures += 1;
             }
         }
         let step = homing.step(
@@ -260,12 +261,7 @@ pub fn run(
             .inputs(pose.heading, Vec2::new(step.u[0], step.u[1]));
         let true_power = config.power.power(v, w);
         energy += true_power * dt;
-        power = match config.power_feed {
-            PowerFeed::Measured => true_power,
-            PowerFeed::Model => {
-                config.power.linear().power(step.u[0].hypot(step.u[1])) + step.reserve
-            }
-        };
+        power = fed_power(config, &step, true_power);
         pose.advance(v, w, dt);
         t += dt;
         out.steps += 1;
@@ -304,6 +300,33 @@ pub fn run(
 }
 
 /// The run's periods are positive.
+/// Plans a path home from `x` over what is known and offers it at `(energy, nominal power)`;
+/// `false` when no path was found or the path was invalid.
+fn offer_plan(
+    planner: &HomingPlanner,
+    knowledge: &Knowledge,
+    homing: &mut Homing,
+    station: Vec2,
+    x: Vec2,
+    (energy, nominal_power): (f64, f64),
+) -> bool {
+    let Some(path) = planner.plan(knowledge, x, station) else {
+        return false;
+    };
+    match homing.offer(&path, x, energy, nominal_power) {
+        Admission::Invalid { .. } => false,
+        Admission::Admitted | Admission::Sequential { .. } | Admission::Frozen => true,
+    }
+}
+
+/// W, the power the energy row sees next step ([`PowerFeed`]).
+fn fed_power(config: &ExplorationConfig, step: &HomingStep, true_power: f64) -> f64 {
+    match config.power_feed {
+        PowerFeed::Measured => true_power,
+        PowerFeed::Model => config.power.linear().power(step.u[0].hypot(step.u[1])) + step.reserve,
+    }
+}
+
 fn check_periods(config: &ExplorationConfig) -> Result<(), ExplorationError> {
     for (field, value) in [
         ("dt", config.dt),

@@ -401,39 +401,10 @@ fn render_table(report: &CapacityReport) -> String {
     out
 }
 
-/// The exponential model's title (into `out`) and rows.
-fn exponential_rows(report: &CapacityReport, out: &mut String) -> Vec<Row> {
+/// The full discharge and the separation it allows: of the neediest robot for a
+/// heterogeneous fleet (Remark 9, (5.41)), of every robot otherwise ((5.38)).
+fn discharge_rows(report: &CapacityReport, heterogeneous: bool) -> Vec<Row> {
     let mut rows = Vec::new();
-    let heterogeneous = report.per_robot.is_some();
-    out.push_str(&format!(
-        "Station capacity: exponential battery model (thesis section 5.6), {} {}\n\n",
-        report.robots,
-        match (heterogeneous, report.robots) {
-            (true, _) => "robots with their own k_e, k_b (Remark 9)",
-            (false, 1) => "robot",
-            (false, _) => "identical robots",
-        }
-    ));
-    rows.push(row("robots N", report.robots.to_string(), "", ""));
-    if let Some(v) = report.k_e {
-        rows.push(row("discharge rate k_e", input(v), "1/s", "(5.6)"));
-    }
-    if let Some(v) = report.k_b {
-        rows.push(row("model span k_b", input(v), "V", "(5.6)"));
-    }
-    rows.push(row("full voltage V0", opt(report.v0, "-"), "V", "(5.6)"));
-    rows.push(row(
-        "lowest arrival voltage V_lb",
-        opt(report.v_lb, "-"),
-        "V",
-        "(5.28)",
-    ));
-    rows.push(row(
-        "charging time T_ch",
-        display_number(report.t_ch),
-        "s",
-        "",
-    ));
     if heterogeneous {
         let id = |x: &Option<RobotId>| x.as_ref().map(|i| i.to_string()).unwrap_or_default();
         rows.push(row(
@@ -469,6 +440,43 @@ fn exponential_rows(report: &CapacityReport, out: &mut String) -> Vec<Row> {
             "(5.38)",
         ));
     }
+    rows
+}
+
+/// The exponential model's title (into `out`) and rows.
+fn exponential_rows(report: &CapacityReport, out: &mut String) -> Vec<Row> {
+    let mut rows = Vec::new();
+    let heterogeneous = report.per_robot.is_some();
+    out.push_str(&format!(
+        "Station capacity: exponential battery model (thesis section 5.6), {} {}\n\n",
+        report.robots,
+        match (heterogeneous, report.robots) {
+            (true, _) => "robots with their own k_e, k_b (Remark 9)",
+            (false, 1) => "robot",
+            (false, _) => "identical robots",
+        }
+    ));
+    rows.push(row("robots N", report.robots.to_string(), "", ""));
+    if let Some(v) = report.k_e {
+        rows.push(row("discharge rate k_e", input(v), "1/s", "(5.6)"));
+    }
+    if let Some(v) = report.k_b {
+        rows.push(row("model span k_b", input(v), "V", "(5.6)"));
+    }
+    rows.push(row("full voltage V0", opt(report.v0, "-"), "V", "(5.6)"));
+    rows.push(row(
+        "lowest arrival voltage V_lb",
+        opt(report.v_lb, "-"),
+        "V",
+        "(5.28)",
+    ));
+    rows.push(row(
+        "charging time T_ch",
+        display_number(report.t_ch),
+        "s",
+        "",
+    ));
+    rows.extend(discharge_rows(report, heterogeneous));
     rows.push(row(
         if heterogeneous {
             "max charging time T_ch,cr = T_a,full,A/(N-1)"

@@ -128,26 +128,22 @@ impl RunArgs {
     /// The flag layer of the configuration.
     pub fn overrides(&self) -> Result<Vec<Override>, homeward_transport::ConfigError> {
         let mut o = Vec::new();
-        let path = |p: &PathBuf| p.display().to_string();
         if let Some(v) = &self.fleet {
             o.push(Override::flag("--fleet", "fleet", v.as_str()));
         }
         if let Some(v) = &self.station {
             o.push(Override::flag("--station", "station", v.as_str()));
         }
-        if !self.listen.is_empty() {
-            o.push(Override::flag(
-                "--listen",
-                "zenoh.listen",
-                strings(&self.listen),
-            ));
-        }
-        if !self.connect.is_empty() {
-            o.push(Override::flag(
-                "--connect",
-                "zenoh.connect",
-                strings(&self.connect),
-            ));
+        let lists = [
+            ("--listen", "zenoh.listen", &self.listen),
+            ("--connect", "zenoh.connect", &self.connect),
+            ("--member", "members", &self.members),
+            ("--zenoh-cfg", "zenoh.overrides", &self.zenoh_cfg),
+        ];
+        for (flag, field, v) in lists {
+            if !v.is_empty() {
+                o.push(Override::flag(flag, field, strings(v)));
+            }
         }
         if let Some(m) = self.mode {
             let m = match m {
@@ -156,20 +152,6 @@ impl RunArgs {
                 ZenohMode::Router => "router",
             };
             o.push(Override::flag("--mode", "zenoh.mode", m));
-        }
-        if !self.members.is_empty() {
-            o.push(Override::flag(
-                "--member",
-                "members",
-                strings(&self.members),
-            ));
-        }
-        if !self.zenoh_cfg.is_empty() {
-            o.push(Override::flag(
-                "--zenoh-cfg",
-                "zenoh.overrides",
-                strings(&self.zenoh_cfg),
-            ));
         }
         let floats = [
             ("--radius", "radius", self.radius),
@@ -197,17 +179,18 @@ impl RunArgs {
             let point = toml::Value::Array(vec![x.into(), y.into()]);
             o.push(Override::flag("--position", "position", point));
         }
-        if let Some(p) = &self.log_path {
-            o.push(Override::flag("--log-path", "log_path", path(p)));
+        let paths = [
+            ("--log-path", "log_path", &self.log_path),
+            ("--record", "dashboard.record", &self.record),
+            ("--state-dir", "state_dir", &self.state_dir),
+        ];
+        for (flag, field, p) in paths {
+            if let Some(p) = p {
+                o.push(Override::flag(flag, field, p.display().to_string()));
+            }
         }
         if let Some(a) = &self.http {
             o.push(Override::flag("--http", "dashboard.listen", a.as_str()));
-        }
-        if let Some(p) = &self.record {
-            o.push(Override::flag("--record", "dashboard.record", path(p)));
-        }
-        if let Some(p) = &self.state_dir {
-            o.push(Override::flag("--state-dir", "state_dir", path(p)));
         }
         if let Some(f) = self.log_format {
             let f = match f {

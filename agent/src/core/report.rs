@@ -186,6 +186,15 @@ impl AgentCore {
                 ),
             });
         }
+        self.path_alarms(now, &mut alarms);
+        self.voltage_alarms(now, &mut alarms);
+        self.peer_alarms(now, &mut alarms);
+        alarms
+    }
+
+    /// FW2's: with the fitted power model Lemma 12 fails, or the return costs more than its
+    /// reserve is priced for.
+    fn path_alarms(&self, now: f64, alarms: &mut Vec<Alarm>) {
         if let Some((r, s)) = self
             .path()
             .and_then(|p| p.power_report().map(|r| (r, p.stability())))
@@ -211,6 +220,11 @@ impl AgentCore {
                 });
             }
         }
+    }
+
+    /// FW1's: the battery fit at an end of its range, more robots than the separation allows,
+    /// the straight-return fallback.
+    fn voltage_alarms(&self, now: f64, alarms: &mut Vec<Alarm>) {
         if let Some(v) = self.voltage() {
             if let Some(r) = v.estimator().filter(|e| e.at_edge()).map(|e| e.report()) {
                 alarms.push(Alarm {
@@ -248,6 +262,10 @@ impl AgentCore {
                 });
             }
         }
+    }
+
+    /// The peer table's: duplicate ids, quarantined peers.
+    fn peer_alarms(&self, now: f64, alarms: &mut Vec<Alarm>) {
         for (robot, d) in self.table.duplicates() {
             alarms.push(Alarm {
                 kind: AlarmKind::DuplicateId,
@@ -276,6 +294,5 @@ impl AgentCore {
                 });
             }
         }
-        alarms
     }
 }

@@ -449,18 +449,15 @@ impl Agent {
     }
 
     /// Builds the objective and the rows of the QP (5.33) in `self.rows`.
-    fn assemble(
+    /// The pairwise barriers `h_cij` (5.23) with the peers that count for spacing, into
+    /// `self.pairs`; the nearest (lowest `h`) with its id, and how many peers counted.
+    fn pair_barriers(
         &mut self,
         input: &StepInput<'_>,
         own_t_a: f64,
         delta_t: f64,
-        b: &Barriers,
-    ) -> Assembly {
-        let (energy, lower, upper) = (&b.energy, &b.lower, &b.upper);
+    ) -> (Option<(f64, String)>, usize) {
         let p = &self.params;
-        let g = p.gains;
-        let v_m = input.state.v_m;
-        // Members of the composition (5.32): pairwise barriers with N'_i, then h_L and h_U.
         self.pairs.clear();
         let mut nearest: Option<(f64, String)> = None;
         let mut considered = 0;
@@ -472,7 +469,7 @@ impl Agent {
             considered += 1;
             let b = pair_barrier(
                 &p.battery,
-                v_m,
+                input.state.v_m,
                 own_t_a,
                 peer.t_a,
                 delta_t,
@@ -484,6 +481,22 @@ impl Agent {
             }
             self.pairs.push(b);
         }
+        (nearest, considered)
+    }
+
+    fn assemble(
+        &mut self,
+        input: &StepInput<'_>,
+        own_t_a: f64,
+        delta_t: f64,
+        b: &Barriers,
+    ) -> Assembly {
+        let (energy, lower, upper) = (&b.energy, &b.lower, &b.upper);
+        let g = self.params.gains;
+        let v_m = input.state.v_m;
+        // Members of the composition (5.32): pairwise barriers with N'_i, then h_L and h_U.
+        let (nearest, considered) = self.pair_barriers(input, own_t_a, delta_t);
+        let p = &self.params;
         let members = || {
             let pairs = self.pairs.iter().map(|b| (b, RowClass::Coordination));
             pairs.chain([(lower, RowClass::VmLower), (upper, RowClass::VmUpper)])

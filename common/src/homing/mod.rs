@@ -339,19 +339,8 @@ impl Homing {
         let tangent = track.smooth.tangent(s);
         let e = x - x_r;
 
-        // First-waypoint tracking (6.37) and its effect on L (6.32) and on x_r (6.34).
         let w1 = track.raw[0];
-        let xi = if frozen {
-            Vec2::zeros()
-        } else {
-            -p.settings.track_gain * (w1 - x)
-        };
-        let first = track.smooth.waypoints()[1] - track.smooth.waypoints()[0];
-        let l_dot = if first.norm() > 0.0 {
-            -first.normalize().dot(&xi)
-        } else {
-            0.0
-        };
+        let (xi, l_dot) = first_waypoint_motion(track, x, frozen, p.settings.track_gain);
         let scratch = self.scratch.get_or_insert_with(|| track.clone());
         let (dxr_dt, dprice_dt) = path_drift(&p, track, scratch, xi, s);
 
@@ -637,6 +626,23 @@ fn path_drift(
         (Some((xa, pa)), Some((xb, pb))) => ((xa - xb) / (2.0 * h), (pa - pb) / (2.0 * h)),
         _ => (Vec2::zeros(), 0.0),
     }
+}
+
+/// First-waypoint tracking (6.37): the velocity `ξ` of `w_1` toward the robot at `x` (none
+/// once frozen) and its effect on the length, `L̇` (6.32).
+fn first_waypoint_motion(track: &Track, x: Vec2, frozen: bool, gain: f64) -> (Vec2, f64) {
+    let xi = if frozen {
+        Vec2::zeros()
+    } else {
+        -gain * (track.raw[0] - x)
+    };
+    let first = track.smooth.waypoints()[1] - track.smooth.waypoints()[0];
+    let l_dot = if first.norm() > 0.0 {
+        -first.normalize().dot(&xi)
+    } else {
+        0.0
+    };
+    (xi, l_dot)
 }
 
 /// The baseline's pace `η = v_r / l` (6.76): set once `(E_nom − E)/E_nom ≤ τ` for a path of

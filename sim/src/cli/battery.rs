@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use homeward_sim::battery_campaign::{cell, CONDITIONS};
+use homeward_sim::battery_campaign::{cell, Condition, CONDITIONS};
 use homeward_sim::campaign::{run_campaign, write_json, CampaignConfig, Progress, ScenarioSummary};
 use homeward_sim::scenario::Scenario;
 
@@ -58,6 +58,51 @@ fn line(s: &ScenarioSummary) -> String {
     )
 }
 
+/// Every cell of the campaign: each scenario under each condition, the estimator off then on.
+fn cells(args: &BatteryArgs, conditions: &[&Condition]) -> Result<Vec<Scenario>, String> {
+    let mut scenarios = Vec::new();
+    for name in &args.scenarios {
+        let base = Scenario::built_in(name).map_err(|e| format!("--scenario {name}: {e}"))?;
+        for c in conditions {
+            for on in [false, true] {
+                let s = cell(&base, c, on, args.share, args.cycles)
+                    .map_err(|e| format!("{name} under {}: {e}", c.name))?;
+                scenarios.push(s);
+            }
+        }
+    }
+    Ok(scenarios)
+}
+
+/// Prints the off/on table of the summaries (in cell order); whether every cell with the
+/// estimator on keeps the claims.
+fn print_table(summaries: &[ScenarioSummary]) -> bool {
+    println!(
+        "| scenario | condition | off: runs V<V_lb | least V−V_lb | pairs after cycle 2 below δ_t − 1 % | least | on: runs V<V_lb | least V−V_lb | pairs below | least |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let mut ok = true;
+    for pair in summaries.chunks(2) {
+        let [off, on] = pair else { continue };
+        let mut parts = on.scenario.splitn(3, '.');
+        let (scenario, condition) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
+        let claimed = CONDITIONS
+            .iter()
+            .find(|c| c.name == condition)
+            .is_none_or(|c| c.spacing_claimed);
+        let mark = if claimed { "" } else { " (energy only)" };
+        println!(
+            "| {scenario} | {condition}{mark} | {} | {} |",
+            line(off),
+            line(on)
+        );
+        ok &= on.runs_with_voltage_violation == 0
+            && on.runs_completed == on.runs
+            && (!claimed || on.late_below_tolerance as f64 <= 0.01 * on.late_pairs as f64);
+    }
+    ok
+}
+
 /// Run the subcommand.
 pub fn run(args: &BatteryArgs) -> ExitCode {
     if args.seeds == 0 || args.threads == 0 || !(args.share > 0.0 && args.share <= 1.0) {
@@ -73,27 +118,13 @@ pub fn run(args: &BatteryArgs) -> ExitCode {
         eprintln!("error: no such condition (known: {})", known.join(", "));
         return ExitCode::from(EXIT_USAGE);
     }
-    let mut scenarios = Vec::new();
-    for name in &args.scenarios {
-        let base = match Scenario::built_in(name) {
-            Ok(s) => s,
-            Err(e) => {
-                eprintln!("error: --scenario {name}: {e}");
-                return ExitCode::from(EXIT_USAGE);
-            }
-        };
-        for c in &conditions {
-            for on in [false, true] {
-                match cell(&base, c, on, args.share, args.cycles) {
-                    Ok(s) => scenarios.push(s),
-                    Err(e) => {
-                        eprintln!("error: {name} under {}: {e}", c.name);
-                        return ExitCode::from(EXIT_USAGE);
-                    }
-                }
-            }
+    let scenarios = match cells(args, &conditions) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_USAGE);
         }
-    }
+    };
     let cfg = CampaignConfig {
         scenarios,
         seeds: (0..args.seeds).collect(),
@@ -122,29 +153,7 @@ pub fn run(args: &BatteryArgs) -> ExitCode {
             return ExitCode::from(EXIT_FAILURE);
         }
     };
-    println!(
-        "| scenario | condition | off: runs V<V_lb | least V−V_lb | pairs after cycle 2 below δ_t − 1 % | least | on: runs V<V_lb | least V−V_lb | pairs below | least |"
-    );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
-    let mut ok = true;
-    for pair in result.summaries.chunks(2) {
-        let [off, on] = pair else { continue };
-        let mut parts = on.scenario.splitn(3, '.');
-        let (scenario, condition) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
-        let claimed = CONDITIONS
-            .iter()
-            .find(|c| c.name == condition)
-            .is_none_or(|c| c.spacing_claimed);
-        let mark = if claimed { "" } else { " (energy only)" };
-        println!(
-            "| {scenario} | {condition}{mark} | {} | {} |",
-            line(off),
-            line(on)
-        );
-        ok &= on.runs_with_voltage_violation == 0
-            && on.runs_completed == on.runs
-            && (!claimed || on.late_below_tolerance as f64 <= 0.01 * on.late_pairs as f64);
-    }
+    let ok = print_table(&result.summaries);
     println!(
         "estimator on: no V < V_lb, and >= 99 % of the pairs after the second cycle within delta_t - 1 % (conditions not marked energy only): {}",
         if ok { "HOLD" } else { "FAIL" }

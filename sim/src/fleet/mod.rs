@@ -10,7 +10,10 @@ use super::gossip::{Estimate, Gossip};
 use super::mission::{random_point, Mission, Obstacle, WorldView};
 use super::plant::{BatteryPlant, Body, Dock, Kinematics};
 use super::scenario::{Scenario, ScenarioError};
-use homeward_common::agent::{Agent, OwnState, PeerView, Relaxation, StepError, StepInput};
+use homeward_common::agent::{
+    Agent, AgentParams, OwnState, PeerView, Relaxation, StepError, StepInput,
+};
+use homeward_common::battery::ExponentialBattery;
 use homeward_common::capacity::{exponential_delta_t_cr, separation_kept};
 use homeward_common::estimator::BatteryEstimator;
 use homeward_common::filter::Resolution;
@@ -160,6 +163,69 @@ fn place_robots(
     Ok(out)
 }
 
+/// Where and with what one robot of a fleet starts.
+struct RobotStart {
+    id: String,
+    position: Vec2,
+    heading: f64,
+    truth: ExponentialBattery,
+    v_m: f64,
+}
+
+impl Robot {
+    /// Robot `k` of scenario `s`: its agent with `params`, its body at the start pose, a full
+    /// true battery, the estimator if the scenario has one.
+    fn start(
+        s: &Scenario,
+        params: &AgentParams,
+        k: usize,
+        start: RobotStart,
+    ) -> Result<Self, SimError> {
+        let step_error = |source| SimError::Step {
+            robot: k,
+            time: 0.0,
+            source,
+        };
+        let mut agent = Agent::new(start.id, params.clone()).map_err(step_error)?;
+        if s.estimator.enabled {
+            agent
+                .set_spacing_guard(s.estimator.spacing_guard)
+                .map_err(step_error)?;
+        }
+        let heading = match s.body.kinematics {
+            Kinematics::SingleIntegrator => 0.0,
+            Kinematics::Unicycle { .. } | Kinematics::DifferentialDrive { .. } => start.heading,
+        };
+        let battery = BatteryPlant::full(start.truth, s.truth.noise_std);
+        let estimator = s
+            .estimator
+            .enabled
+            .then(|| BatteryEstimator::new(s.estimator, params.battery, params.v_lb))
+            .transpose()
+            .map_err(|e| step_error(e.into()))?;
+        let mut body = Body::new(start.position, heading, s.body.kinematics, s.agent.u_max);
+        body.recharge(battery.voltage);
+        Ok(Robot {
+            agent,
+            body,
+            measured: battery.voltage,
+            estimator,
+            load: 0.0,
+            battery,
+            dock: Dock::Free,
+            state: OwnState {
+                position: start.position,
+                voltage: start.truth.v0(),
+                v_m: start.v_m,
+                phase: Phase::Mission,
+            },
+            h_s: None,
+            h_c: f64::NAN,
+            t_a: f64::NAN,
+        })
+    }
+}
+
 impl Fleet {
     /// Build the fleet of `scenario` for `seed`. The scenario is validated; the capacity check
     /// is the caller's (a campaign may study infeasible `δ_t` on purpose).
@@ -183,56 +249,15 @@ impl Fleet {
         let ids: Vec<String> = (0..n).map(|k| format!("r{k}")).collect();
         let initial_v_m = s.initial_v_ms()?;
         let mut robots = Vec::with_capacity(n);
-        for (k, (p, heading)) in poses.iter().enumerate() {
-            let step_error = |source| SimError::Step {
-                robot: k,
-                time: 0.0,
-                source,
+        for (k, &(p, heading)) in poses.iter().enumerate() {
+            let start = RobotStart {
+                id: ids[k].clone(),
+                position: p,
+                heading,
+                truth: truths[k],
+                v_m: initial_v_m[k],
             };
-            let mut agent = Agent::new(ids[k].clone(), params.clone()).map_err(step_error)?;
-            if s.estimator.enabled {
-                agent
-                    .set_spacing_guard(s.estimator.spacing_guard)
-                    .map_err(step_error)?;
-            }
-            let heading = match s.body.kinematics {
-                Kinematics::SingleIntegrator => 0.0,
-                Kinematics::Unicycle { .. } | Kinematics::DifferentialDrive { .. } => *heading,
-            };
-            let v_m = initial_v_m[k];
-            let battery = BatteryPlant::full(truths[k], s.truth.noise_std);
-            let estimator = s
-                .estimator
-                .enabled
-                .then(|| BatteryEstimator::new(s.estimator, params.battery, params.v_lb))
-                .transpose()
-                .map_err(|e| SimError::Step {
-                    robot: k,
-                    time: 0.0,
-                    source: e.into(),
-                })?;
-            robots.push(Robot {
-                agent,
-                body: {
-                    let mut body = Body::new(*p, heading, s.body.kinematics, s.agent.u_max);
-                    body.recharge(battery.voltage);
-                    body
-                },
-                measured: battery.voltage,
-                estimator,
-                load: 0.0,
-                battery,
-                dock: Dock::Free,
-                state: OwnState {
-                    position: *p,
-                    voltage: truths[k].v0(),
-                    v_m,
-                    phase: Phase::Mission,
-                },
-                h_s: None,
-                h_c: f64::NAN,
-                t_a: f64::NAN,
-            });
+            robots.push(Robot::start(&s, &params, k, start)?);
         }
         let station = s.charging_station();
         let mission = Mission::new(

@@ -140,58 +140,7 @@ fn corridors(rng: &mut ChaCha8Rng) -> Grid {
             true,
         );
     }
-    // Edges: (cell, +x neighbour) and (cell, +y neighbour); `open` once knocked through.
-    let mut visited = [[false; N]; N];
-    let mut open_x = [[false; N]; N];
-    let mut open_y = [[false; N]; N];
-    let mut stack = vec![(0usize, 0usize)];
-    visited[0][0] = true;
-    while let Some(&(x, y)) = stack.last() {
-        let mut options = Vec::with_capacity(4);
-        if x + 1 < N && !visited[x + 1][y] {
-            options.push((x + 1, y));
-        }
-        if y + 1 < N && !visited[x][y + 1] {
-            options.push((x, y + 1));
-        }
-        if x > 0 && !visited[x - 1][y] {
-            options.push((x - 1, y));
-        }
-        if y > 0 && !visited[x][y - 1] {
-            options.push((x, y - 1));
-        }
-        let Some(&(nx, ny)) = options.choose(rng) else {
-            stack.pop();
-            continue;
-        };
-        if nx != x {
-            open_x[x.min(nx)][y] = true;
-        } else {
-            open_y[x][y.min(ny)] = true;
-        }
-        visited[nx][ny] = true;
-        stack.push((nx, ny));
-    }
-    // Loops: knock out some of the walls the tree kept, so there is more than one way home.
-    let mut closed: Vec<(bool, usize, usize)> = Vec::new();
-    for x in 0..N {
-        for y in 0..N {
-            if x + 1 < N && !open_x[x][y] {
-                closed.push((true, x, y));
-            }
-            if y + 1 < N && !open_y[x][y] {
-                closed.push((false, x, y));
-            }
-        }
-    }
-    closed.shuffle(rng);
-    for &(along_x, x, y) in closed.iter().take(14) {
-        if along_x {
-            open_x[x][y] = true;
-        } else {
-            open_y[x][y] = true;
-        }
-    }
+    let (open_x, open_y) = lattice_openings::<N>(rng);
     for x in 0..N {
         for y in 0..N {
             if open_x[x][y] {
@@ -225,13 +174,73 @@ fn corridors(rng: &mut ChaCha8Rng) -> Grid {
     g
 }
 
+/// Which walls of an `N × N` lattice are knocked through: `open_x[x][y]` between cell `(x, y)`
+/// and its +x neighbour, `open_y[x][y]` its +y one.
+type Openings<const N: usize> = ([[bool; N]; N], [[bool; N]; N]);
+
+/// A recursive-backtracker spanning tree over the lattice, then 14 more walls knocked through
+/// so that there is more than one way home.
+fn lattice_openings<const N: usize>(rng: &mut ChaCha8Rng) -> Openings<N> {
+    let mut visited = [[false; N]; N];
+    let mut open_x = [[false; N]; N];
+    let mut open_y = [[false; N]; N];
+    let mut stack = vec![(0usize, 0usize)];
+    visited[0][0] = true;
+    while let Some(&(x, y)) = stack.last() {
+        let mut options = Vec::with_capacity(4);
+        if x + 1 < N && !visited[x + 1][y] {
+            options.push((x + 1, y));
+        }
+        if y + 1 < N && !visited[x][y + 1] {
+            options.push((x, y + 1));
+        }
+        if x > 0 && !visited[x - 1][y] {
+            options.push((x - 1, y));
+        }
+        if y > 0 && !visited[x][y - 1] {
+            options.push((x, y - 1));
+        }
+        let Some(&(nx, ny)) = options.choose(rng) else {
+            stack.pop();
+            continue;
+        };
+        if nx != x {
+            open_x[x.min(nx)][y] = true;
+        } else {
+            open_y[x][y.min(ny)] = true;
+        }
+        visited[nx][ny] = true;
+        stack.push((nx, ny));
+    }
+    // Loops: knock out some of the walls the tree kept.
+    let mut closed: Vec<(bool, usize, usize)> = Vec::new();
+    for x in 0..N {
+        for y in 0..N {
+            if x + 1 < N && !open_x[x][y] {
+                closed.push((true, x, y));
+            }
+            if y + 1 < N && !open_y[x][y] {
+                closed.push((false, x, y));
+            }
+        }
+    }
+    closed.shuffle(rng);
+    for &(along_x, x, y) in closed.iter().take(14) {
+        if along_x {
+            open_x[x][y] = true;
+        } else {
+            open_y[x][y] = true;
+        }
+    }
+    (open_x, open_y)
+}
+
 /// Rooms: a binary space partition whose first two levels are corridors (two walls 2.5 m apart)
 /// and whose leaves are rooms; every wall has one or two 1.75 m doorways, and no later wall may
 /// butt onto a doorway.
 fn rooms(rng: &mut ChaCha8Rng) -> Grid {
     const MIN_ROOM: usize = 14;
     const CORRIDOR: usize = 10;
-    const DOOR: usize = 7;
     let mut g = empty_with_outer_wall();
     let mut walls: Vec<Rect> = Vec::new();
     let mut doors: Vec<Rect> = Vec::new();
@@ -299,35 +308,9 @@ fn rooms(rng: &mut ChaCha8Rng) -> Grid {
             vec![wall_at(s)]
         };
         for w in &new_walls {
-            let (a, b) = if vertical { (w.r0, w.r1) } else { (w.c0, w.c1) };
+            // Corridor walls get two doorways, room walls one (or two, 30 %).
             let count = if corridor || rng.gen_bool(0.3) { 2 } else { 1 };
-            let mut placed: Vec<usize> = Vec::new();
-            for _ in 0..20 {
-                if placed.len() == count {
-                    break;
-                }
-                let p = rng.gen_range(a..=b - DOOR);
-                if placed.iter().all(|&q| p.abs_diff(q) >= DOOR + 4) {
-                    placed.push(p);
-                }
-            }
-            for p in placed {
-                doors.push(if vertical {
-                    Rect {
-                        c0: w.c0,
-                        r0: p,
-                        c1: w.c1,
-                        r1: p + DOOR,
-                    }
-                } else {
-                    Rect {
-                        c0: p,
-                        r0: w.r0,
-                        c1: p + DOOR,
-                        r1: w.r1,
-                    }
-                });
-            }
+            doors.extend(doorways(rng, w, vertical, count));
         }
         walls.extend(new_walls);
         let (first, second) = if vertical {
@@ -357,6 +340,45 @@ fn rooms(rng: &mut ChaCha8Rng) -> Grid {
         g.fill_rect(d, false);
     }
     g
+}
+
+/// Cells, a doorway's width: 7 × 0.25 m = 1.75 m.
+const DOOR: usize = 7;
+
+/// Up to `count` doorways in wall `w` (vertical or not), at random places at least a doorway
+/// and 1 m apart (20 tries).
+fn doorways(rng: &mut ChaCha8Rng, w: &Rect, vertical: bool, count: usize) -> Vec<Rect> {
+    let (a, b) = if vertical { (w.r0, w.r1) } else { (w.c0, w.c1) };
+    let mut placed: Vec<usize> = Vec::new();
+    for _ in 0..20 {
+        if placed.len() == count {
+            break;
+        }
+        let p = rng.gen_range(a..=b - DOOR);
+        if placed.iter().all(|&q| p.abs_diff(q) >= DOOR + 4) {
+            placed.push(p);
+        }
+    }
+    placed
+        .into_iter()
+        .map(|p| {
+            if vertical {
+                Rect {
+                    c0: w.c0,
+                    r0: p,
+                    c1: w.c1,
+                    r1: p + DOOR,
+                }
+            } else {
+                Rect {
+                    c0: p,
+                    r0: w.r0,
+                    c1: p + DOOR,
+                    r1: w.r1,
+                }
+            }
+        })
+        .collect()
 }
 
 /// Cave: convex polygons and blobs (unions of discs), each at least 1.25 m from every other
