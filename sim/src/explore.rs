@@ -321,6 +321,78 @@ pub struct FrontierExplorer {
     seen: Vec<bool>,
 }
 
+/// Clusters of 8-connected usable frontier cells (reachable, not given up): each as (size,
+/// its cheapest cell, that cell's path cost). `seen` is scratch space.
+fn frontier_clusters(
+    cost: &[f64],
+    given_up: &[bool],
+    seen: &mut Vec<bool>,
+    knowledge: &Knowledge,
+    passable: &Grid,
+) -> Vec<(usize, Cell, f64)> {
+    let cols = knowledge.cols;
+    let usable = |c: Cell| {
+        let i = c.1 * cols + c.0;
+        cost[i].is_finite() && !given_up[i] && knowledge.is_frontier(c)
+    };
+    seen.clear();
+    seen.resize(cost.len(), false);
+    let mut clusters: Vec<(usize, Cell, f64)> = Vec::new();
+    for i in 0..cost.len() {
+        // `usable`, the cheap tests first: most cells are unreachable or inside.
+        if seen[i] || !cost[i].is_finite() || given_up[i] {
+            continue;
+        }
+        let c = passable.cell_at(i);
+        if !knowledge.is_frontier(c) {
+            continue;
+        }
+        seen[i] = true;
+        let mut stack = vec![c];
+        let (mut size, mut best) = (0, (c, cost[i]));
+        while let Some(f) = stack.pop() {
+            size += 1;
+            let fc = cost[passable.index(f)];
+            if fc < best.1 || (fc == best.1 && passable.index(f) < passable.index(best.0)) {
+                best = (f, fc);
+            }
+            for (m, _) in passable.neighbours8(f) {
+                let j = passable.index(m);
+                if !seen[j] && usable(m) {
+                    seen[j] = true;
+                    stack.push(m);
+                }
+            }
+        }
+        clusters.push((size, best.0, best.1));
+    }
+    clusters
+}
+
+/// The path from `position` through the A* `cells` (from `start`) to `target`, shortened by
+/// line of sight; at least two points.
+fn path_along(
+    passable: &Grid,
+    position: Vec2,
+    start: Cell,
+    target: Cell,
+    cells: &[Cell],
+) -> Vec<Vec2> {
+    let mut path = Vec::with_capacity(cells.len() + 1);
+    path.push(position);
+    let skip = usize::from(passable.cell_of(position) == Some(start));
+    path.extend(cells.iter().skip(skip).map(|&c| passable.centre(c)));
+    if path.len() < 2 {
+        path.push(passable.centre(target));
+    }
+    let mut path = shorten(passable, &path);
+    path.dedup();
+    if path.len() < 2 {
+        path.push(passable.centre(target));
+    }
+    path
+}
+
 impl FrontierExplorer {
     pub fn new(config: ExplorerConfig, seed: u64) -> Self {
         Self {
@@ -400,39 +472,8 @@ impl FrontierExplorer {
             let i = c.1 * cols + c.0;
             cost[i].is_finite() && !self.given_up[i] && knowledge.is_frontier(c)
         };
-        // Clusters of 8-connected usable frontier cells: (size, nearest cell, its path cost).
-        let seen = &mut self.seen;
-        seen.clear();
-        seen.resize(cost.len(), false);
-        let mut clusters: Vec<(usize, Cell, f64)> = Vec::new();
-        for i in 0..cost.len() {
-            // `usable`, the cheap tests first: most cells are unreachable or inside.
-            if seen[i] || !cost[i].is_finite() || self.given_up[i] {
-                continue;
-            }
-            let c = passable.cell_at(i);
-            if !knowledge.is_frontier(c) {
-                continue;
-            }
-            seen[i] = true;
-            let mut stack = vec![c];
-            let (mut size, mut best) = (0, (c, cost[i]));
-            while let Some(f) = stack.pop() {
-                size += 1;
-                let fc = cost[passable.index(f)];
-                if fc < best.1 || (fc == best.1 && passable.index(f) < passable.index(best.0)) {
-                    best = (f, fc);
-                }
-                for (m, _) in passable.neighbours8(f) {
-                    let j = passable.index(m);
-                    if !seen[j] && usable(m) {
-                        seen[j] = true;
-                        stack.push(m);
-                    }
-                }
-            }
-            clusters.push((size, best.0, best.1));
-        }
+        let mut clusters =
+            frontier_clusters(cost, &self.given_up, &mut self.seen, knowledge, passable);
         if clusters.iter().any(|c| c.0 >= MIN_CLUSTER) {
             clusters.retain(|c| c.0 >= MIN_CLUSTER);
         }
@@ -468,20 +509,8 @@ impl FrontierExplorer {
             self.given_up[target.1 * cols + target.0] = true;
             return;
         };
-        let mut path = Vec::with_capacity(cells.len() + 1);
-        path.push(position);
-        let skip = usize::from(passable.cell_of(position) == Some(start));
-        path.extend(cells.iter().skip(skip).map(|&c| passable.centre(c)));
-        if path.len() < 2 {
-            path.push(passable.centre(target));
-        }
-        let mut path = shorten(passable, &path);
-        path.dedup();
-        if path.len() < 2 {
-            path.push(passable.centre(target));
-        }
         self.target = Some(target);
-        self.path = path;
+        self.path = path_along(passable, position, start, target, &cells);
     }
 
     /// Head for the carrot: the current corner of the path, handed on to the next corner once

@@ -256,15 +256,7 @@ fn rooms(rng: &mut ChaCha8Rng) -> Grid {
     while let Some((room, depth)) = todo.pop() {
         let corridor = depth < 2;
         let thick = if corridor { 2 * WALL + CORRIDOR } else { WALL };
-        let vertical = match depth {
-            0 => true,
-            1 => false,
-            _ => match room.width().cmp(&room.height()) {
-                std::cmp::Ordering::Greater => true,
-                std::cmp::Ordering::Less => false,
-                std::cmp::Ordering::Equal => rng.gen_bool(0.5),
-            },
-        };
+        let vertical = splits_vertically(&room, depth, rng);
         let (lo, hi) = if vertical {
             (room.c0, room.c1)
         } else {
@@ -313,23 +305,7 @@ fn rooms(rng: &mut ChaCha8Rng) -> Grid {
             doors.extend(doorways(rng, w, vertical, count));
         }
         walls.extend(new_walls);
-        let (first, second) = if vertical {
-            (
-                Rect { c1: s, ..room },
-                Rect {
-                    c0: s + thick,
-                    ..room
-                },
-            )
-        } else {
-            (
-                Rect { r1: s, ..room },
-                Rect {
-                    r0: s + thick,
-                    ..room
-                },
-            )
-        };
+        let (first, second) = halves(&room, vertical, s, thick);
         todo.push((first, depth + 1));
         todo.push((second, depth + 1));
     }
@@ -340,6 +316,43 @@ fn rooms(rng: &mut ChaCha8Rng) -> Grid {
         g.fill_rect(d, false);
     }
     g
+}
+
+/// Whether `room` at partition depth `depth` is split by a vertical wall: the first corridor
+/// is vertical, the second horizontal, rooms split across their longer side (a coin for a
+/// square).
+fn splits_vertically(room: &Rect, depth: usize, rng: &mut ChaCha8Rng) -> bool {
+    match depth {
+        0 => true,
+        1 => false,
+        _ => match room.width().cmp(&room.height()) {
+            std::cmp::Ordering::Greater => true,
+            std::cmp::Ordering::Less => false,
+            std::cmp::Ordering::Equal => rng.gen_bool(0.5),
+        },
+    }
+}
+
+/// The two parts of `room` either side of a wall (or corridor) `thick` cells wide at `s`.
+fn halves(room: &Rect, vertical: bool, s: usize, thick: usize) -> (Rect, Rect) {
+    let room = *room;
+    if vertical {
+        (
+            Rect { c1: s, ..room },
+            Rect {
+                c0: s + thick,
+                ..room
+            },
+        )
+    } else {
+        (
+            Rect { r1: s, ..room },
+            Rect {
+                r0: s + thick,
+                ..room
+            },
+        )
+    }
 }
 
 /// Cells, a doorway's width: 7 × 0.25 m = 1.75 m.

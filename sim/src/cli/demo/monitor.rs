@@ -346,6 +346,13 @@ impl Monitor {
                 h_c
             );
         }
+        self.station_lines(&mut s);
+        s
+    }
+
+    /// The station's lines of the table: occupancy, arrivals, capacity, the last separations.
+    fn station_lines(&self, s: &mut String) {
+        use std::fmt::Write as _;
         match &self.station {
             Some(st) => {
                 let inside: Vec<String> = st
@@ -387,6 +394,5 @@ impl Monitor {
                 let _ = writeln!(s, "station: no status yet");
             }
         }
-        s
     }
 }
