@@ -2,8 +2,8 @@
 //! fields and config values. One error type, [`ValueError`], names the value, shows it and
 //! says the rule it broke, so that a refusal reads the same wherever it comes from.
 //!
-//! Every check refuses NaN and ±∞ first: a comparison with NaN is false, so `x > 0.0` alone
-//! would let `-NaN` through a negated test.
+//! Every check tests finiteness itself: NaN compares false both ways, so a rule written as
+//! `!(x < 0.0)` would let it through.
 
 /// A number outside its allowed range.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]

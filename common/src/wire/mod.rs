@@ -46,7 +46,7 @@
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use crate::check::{finite, non_negative, positive, ValueError, FINITE};
+use crate::check::{finite, non_negative, positive, ValueError};
 use crate::ids::{check_id, IdError, IdKind, RobotId};
 
 mod estimate;
@@ -124,7 +124,7 @@ pub enum WireError {
 /// range is [`WireError::Invalid`].
 impl From<ValueError> for WireError {
     fn from(e: ValueError) -> Self {
-        if e.rule == FINITE || !e.value.is_finite() {
+        if !e.value.is_finite() {
             WireError::NonFinite { field: e.name }
         } else {
             invalid(e.name, format!("{}, got {}", e.rule, e.value))

@@ -1,5 +1,5 @@
 //! The demo's child processes: started in their own process groups through the shared
-//! launcher ([`crate::launch`]), SIGKILLed and reaped on drop.
+//! launcher ([`homeward_sim::launch`]), SIGKILLed and reaped on drop.
 
 use super::*;
 use homeward_sim::launch::{Launched, Stdout};
