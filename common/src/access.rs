@@ -65,12 +65,41 @@ const ALL: [&str; 9] = [
 ];
 
 struct Rules {
+    /// The fleet's key root.
+    root: String,
     rules: Vec<Value>,
     subjects: Vec<Value>,
     policies: Vec<Value>,
+    /// What every member may do: read the fleet's keys, send on them.
+    member: Vec<String>,
 }
 
 impl Rules {
+    fn new(root: String) -> Self {
+        let mut r = Rules {
+            rules: Vec::new(),
+            subjects: Vec::new(),
+            policies: Vec::new(),
+            member: Vec::new(),
+            root,
+        };
+        let all = r.all();
+        let read = r.rule("read".into(), &READ, "ingress", all.clone());
+        let send = r.rule("send".into(), &ALL, "egress", all);
+        r.member = vec![read, send];
+        r
+    }
+
+    /// Every key of the fleet.
+    fn all(&self) -> Vec<String> {
+        vec![format!("{}/**", self.root)]
+    }
+
+    /// `rest` under the fleet's root.
+    fn key(&self, rest: &str) -> String {
+        format!("{}/{rest}", self.root)
+    }
+
     fn rule(&mut self, id: String, messages: &[&str], flow: &str, keys: Vec<String>) -> String {
         self.rules.push(json!({
             "id": id,
@@ -88,6 +117,68 @@ impl Rules {
             .push(json!({ "id": id, "cert_common_names": [cn] }));
         self.policies
             .push(json!({ "rules": rules, "subjects": [id] }));
+    }
+
+    /// A fleet member named `cn`: the member rules plus `own`.
+    fn member(&mut self, cn: &str, own: Vec<String>) {
+        let mut rules = self.member.clone();
+        rules.extend(own);
+        self.subject(cn, rules);
+    }
+
+    /// A robot's two members: its agent (its own keys, the command to its stack, its
+    /// liveliness) and its robot stack (telemetry, nominal, path, the simulator's keys).
+    fn robot(&mut self, robot: &RobotId) {
+        let keys = vec![
+            self.key(&format!("agent/{robot}/**")),
+            self.key(&format!("robot/{robot}/command")),
+        ];
+        let put = self.rule(
+            format!("agent.{robot}.put"),
+            &["put", "delete"],
+            "ingress",
+            keys,
+        );
+        let keys = vec![self.key(&format!("alive/agent/{robot}"))];
+        let token = self.rule(
+            format!("agent.{robot}.token"),
+            &["liveliness_token"],
+            "ingress",
+            keys,
+        );
+        self.member(&format!("agent.{robot}"), vec![put, token]);
+        let keys = vec![
+            self.key(&format!("robot/{robot}/telemetry")),
+            self.key(&format!("robot/{robot}/nominal")),
+            self.key(&format!("robot/{robot}/path")),
+            self.key(&format!("sim/{robot}/**")),
+        ];
+        let put = self.rule(
+            format!("robot.{robot}.put"),
+            &["put", "delete"],
+            "ingress",
+            keys,
+        );
+        self.member(&format!("robot.{robot}"), vec![put]);
+    }
+
+    /// A station: its own keys, its queryables and its liveliness.
+    fn station(&mut self, station: &StationId) {
+        let own = vec![self.key(&format!("station/{station}/**"))];
+        let put = self.rule(
+            format!("station.{station}.put"),
+            &["put", "delete", "declare_queryable", "reply"],
+            "ingress",
+            own,
+        );
+        let keys = vec![self.key(&format!("alive/station/{station}"))];
+        let token = self.rule(
+            format!("station.{station}.token"),
+            &["liveliness_token"],
+            "ingress",
+            keys,
+        );
+        self.member(&format!("station.{station}"), vec![put, token]);
     }
 }
 
@@ -120,77 +211,21 @@ impl AccessSettings {
         // Dashboards and routers are names of the same shape.
         check("dashboards", &self.dashboards, |d| RobotId::new(d))?;
         check("routers", &self.routers, |n| RobotId::new(n))?;
-        let root = fleet_root(fleet);
-        let all = vec![format!("{root}/**")];
-        let mut r = Rules {
-            rules: Vec::new(),
-            subjects: Vec::new(),
-            policies: Vec::new(),
-        };
-        let read = r.rule("read".into(), &READ, "ingress", all.clone());
-        let send = r.rule("send".into(), &ALL, "egress", all.clone());
-        let member = |own: Vec<String>| {
-            let mut v = vec![read.clone(), send.clone()];
-            v.extend(own);
-            v
-        };
+        let mut r = Rules::new(fleet_root(fleet));
         for robot in &robots {
-            let k = |rest: &str| format!("{root}/{rest}");
-            let agent_put = r.rule(
-                format!("agent.{robot}.put"),
-                &["put", "delete"],
-                "ingress",
-                vec![
-                    k(&format!("agent/{robot}/**")),
-                    k(&format!("robot/{robot}/command")),
-                ],
-            );
-            let agent_token = r.rule(
-                format!("agent.{robot}.token"),
-                &["liveliness_token"],
-                "ingress",
-                vec![k(&format!("alive/agent/{robot}"))],
-            );
-            r.subject(
-                &format!("agent.{robot}"),
-                member(vec![agent_put, agent_token]),
-            );
-            let stack_put = r.rule(
-                format!("robot.{robot}.put"),
-                &["put", "delete"],
-                "ingress",
-                vec![
-                    k(&format!("robot/{robot}/telemetry")),
-                    k(&format!("robot/{robot}/nominal")),
-                    k(&format!("robot/{robot}/path")),
-                    k(&format!("sim/{robot}/**")),
-                ],
-            );
-            r.subject(&format!("robot.{robot}"), member(vec![stack_put]));
+            r.robot(robot);
         }
         for station in &stations {
-            let own = vec![format!("{root}/station/{station}/**")];
-            let put = r.rule(
-                format!("station.{station}.put"),
-                &["put", "delete", "declare_queryable", "reply"],
-                "ingress",
-                own,
-            );
-            let token = r.rule(
-                format!("station.{station}.token"),
-                &["liveliness_token"],
-                "ingress",
-                vec![format!("{root}/alive/station/{station}")],
-            );
-            r.subject(&format!("station.{station}"), member(vec![put, token]));
+            r.station(station);
         }
         for d in &self.dashboards {
-            r.subject(&format!("dashboard.{d}"), member(Vec::new()));
+            r.member(&format!("dashboard.{d}"), Vec::new());
         }
         if !self.routers.is_empty() {
+            let all = r.all();
             let forward = r.rule("router.forward".into(), &ALL, "ingress", all);
             for n in &self.routers {
-                r.subject(&format!("router.{n}"), member(vec![forward.clone()]));
+                r.member(&format!("router.{n}"), vec![forward.clone()]);
             }
         }
         Ok(json!({

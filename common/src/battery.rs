@@ -68,6 +68,48 @@ pub const TABLE_5_2: Discharge = Discharge {
     ..TABLE_5_1
 };
 
+/// Some of a [`Discharge`]'s parameters, the rest to come from a base: a what-if query, the
+/// capacity calculator's flags, a scenario's partial `[battery]` table.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DischargeOverrides {
+    /// V, `V0`.
+    pub v0: Option<f64>,
+    /// V, `k_b`.
+    pub k_b: Option<f64>,
+    /// 1/s, `k_e`.
+    pub k_e: Option<f64>,
+    /// V, `V_lb`.
+    pub v_lb: Option<f64>,
+}
+
+impl DischargeOverrides {
+    /// Nothing given.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// Every parameter given: the discharge they make, without a base.
+    pub fn complete(&self) -> Option<Discharge> {
+        Some(Discharge {
+            v0: self.v0?,
+            k_b: self.k_b?,
+            k_e: self.k_e?,
+            v_lb: self.v_lb?,
+        })
+    }
+
+    /// `base` with the given parameters replaced.
+    pub fn over(&self, base: Discharge) -> Discharge {
+        Discharge {
+            v0: self.v0.unwrap_or(base.v0),
+            k_b: self.k_b.unwrap_or(base.k_b),
+            k_e: self.k_e.unwrap_or(base.k_e),
+            v_lb: self.v_lb.unwrap_or(base.v_lb),
+        }
+    }
+}
+
 impl Discharge {
     /// The model of one of the thesis's tables (which are valid).
     pub fn battery(&self) -> ExponentialBattery {
@@ -303,6 +345,31 @@ mod tests {
 
     fn table_5_1() -> ExponentialBattery {
         ExponentialBattery::new(8.1, 1.1911, 0.0012).expect("valid")
+    }
+
+    #[test]
+    fn overrides_replace_only_what_they_give() {
+        let none = DischargeOverrides::default();
+        assert!(none.is_empty());
+        assert_eq!(none.over(TABLE_5_1), TABLE_5_1);
+        assert_eq!(none.complete(), None);
+        let k_e = DischargeOverrides {
+            k_e: Some(0.00195),
+            ..none
+        };
+        assert_eq!(k_e.over(TABLE_5_1), TABLE_5_2);
+        assert_eq!(k_e.complete(), None);
+        let all = DischargeOverrides {
+            v0: Some(8.19),
+            k_b: Some(1.2411),
+            k_e: Some(0.00193),
+            v_lb: Some(7.2),
+        };
+        let fig_5_1 = all.complete().expect("every field given");
+        assert_eq!(all.over(TABLE_5_1), fig_5_1);
+        assert_eq!((fig_5_1.v0, fig_5_1.k_b), (8.19, 1.2411));
+        let toml_err = serde_json::from_str::<DischargeOverrides>(r#"{"k_e": 0.1, "kb": 1}"#);
+        assert!(toml_err.is_err(), "an unknown parameter is refused");
     }
 
     #[test]

@@ -9,11 +9,11 @@ use super::explore::{ExplorerConfig, FrontierExplorer, Knowledge, Lidar};
 use super::maze::Maze;
 use super::planner::HomingPlanner;
 use homeward_common::cbf::ChargingStation;
+use homeward_common::check::{positive, ValueError};
 use homeward_common::homing::{
     Admission, Homing, HomingError, HomingInput, HomingParams, HomingSettings, HomingStep,
     ReturnPolicy, RobotModel,
 };
-use homeward_common::path::TurningReserve;
 use homeward_common::power::UnicyclePower;
 use homeward_common::unicycle::{HandleMap, Pose};
 use homeward_common::Vec2;
@@ -33,16 +33,10 @@ pub struct ExplorationConfig {
     pub sortie_timeout: f64,
     /// s, the battery swap at the station.
     pub t_ch: f64,
-    /// J, `E_nom` (thesis §6.7: 12 kJ).
-    pub e_nom: f64,
-    /// m/s, `v_r`.
-    pub v_r: f64,
     /// m/s, the speed limit `u_max`.
     pub u_max: f64,
     /// m, charging radius `δ`.
     pub station_radius: f64,
-    /// m, tracking distance `d`.
-    pub tracking: f64,
     /// s, the planner's period `T`.
     pub replan_period: f64,
     /// m, obstacle clearance of the homing planner: the robot may trail the path by
@@ -52,12 +46,15 @@ pub struct ExplorationConfig {
     pub scan_period: f64,
     pub lidar: Lidar,
     pub explorer: ExplorerConfig,
+    /// The plant's true power `P_u(v, ω)` (what the battery pays).
     pub power: UnicyclePower,
     pub drive: HandleMap,
     /// What the energy row is fed as the current power `P`.
     pub power_feed: PowerFeed,
-    /// The filter's settings. `e_nom`, `v_r`, `tracking` and the robot model come from the
-    /// fields above, the policy from the run's method.
+    /// The filter's settings: `E_nom` (§6.7: 12 kJ), `v_r`, the tracking distance `d` and the
+    /// rest. `robot` is the filter's model of the plant: a unicycle whose reserve `handle` is
+    /// `drive.handle` (default: the same power surface as `power`). The policy comes from the
+    /// run's method.
     pub homing: HomingSettings,
 }
 
@@ -68,11 +65,8 @@ impl Default for ExplorationConfig {
             sorties: 2,
             sortie_timeout: 3600.0,
             t_ch: 10.0,
-            e_nom: 12_000.0,
-            v_r: 0.5,
             u_max: 1.0,
             station_radius: 1.0,
-            tracking: 0.5,
             replan_period: 2.0,
             clearance: 0.6,
             scan_period: 0.2,
@@ -81,7 +75,10 @@ impl Default for ExplorationConfig {
             power: UnicyclePower::default(),
             drive: HandleMap::default(),
             power_feed: PowerFeed::Measured,
-            homing: HomingSettings::default(),
+            homing: HomingSettings {
+                tracking: 0.5,
+                ..HomingSettings::default()
+            },
         }
     }
 }
@@ -90,19 +87,7 @@ impl ExplorationConfig {
     /// The filter parameters for a maze whose station is at `station`.
     pub fn homing_params(&self, station: Vec2) -> HomingParams {
         HomingParams {
-            settings: HomingSettings {
-                e_nom: self.e_nom,
-                v_r: self.v_r,
-                tracking: self.tracking,
-                robot: RobotModel::Unicycle {
-                    power: self.power,
-                    reserve: TurningReserve {
-                        handle: self.drive.handle,
-                        ..TurningReserve::default()
-                    },
-                },
-                ..self.homing
-            },
+            settings: self.homing,
             u_max: self.u_max,
             station: ChargingStation {
                 center: station,
@@ -185,12 +170,10 @@ pub struct ExplorationRun {
 pub enum ExplorationError {
     #[error(transparent)]
     Homing(#[from] HomingError),
-    #[error("`{field}` = {value}: {reason}")]
-    Invalid {
-        field: &'static str,
-        value: f64,
-        reason: &'static str,
-    },
+    #[error(transparent)]
+    Value(#[from] ValueError),
+    #[error("`homing.robot`: {0}")]
+    Robot(&'static str),
 }
 
 /// Run `method` in `maze` with `seed`.
@@ -200,106 +183,172 @@ pub fn run(
     method: Method,
     seed: u64,
 ) -> Result<ExplorationRun, ExplorationError> {
-    check_periods(config)?;
-    let mut params = config.homing_params(maze.station);
-    params.settings.policy = method.policy();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_f00d);
-    let handle = config.drive.handle;
-    let mut pose = Pose {
-        centre: maze.start,
-        heading: rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
-    };
-    let mut homing = Homing::new(params, pose.handle_point(handle))?;
-    let mut knowledge = Knowledge::new(&maze.grid);
-    knowledge.mark_free_disc(maze.start, 1.5);
-    knowledge.mark_free_disc(maze.station, 1.5);
-    let mut explorer = FrontierExplorer::new(config.explorer, seed);
-    let planner = HomingPlanner {
-        clearance: config.clearance,
-    };
-
-    let mut out = ExplorationRun::new(config, maze, method, seed);
-    let dt = config.dt;
-    let (mut t, mut energy, mut power) = (0.0, 0.0, config.power.power(0.0, 0.0));
-    let (mut next_scan, mut next_plan, mut sortie_start) = (0.0, 0.0, 0.0);
-    let mut sortie = 0;
-    while sortie < config.sorties {
-        let x = pose.handle_point(handle);
-        if t >= next_scan {
-            config
-                .lidar
-                .scan(&maze.grid, pose.centre, pose.heading, &mut knowledge);
-            next_scan = t + config.scan_period;
-        }
-        let nominal = explorer.nominal(t, x, &knowledge);
-        if t >= next_plan {
-            next_plan = t + config.replan_period;
-            let nominal_power = config.power.linear().power(nominal.norm());
-            if !offer_plan(
-                &planner,
-                &knowledge,
-                &mut homing,
-                maze.station,
-                x,
-                (energy, nominal_power),
-            ) {
-                out.plan_failures += 1;
-            }
-        }
-        let step = homing.step(
-            &HomingInput {
-                position: x,
-                energy,
-                power,
-                nominal,
-            },
-            dt,
-        );
-        out.min_h_e = out.min_h_e.min(step.h_e);
-        let (v, w) = config
-            .drive
-            .inputs(pose.heading, Vec2::new(step.u[0], step.u[1]));
-        let true_power = config.power.power(v, w);
-        energy += true_power * dt;
-        power = fed_power(config, &step, true_power);
-        pose.advance(v, w, dt);
-        t += dt;
-        out.steps += 1;
-        if maze.grid.occupied_at(pose.centre) {
-            out.wall_contacts += 1;
-        }
-        if t - sortie_start > config.sortie_timeout {
-            // Stranded: the run ends here, its return counted as a violation.
-            out.eoa.push(config.e_nom - energy);
-            out.violated = true;
-            out.timeouts += 1;
-            break;
-        }
-        if homing.arrived(pose.handle_point(handle)) && step.returning {
-            let eoa = config.e_nom - energy;
-            out.eoa.push(eoa);
-            out.violated |= eoa < 0.0;
-            sortie += 1;
-            // The swap: the robot waits at the station, then starts over with a full budget.
-            t += config.t_ch;
-            energy = 0.0;
-            power = config.power.power(0.0, 0.0);
-            sortie_start = t;
-            homing.reset(pose.handle_point(handle));
-            next_plan = t;
-        }
-    }
-    let c = homing.counters();
-    out.admitted = c.admitted;
-    out.sequential = c.sequential;
-    out.frozen_refusals = c.frozen_refusals;
-    out.fallbacks = c.fallbacks;
-    out.area = knowledge.area_covered();
-    out.time = t;
-    Ok(out)
+    let mut run = Run::new(config, maze, method, seed)?;
+    while run.sortie < config.sorties && run.tick() {}
+    Ok(run.finish())
 }
 
-/// The run's periods are positive.
+/// A run in progress: the robot, what it knows, its filter, and the clock.
+struct Run<'a> {
+    config: &'a ExplorationConfig,
+    maze: &'a Maze,
+    homing: Homing,
+    knowledge: Knowledge,
+    explorer: FrontierExplorer,
+    planner: HomingPlanner,
+    pose: Pose,
+    /// s, simulated time.
+    t: f64,
+    /// J, spent since the last swap.
+    energy: f64,
+    /// W, what the energy row is fed.
+    power: f64,
+    next_scan: f64,
+    next_plan: f64,
+    sortie_start: f64,
+    sortie: u32,
+    out: ExplorationRun,
+}
+
+impl<'a> Run<'a> {
+    fn new(
+        config: &'a ExplorationConfig,
+        maze: &'a Maze,
+        method: Method,
+        seed: u64,
+    ) -> Result<Self, ExplorationError> {
+        check(config)?;
+        let mut params = config.homing_params(maze.station);
+        params.settings.policy = method.policy();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_f00d);
+        let pose = Pose {
+            centre: maze.start,
+            heading: rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
+        };
+        let homing = Homing::new(params, pose.handle_point(config.drive.handle))?;
+        let mut knowledge = Knowledge::new(&maze.grid);
+        knowledge.mark_free_disc(maze.start, 1.5);
+        knowledge.mark_free_disc(maze.station, 1.5);
+        Ok(Self {
+            config,
+            maze,
+            homing,
+            knowledge,
+            explorer: FrontierExplorer::new(config.explorer, seed),
+            planner: HomingPlanner {
+                clearance: config.clearance,
+            },
+            pose,
+            t: 0.0,
+            energy: 0.0,
+            power: config.power.power(0.0, 0.0),
+            next_scan: 0.0,
+            next_plan: 0.0,
+            sortie_start: 0.0,
+            sortie: 0,
+            out: ExplorationRun::new(config, maze, method, seed),
+        })
+    }
+
+    /// The handle point, what the filter steers.
+    fn x(&self) -> Vec2 {
+        self.pose.handle_point(self.config.drive.handle)
+    }
+
+    /// One control step; `false` when the run ends early (a stranded sortie).
+    fn tick(&mut self) -> bool {
+        let (config, x) = (self.config, self.x());
+        if self.t >= self.next_scan {
+            config.lidar.scan(
+                &self.maze.grid,
+                self.pose.centre,
+                self.pose.heading,
+                &mut self.knowledge,
+            );
+            self.next_scan = self.t + config.scan_period;
+        }
+        let nominal = self.explorer.nominal(self.t, x, &self.knowledge);
+        if self.t >= self.next_plan {
+            self.replan(x, nominal);
+        }
+        let input = HomingInput {
+            position: x,
+            energy: self.energy,
+            power: self.power,
+            nominal,
+        };
+        let step = self.homing.step(&input, config.dt);
+        self.out.min_h_e = self.out.min_h_e.min(step.h_e);
+        let (v, w) = config
+            .drive
+            .inputs(self.pose.heading, Vec2::new(step.u[0], step.u[1]));
+        let true_power = config.power.power(v, w);
+        self.energy += true_power * config.dt;
+        self.power = fed_power(config, &step, true_power);
+        self.pose.advance(v, w, config.dt);
+        self.t += config.dt;
+        self.out.steps += 1;
+        if self.maze.grid.occupied_at(self.pose.centre) {
+            self.out.wall_contacts += 1;
+        }
+        if self.t - self.sortie_start > config.sortie_timeout {
+            // Stranded: the run ends here, its return counted as a violation.
+            self.out.eoa.push(config.homing.e_nom - self.energy);
+            self.out.violated = true;
+            self.out.timeouts += 1;
+            return false;
+        }
+        if self.homing.arrived(self.x()) && step.returning {
+            self.dock();
+        }
+        true
+    }
+
+    /// Every `T` seconds: a new path home, offered to the filter.
+    fn replan(&mut self, x: Vec2, nominal: Vec2) {
+        self.next_plan = self.t + self.config.replan_period;
+        let nominal_power = self.config.power.linear().power(nominal.norm());
+        let offer = (self.energy, nominal_power);
+        let station = self.maze.station;
+        if !offer_plan(
+            &self.planner,
+            &self.knowledge,
+            &mut self.homing,
+            station,
+            x,
+            offer,
+        ) {
+            self.out.plan_failures += 1;
+        }
+    }
+
+    /// Home: the energy on arrival is recorded, then the swap, then a new sortie.
+    fn dock(&mut self) {
+        let eoa = self.config.homing.e_nom - self.energy;
+        self.out.eoa.push(eoa);
+        self.out.violated |= eoa < 0.0;
+        self.sortie += 1;
+        // The robot waits at the station, then starts over with a full budget.
+        self.t += self.config.t_ch;
+        self.energy = 0.0;
+        self.power = self.config.power.power(0.0, 0.0);
+        self.sortie_start = self.t;
+        self.homing.reset(self.x());
+        self.next_plan = self.t;
+    }
+
+    fn finish(mut self) -> ExplorationRun {
+        let c = self.homing.counters();
+        self.out.admitted = c.admitted;
+        self.out.sequential = c.sequential;
+        self.out.frozen_refusals = c.frozen_refusals;
+        self.out.fallbacks = c.fallbacks;
+        self.out.area = self.knowledge.area_covered();
+        self.out.time = self.t;
+        self.out
+    }
+}
+
 /// Plans a path home from `x` over what is known and offers it at `(energy, nominal power)`;
 /// `false` when no path was found or the path was invalid.
 fn offer_plan(
@@ -327,22 +376,22 @@ fn fed_power(config: &ExplorationConfig, step: &HomingStep, true_power: f64) -> 
     }
 }
 
-fn check_periods(config: &ExplorationConfig) -> Result<(), ExplorationError> {
-    for (field, value) in [
-        ("dt", config.dt),
-        ("scan_period", config.scan_period),
-        ("replan_period", config.replan_period),
-        ("sortie_timeout", config.sortie_timeout),
-    ] {
-        if !(value.is_finite() && value > 0.0) {
-            return Err(ExplorationError::Invalid {
-                field,
-                value,
-                reason: "must be positive",
-            });
-        }
+/// The run's periods are positive, and the filter models the robot that runs: a unicycle
+/// with its handle point where the drive puts it.
+fn check(config: &ExplorationConfig) -> Result<(), ExplorationError> {
+    positive("dt", config.dt)?;
+    positive("scan_period", config.scan_period)?;
+    positive("replan_period", config.replan_period)?;
+    positive("sortie_timeout", config.sortie_timeout)?;
+    match config.homing.robot {
+        RobotModel::Unicycle { reserve, .. } if reserve.handle == config.drive.handle => Ok(()),
+        RobotModel::Unicycle { .. } => Err(ExplorationError::Robot(
+            "`reserve.handle` must equal `drive.handle`",
+        )),
+        RobotModel::SingleIntegrator { .. } => Err(ExplorationError::Robot(
+            "the maze robot is a unicycle: `type = \"unicycle\"`",
+        )),
     }
-    Ok(())
 }
 
 impl ExplorationRun {
@@ -352,7 +401,7 @@ impl ExplorationRun {
             maze: maze.name.clone(),
             seed,
             method,
-            v_r: config.v_r,
+            v_r: config.homing.v_r,
             eoa: Vec::with_capacity(config.sorties as usize),
             violated: false,
             timeouts: 0,

@@ -27,6 +27,7 @@
 
 pub mod battery_campaign;
 pub mod campaign;
+pub mod demo_report;
 pub mod drive;
 pub mod exploration;
 pub mod explore;

@@ -211,10 +211,8 @@ fn run_jobs(
     let total = jobs.len();
     let one = |job: &Job| {
         let maze = &config.mazes[job.maze];
-        let exploration = ExplorationConfig {
-            v_r: config.return_speeds[job.v_r],
-            ..config.exploration.clone()
-        };
+        let mut exploration = config.exploration.clone();
+        exploration.homing.v_r = config.return_speeds[job.v_r];
         let t0 = Instant::now();
         run(&exploration, maze, config.methods[job.method], job.seed)
             .map(|r| (r, t0.elapsed().as_secs_f64()))
@@ -279,7 +277,7 @@ pub fn run_maze_campaign(
     }
     let started = Instant::now();
     let (runs, run_seconds) = run_jobs(config, &jobs(config), progress)?;
-    let e_nom = config.exploration.e_nom;
+    let e_nom = config.exploration.homing.e_nom;
     let groups = summarise(e_nom, &runs, &config.methods, &config.return_speeds);
     let es: Vec<&MethodSummary> = groups.iter().filter(|g| g.tau.is_none()).collect();
     let claims = Claims {

@@ -7,7 +7,7 @@ use super::mission::{Arena, CollisionAvoidance, MissionConfig, MissionKind, Rand
 use super::plant::Kinematics;
 use homeward_common::agent::{AgentParams, Gains};
 use homeward_common::battery::ExponentialBattery;
-use homeward_common::battery::{TABLE_5_1, TABLE_5_2};
+use homeward_common::battery::{DischargeOverrides, TABLE_5_1, TABLE_5_2};
 use homeward_common::capacity::{
     CapacityError, ExponentialCapacity, HeterogeneousCapacity, RobotDischarge, Verdict,
 };
@@ -18,19 +18,12 @@ use homeward_common::ids::RobotId;
 pub use homeward_common::site::StationSite;
 use homeward_common::site::{COVERAGE_DELTA_T, TABLE_5_3_T_CH};
 use homeward_common::wire::Discharge;
-use serde::{de, Deserialize, Deserializer, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
 /// A scenario's `[battery]`: the robot's discharge model (5.6) and its lower bound, which the
 /// agent uses exactly. Fields left out take Table 5.1's values; an unknown field is refused.
 fn battery_over_table_5_1<'de, D: Deserializer<'de>>(d: D) -> Result<Discharge, D::Error> {
-    let given = serde_json::Map::deserialize(d)?;
-    let serde_json::Value::Object(mut table) =
-        serde_json::to_value(TABLE_5_1).map_err(de::Error::custom)?
-    else {
-        return Err(de::Error::custom("Table 5.1 does not serialise as a map"));
-    };
-    table.extend(given);
-    serde_json::from_value(serde_json::Value::Object(table)).map_err(de::Error::custom)
+    Ok(DischargeOverrides::deserialize(d)?.over(TABLE_5_1))
 }
 
 /// The true battery of the simulated robots, relative to the model.
@@ -582,7 +575,8 @@ mod tests {
         let e = toml::from_str::<Scenario>("[battery]\nke = 0.1\n").expect_err("unknown field");
         assert!(e.to_string().contains("ke"), "{e}");
         let e = toml::from_str::<Scenario>("[battery]\nk_e = \"x\"\n").expect_err("a string");
-        assert!(e.to_string().contains("battery"), "{e}");
+        // The error points at the field itself.
+        assert!(e.to_string().contains("k_e = \"x\""), "{e}");
     }
 
     #[test]

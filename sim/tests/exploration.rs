@@ -1,16 +1,19 @@
 //! FW2 in the maze simulator: exploration with returns, ES-CBF against the threshold baseline.
 
-use homeward_sim::exploration::{run, ExplorationConfig, Method};
+use homeward_common::homing::RobotModel;
+use homeward_common::power::PowerModel;
+use homeward_sim::exploration::{run, ExplorationConfig, ExplorationError, Method};
 use homeward_sim::maze::Maze;
 use homeward_sim::maze_campaign::{run_maze_campaign, MazeCampaignConfig};
 
 fn short(v_r: f64) -> ExplorationConfig {
-    ExplorationConfig {
-        e_nom: 5000.0,
+    let mut cfg = ExplorationConfig {
         sorties: 1,
-        v_r,
         ..ExplorationConfig::default()
-    }
+    };
+    cfg.homing.e_nom = 5000.0;
+    cfg.homing.v_r = v_r;
+    cfg
 }
 
 fn maze(name: &str) -> Maze {
@@ -28,9 +31,9 @@ fn es_cbf_explores_and_comes_back_inside_its_budget() {
     assert!(!r.violated, "{r:?}");
     let eoa = r.eoa[0];
     assert!(
-        (0.0..=0.02 * cfg.e_nom).contains(&eoa),
+        (0.0..=0.02 * cfg.homing.e_nom).contains(&eoa),
         "EOA {eoa} J of {}",
-        cfg.e_nom
+        cfg.homing.e_nom
     );
     assert!(r.area > 60.0, "explored only {} m²", r.area);
     assert!(r.admitted > 0, "the planner's paths were used");
@@ -46,7 +49,10 @@ fn a_low_threshold_runs_dry_on_a_slow_return_where_es_cbf_does_not() {
     assert!(baseline.eoa[0] < 0.0);
     let es = run(&cfg, &m, Method::EsCbf, 2).expect("valid run");
     assert!(!es.violated, "{es:?}");
-    assert!(es.eoa[0] >= 0.0 && es.eoa[0] <= 0.02 * cfg.e_nom, "{es:?}");
+    assert!(
+        es.eoa[0] >= 0.0 && es.eoa[0] <= 0.02 * cfg.homing.e_nom,
+        "{es:?}"
+    );
 }
 
 #[test]
@@ -57,9 +63,10 @@ fn campaigns_are_deterministic_and_summarise_per_method_and_speed() {
         seeds: vec![0, 1],
         return_speeds: vec![0.5],
         methods: vec![Method::EsCbf, Method::Threshold { tau: 0.5 }],
-        exploration: ExplorationConfig {
-            e_nom: 3000.0,
-            ..short(0.5)
+        exploration: {
+            let mut cfg = short(0.5);
+            cfg.homing.e_nom = 3000.0;
+            cfg
         },
         threads,
         out,
@@ -94,4 +101,42 @@ fn campaigns_are_deterministic_and_summarise_per_method_and_speed() {
     let lines = std::fs::read_to_string(dir.join("runs.jsonl")).expect("runs.jsonl written");
     assert_eq!(lines.lines().count(), 4);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The filter's settings come from the config as written (a reserve setting included), and a
+/// filter that does not model the robot that runs is refused before the first step.
+#[test]
+fn the_filter_models_the_robot_that_runs() {
+    let cave = maze("cave");
+    let mut cfg = short(0.5);
+    let RobotModel::Unicycle { reserve, .. } = &mut cfg.homing.robot else {
+        panic!("the default model is a unicycle");
+    };
+    reserve.eps_omega = 0.1;
+    let params = cfg.homing_params(cave.station);
+    assert!(
+        matches!(params.settings.robot, RobotModel::Unicycle { reserve, .. } if reserve.eps_omega == 0.1),
+        "{:?}",
+        params.settings.robot
+    );
+    assert_eq!(
+        params.settings.tracking, 0.5,
+        "the maze's tracking distance"
+    );
+
+    let mut moved = cfg.clone();
+    moved.drive.handle = 0.2;
+    let refused = run(&moved, &cave, Method::EsCbf, 0).expect_err("another handle");
+    assert!(matches!(refused, ExplorationError::Robot(_)), "{refused}");
+    assert!(refused.to_string().contains("drive.handle"), "{refused}");
+
+    cfg.homing.robot = RobotModel::SingleIntegrator {
+        power: PowerModel {
+            m0: 20.0,
+            m1: 0.0,
+            m2: 50.0,
+        },
+    };
+    let refused = run(&cfg, &cave, Method::EsCbf, 0).expect_err("a single integrator");
+    assert!(matches!(refused, ExplorationError::Robot(_)), "{refused}");
 }

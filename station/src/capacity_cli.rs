@@ -12,8 +12,8 @@ use std::process::ExitCode;
 use clap::{Args, ValueEnum};
 use serde::Deserialize;
 
-use homeward_common::battery::TABLE_5_1;
 use homeward_common::battery::{BatteryError, ExponentialBattery, LinearBattery};
+use homeward_common::battery::{DischargeOverrides, TABLE_5_1};
 use homeward_common::capacity::{
     capacity_report, display_number, CapacityError, CapacityModel, CapacityQuery, CapacityReport,
     FleetDischarge, RobotCapacity, RobotDischarge,
@@ -24,11 +24,8 @@ use homeward_common::site::TABLE_5_1_T_CH;
 
 use crate::{EXIT_FAILURE, EXIT_USAGE};
 
-/// Table 5.1 of the thesis: the defaults of the exponential model.
-const EXP_K_E: f64 = TABLE_5_1.k_e;
-const EXP_K_B: f64 = TABLE_5_1.k_b;
-const EXP_V0: f64 = TABLE_5_1.v0;
-const EXP_V_LB: f64 = TABLE_5_1.v_lb;
+/// Table 5.1 of the thesis (and [`TABLE_5_1`]'s battery): the defaults of the exponential
+/// model.
 const EXP_T_CH: f64 = TABLE_5_1_T_CH;
 const EXP_ROBOTS: u64 = 7;
 
@@ -251,18 +248,22 @@ fn build_query(args: &CapacityArgs) -> Result<CapacityQuery, UsageError> {
         }
         Model::Exponential => match &args.fleet {
             None => {
-                let battery = ExponentialBattery::new(
-                    args.v0.unwrap_or(EXP_V0),
-                    args.k_b.unwrap_or(EXP_K_B),
-                    args.k_e.unwrap_or(EXP_K_E),
-                )
-                .map_err(|e| flag_error(&CapacityError::Battery(e)))?;
+                let given = DischargeOverrides {
+                    v0: args.v0,
+                    k_b: args.k_b,
+                    k_e: args.k_e,
+                    v_lb: args.v_lb,
+                };
+                let d = given.over(TABLE_5_1);
+                let battery = d
+                    .build()
+                    .map_err(|e| flag_error(&CapacityError::Battery(e)))?;
                 Ok(CapacityQuery::Exponential {
                     fleet: FleetDischarge::Homogeneous {
                         battery,
                         robots: args.robots.unwrap_or(EXP_ROBOTS),
                     },
-                    v_lb: args.v_lb.unwrap_or(EXP_V_LB),
+                    v_lb: d.v_lb,
                     t_ch: args.t_ch.unwrap_or(EXP_T_CH),
                     delta_t: args.delta_t,
                 })

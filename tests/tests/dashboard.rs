@@ -4,47 +4,45 @@
 //! what-if with the capacity queryable's numbers, and turns a SIGKILLed agent stale. The same
 //! run is recorded to MCAP and read back with the third-party Python `mcap` reader.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
 
+use homeward_station::dashboard::feed::SnapshotMessage;
 use homeward_station::service::status::{CapacityReply, StationStatus};
-use homeward_tests::browser::Browser;
+use homeward_tests::browser::{Browser, PageRow, PageRows};
 use homeward_tests::station::{ScratchDir, StationSpec};
 use homeward_tests::swarm::{exclusive, Recorder, Swarm, SwarmSpec};
 use homeward_tests::{free_port, wait_until, Observer};
-use serde_json::{json, Value};
+use serde::Deserialize;
 
 const SPEC: SwarmSpec = SwarmSpec::THREE_ROBOTS_X40;
 /// Wall time for anything the page must show (a frame comes 4 times a second).
 const SHOWN: Duration = Duration::from_secs(30);
 
-fn num(v: &Value) -> Option<f64> {
-    v.as_str()
-        .and_then(|s| s.parse().ok())
-        .or_else(|| v.as_f64())
-}
-
 /// Polls the page until `cond` holds on its rows; returns them.
-async fn rows_until(browser: &mut Browser, what: &str, cond: impl Fn(&Value) -> bool) -> Value {
+async fn rows_until(
+    browser: &mut Browser,
+    what: &str,
+    cond: impl Fn(&PageRows) -> bool,
+) -> PageRows {
     let end = std::time::Instant::now() + SHOWN;
     loop {
-        let rows = browser.ask("rows", json!({})).await;
+        let rows = browser.rows().await;
         if cond(&rows) {
             return rows;
         }
         assert!(
             std::time::Instant::now() < end,
-            "the page never showed {what}: {rows:#}"
+            "the page never showed {what}: {rows:#?}"
         );
-        browser.ask("wait_frames", json!({ "n": 1 })).await;
+        browser.wait_frames(1).await;
     }
 }
 
-fn row<'a>(rows: &'a Value, robot: &str) -> &'a Value {
-    rows["rows"]
-        .as_array()
-        .and_then(|r| r.iter().find(|r| r["robot"] == robot))
-        .unwrap_or_else(|| panic!("no row for {robot}: {rows:#}"))
+fn row<'a>(rows: &'a PageRows, robot: &str) -> &'a PageRow {
+    rows.row(robot)
+        .unwrap_or_else(|| panic!("no row for {robot}: {rows:#?}"))
 }
 
 /// The page's figures from the station are those of one station status exactly (the frame's
@@ -59,17 +57,17 @@ async fn figures_match(browser: &mut Browser, swarm: &Swarm, observer: &Observer
             .iter()
             .map(|r| observer.status(r))
             .collect();
-        let page = browser.ask("rows", json!({})).await;
+        let page = browser.rows().await;
         let after: Vec<_> = swarm
             .robot_ids()
             .iter()
             .map(|r| observer.status(r))
             .collect();
         statuses.extend(feed.drain());
-        let now = num(&page["now"]);
+        let now = page.now;
         if let Some(st) = statuses.iter().find(|s| Some(s.stamp) == now) {
             for (k, robot) in swarm.robot_ids().iter().enumerate() {
-                let shown = &row(&page, robot)["fields"];
+                let shown = row(&page, robot);
                 let seen = st
                     .robots
                     .iter()
@@ -80,13 +78,14 @@ async fn figures_match(browser: &mut Browser, swarm: &Swarm, observer: &Observer
                     ("v_m", seen.v_m),
                     ("t_a", seen.t_a),
                 ] {
-                    assert_eq!(num(&shown[field]), value, "{robot} {field}");
+                    assert_eq!(shown.number(field), value, "{robot} {field}");
                 }
-                assert_eq!(shown["phase"], json!(seen.phase), "{robot} phase");
+                let phase = serde_json::to_value(seen.phase).expect("a phase");
+                assert_eq!(shown.text("phase"), phase.as_str(), "{robot} phase");
                 let lb = seen.discharge.expect("a discharge").v_lb;
-                let margin = num(&shown["margin"]).expect("margin");
+                let margin = shown.number("margin").expect("margin");
                 assert!((margin - (seen.voltage.expect("V") - lb)).abs() < 1e-12);
-                let peers = num(&shown["peers"]).map(|p| p as usize);
+                let peers = shown.number("peers").map(|p| p as usize);
                 let agent = [&before[k], &after[k]];
                 assert!(
                     agent
@@ -109,7 +108,7 @@ async fn figures_match(browser: &mut Browser, swarm: &Swarm, observer: &Observer
             std::time::Instant::now() < end,
             "no station status with the page's stamp {now:?}"
         );
-        browser.ask("wait_frames", json!({ "n": 1 })).await;
+        browser.wait_frames(1).await;
     }
 }
 
@@ -125,37 +124,31 @@ async fn arrival_on_timeline(browser: &mut Browser, swarm: &Swarm) {
     .await;
     let end = std::time::Instant::now() + SHOWN;
     loop {
-        let tl = browser.ask("timeline", json!({})).await;
-        let shown = tl["intervals"].as_array().is_some_and(|iv| {
-            iv.iter()
-                .any(|i| i["robot"] == robot.as_str() && i["start"].as_f64() == Some(t))
-        });
+        let tl = browser.timeline().await;
+        let shown = tl
+            .intervals
+            .iter()
+            .any(|i| i.robot == robot && i.start == t);
         if shown {
-            assert!(
-                tl["plotted"]
-                    .as_array()
-                    .is_some_and(|p| p.len() == SPEC.robots),
-                "every robot's voltage is plotted: {tl}"
+            assert_eq!(
+                tl.plotted.len(),
+                SPEC.robots,
+                "every robot's voltage is plotted: {tl:?}"
             );
             return;
         }
         assert!(
             std::time::Instant::now() < end,
-            "the arrival of {robot} at {t} never showed on the timeline: {tl:#}"
+            "the arrival of {robot} at {t} never showed on the timeline: {tl:#?}"
         );
-        browser.ask("wait_frames", json!({ "n": 1 })).await;
+        browser.wait_frames(1).await;
     }
 }
 
 /// The what-if form returns the capacity queryable's own numbers, and shows a refusal.
 async fn what_if_matches_the_queryable(browser: &mut Browser, swarm: &Swarm, recorder: &Recorder) {
-    let shown = browser
-        .ask(
-            "whatif",
-            json!({ "robots": "5", "delta_t": "150", "t_ch": "30" }),
-        )
-        .await;
-    assert_eq!(shown["state"], "answered", "{shown}");
+    let shown = browser.what_if(Some("5"), Some("150"), Some("30")).await;
+    assert_eq!(shown.state, "answered", "{shown:?}");
     let key = format!(
         "homeward/@v1/{}/station/dock/capacity?robots=5;delta_t=150.0;t_ch=30.0",
         swarm.fleet
@@ -166,25 +159,47 @@ async fn what_if_matches_the_queryable(browser: &mut Browser, swarm: &Swarm, rec
     let answer: CapacityReply =
         serde_json::from_slice(&sample.payload().to_bytes()).expect("a capacity reply");
     let report = &answer.report;
-    assert_eq!(num(&shown["delta_t_cr"]), Some(report.delta_t_cr));
-    assert_eq!(num(&shown["max_robots"]), report.max_robots.map(f64::from));
-    assert_eq!(num(&shown["v_m_bar"]), answer.v_m_bar);
-    assert_eq!(shown["feasible"], report.feasible.to_string());
+    assert_eq!(shown.number("delta_t_cr"), Some(report.delta_t_cr));
+    assert_eq!(shown.number("max_robots"), report.max_robots.map(f64::from));
+    assert_eq!(shown.number("v_m_bar"), answer.v_m_bar);
+    assert_eq!(
+        shown.fields.get("feasible"),
+        Some(&report.feasible.to_string())
+    );
     assert_eq!(report.robots, 5);
 
-    let refused = browser.ask("whatif", json!({ "robots": "0" })).await;
-    assert_eq!(refused["state"], "error", "{refused}");
+    let refused = browser.what_if(Some("0"), None, None).await;
+    assert_eq!(refused.state, "error", "{refused:?}");
     assert!(
-        refused["problems"]
-            .as_str()
+        refused
+            .fields
+            .get("problems")
             .is_some_and(|p| p.contains("robots")),
-        "{refused}"
+        "{refused:?}"
     );
+}
+
+/// What the Python `mcap` package read from a recording.
+#[derive(Debug, Deserialize)]
+struct McapRead {
+    topics: BTreeMap<String, TopicRead>,
+    /// The message count of the file's summary section.
+    summary_count: Option<u64>,
+}
+
+/// One topic of a recording.
+#[derive(Debug, Deserialize)]
+struct TopicRead {
+    /// Messages, every one of them parsed as JSON.
+    count: u64,
+    schema: String,
+    schema_encoding: String,
+    encoding: String,
 }
 
 /// Reads the recording with the Python `mcap` package: per topic, its schema encoding and
 /// name, message encoding, and how many messages parse as JSON.
-fn read_back(path: &Path) -> Value {
+fn read_back(path: &Path) -> McapRead {
     const SCRIPT: &str = r#"
 import json, sys
 from mcap.reader import make_reader
@@ -230,18 +245,14 @@ fn check_recording(swarm: &mut Swarm, mcap: &Path) {
         .unwrap_or_else(|| panic!("no message count in `{closed}`"));
 
     let read = read_back(mcap);
-    let topics = read["topics"].as_object().expect("topics");
-    let count = |t: &str| {
-        topics
-            .get(t)
-            .map_or(0, |v| v["count"].as_u64().unwrap_or(0))
-    };
-    let total: u64 = topics.values().filter_map(|v| v["count"].as_u64()).sum();
+    let topics = &read.topics;
+    let count = |t: &str| topics.get(t).map_or(0, |v| v.count);
+    let total: u64 = topics.values().map(|v| v.count).sum();
     assert_eq!(
         total, written,
         "the reader found every message the station wrote"
     );
-    assert_eq!(read["summary_count"], written);
+    assert_eq!(read.summary_count, Some(written));
     assert_eq!(
         count("/station/dock/events"),
         swarm.log_records().len() as u64,
@@ -256,11 +267,9 @@ fn check_recording(swarm: &mut Swarm, mcap: &Path) {
         assert!(count(&format!("/agent/{r}/status")) >= 3, "{r}: {topics:?}");
     }
     for (topic, t) in topics {
-        assert_eq!(t["encoding"], "json", "{topic}");
-        assert_eq!(t["schema_encoding"], "jsonschema", "{topic}");
-        assert!(t["schema"]
-            .as_str()
-            .is_some_and(|s| s.starts_with("homeward.")));
+        assert_eq!(t.encoding, "json", "{topic}");
+        assert_eq!(t.schema_encoding, "jsonschema", "{topic}");
+        assert!(t.schema.starts_with("homeward."), "{topic}: {}", t.schema);
     }
 }
 
@@ -286,21 +295,14 @@ async fn the_dashboard_shows_the_fleet_live_in_a_real_browser_and_the_run_is_rec
     .await;
 
     let mut browser = Browser::launch().await;
-    browser
-        .ask("open", json!({ "url": format!("http://{http}/") }))
-        .await;
+    browser.open(&format!("http://{http}/")).await;
     rows_until(
         &mut browser,
         "a row per robot with its agent's figures",
         |p| {
             robots.iter().all(|r| {
-                p["rows"].as_array().is_some_and(|rows| {
-                    rows.iter().any(|x| {
-                        x["robot"] == r.as_str()
-                            && x["stale"] == false
-                            && num(&x["fields"]["peers"]).is_some()
-                    })
-                })
+                p.row(r)
+                    .is_some_and(|x| !x.stale && x.number("peers").is_some())
             })
         },
     )
@@ -311,19 +313,13 @@ async fn the_dashboard_shows_the_fleet_live_in_a_real_browser_and_the_run_is_rec
 
     // A tablet held upright: one column, nothing wider than the screen (the table scrolls in
     // its own box); then back to a laptop's width.
-    let tablet = browser
-        .ask("viewport", json!({ "width": 600, "height": 1000 }))
-        .await;
-    assert_eq!(tablet["columns"], 1, "{tablet}");
-    assert!(tablet["overflow"].as_i64() <= Some(0), "{tablet}");
-    let laptop = browser
-        .ask("viewport", json!({ "width": 1280, "height": 1000 }))
-        .await;
-    assert!(laptop["columns"].as_i64() >= Some(2), "{laptop}");
+    let tablet = browser.viewport(600, 1000).await;
+    assert_eq!(tablet.columns, 1, "{tablet:?}");
+    assert!(tablet.overflow <= 0.0, "{tablet:?}");
+    let laptop = browser.viewport(1280, 1000).await;
+    assert!(laptop.columns >= 2, "{laptop:?}");
     let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard.png");
-    browser
-        .ask("screenshot", json!({ "path": shot.display().to_string() }))
-        .await;
+    browser.screenshot(&shot).await;
     let png = std::fs::read(&shot).expect("screenshot");
     assert!(
         png.starts_with(b"\x89PNG") && png.len() > 20_000,
@@ -334,33 +330,23 @@ async fn the_dashboard_shows_the_fleet_live_in_a_real_browser_and_the_run_is_rec
 
     swarm.kill_agent("r3");
     let page = rows_until(&mut browser, "r3 stale after its agent was killed", |p| {
-        p["rows"].as_array().is_some_and(|rows| {
-            rows.iter()
-                .any(|x| x["robot"] == "r3" && x["stale"] == true)
-        })
+        p.row("r3").is_some_and(|x| x.stale)
     })
     .await;
     for r in ["r1", "r2"] {
-        assert_eq!(row(&page, r)["stale"], false, "{r} is alive: {page:#}");
+        assert!(!row(&page, r).stale, "{r} is alive: {page:#?}");
     }
     assert!(
-        row(&page, "r3")["fields"]["alarms"]
-            .as_str()
+        row(&page, "r3")
+            .text("alarms")
             .is_some_and(|a| a.contains("stale")),
-        "{page:#}"
+        "{page:#?}"
     );
     // The one error the page may log is the 400 of the what-if refused on purpose.
-    let errors = browser.ask("errors", json!({})).await;
-    let unexpected: Vec<&Value> = errors["errors"]
-        .as_array()
-        .expect("errors")
+    let errors = browser.errors().await;
+    let unexpected: Vec<_> = errors
         .iter()
-        .filter(|e| {
-            !(e["url"]
-                .as_str()
-                .is_some_and(|u| u.contains("/api/capacity?robots=0"))
-                && e["text"].as_str().is_some_and(|t| t.contains("400")))
-        })
+        .filter(|e| !(e.url.contains("/api/capacity?robots=0") && e.text.contains("400")))
         .collect();
     assert!(
         unexpected.is_empty(),
@@ -457,8 +443,8 @@ async fn the_dashboard_serves_only_token_holders_and_only_reads() {
     let (code, snap) = get(&addr, "/api/snapshot", &bearer);
     assert_eq!(code, 200, "{snap}");
     let body = snap.split_once("\r\n\r\n").map_or("", |(_, b)| b);
-    let v: Value = serde_json::from_str(body).expect("snapshot JSON");
-    assert_eq!(v["frame"]["dashboard"]["unauthorised"], 3);
+    let v: SnapshotMessage = serde_json::from_str(body).expect("a snapshot");
+    assert_eq!(v.frame.dashboard.unauthorised, 3);
     let (code, text) = get(&addr, "/api/status", &bearer);
     assert_eq!(code, 200, "{text}");
     assert!(

@@ -9,14 +9,13 @@ use std::process::Command;
 
 use homeward_common::occupancy::OccupancyEvent;
 use homeward_station::eventlog::{
-    decode_line, quarantine_path, read_quarantine, EventLog, LogRecord,
+    decode_line, quarantine_path, read_quarantine, EventLog, Finding, LogRecord,
 };
 use homeward_station::service::status::StationStatus;
 use homeward_tests::station::{
     script_base, test_session, wait_for, EventFeed, FakeAgent, ScratchDir, StationSpec,
     StationUnderTest, StatusFeed,
 };
-use serde_json::Value;
 use zenoh::Session;
 
 const FAR: [f64; 2] = [5.0, 5.0];
@@ -36,7 +35,7 @@ fn spec<'a>(dir: &'a Path, fleet: &'a str, station: &'a str) -> StationSpec<'a> 
 }
 
 /// `homeward-station log --check --json` on `path`: exit code and findings.
-fn check(path: &Path) -> (i32, Vec<Value>) {
+fn check(path: &Path) -> (i32, Vec<Finding>) {
     let out = Command::new(homeward_tests::station_bin())
         .args(["log", "--check", "--json", "--path"])
         .arg(path)
@@ -45,7 +44,7 @@ fn check(path: &Path) -> (i32, Vec<Value>) {
     let findings = String::from_utf8(out.stdout)
         .expect("utf8")
         .lines()
-        .map(|l| serde_json::from_str(l).expect("a JSON finding"))
+        .map(|l| serde_json::from_str(l).expect("a finding as JSON"))
         .collect();
     (out.status.code().expect("exit code"), findings)
 }
@@ -98,8 +97,8 @@ struct Damage {
     name: &'static str,
     /// The file's text from the four good lines.
     damage: fn(&[String]) -> String,
-    /// `--check` findings before the station opens it (JSON objects).
-    before: fn(&[String]) -> Vec<Value>,
+    /// `--check` findings before the station opens it (decoded from its JSON lines).
+    before: fn(&[String]) -> Vec<Finding>,
     /// `log` status fields after the station opened it.
     restored: u64,
     lost_records: u64,
@@ -109,7 +108,7 @@ struct Damage {
     /// The next event's seq.
     next_seq: u64,
     /// `--check` findings after one more event.
-    after: fn(&[String]) -> Vec<Value>,
+    after: fn(&[String]) -> Vec<Finding>,
 }
 
 fn bytes_of(lines: &[String]) -> u64 {
@@ -117,14 +116,16 @@ fn bytes_of(lines: &[String]) -> u64 {
 }
 
 fn damages() -> Vec<Damage> {
-    use serde_json::json;
     vec![
         Damage {
             name: "torn tail",
             damage: |l| format!("{}{}{}{}", l[0], l[1], l[2], &l[3][..l[3].len() / 2]),
             before: |l| {
-                vec![json!({"kind": "bad_tail", "offset": bytes_of(&l[..3]),
-                            "bytes": l[3].len() / 2, "records": 1})]
+                vec![Finding::BadTail {
+                    offset: bytes_of(&l[..3]),
+                    bytes: (l[3].len() / 2) as u64,
+                    records: 1,
+                }]
             },
             restored: 3,
             lost_records: 1,
@@ -132,7 +133,7 @@ fn damages() -> Vec<Damage> {
             corrupt_lines: 0,
             refused_records: 0,
             next_seq: 5,
-            after: |_| vec![json!({"kind": "gap", "from": 4, "to": 4})],
+            after: |_| vec![Finding::Gap { from: 4, to: 4 }],
         },
         Damage {
             name: "flipped byte in the last line",
@@ -146,8 +147,11 @@ fn damages() -> Vec<Damage> {
                 )
             },
             before: |l| {
-                vec![json!({"kind": "bad_tail", "offset": bytes_of(&l[..3]),
-                            "bytes": l[3].len(), "records": 1})]
+                vec![Finding::BadTail {
+                    offset: bytes_of(&l[..3]),
+                    bytes: l[3].len() as u64,
+                    records: 1,
+                }]
             },
             restored: 3,
             lost_records: 1,
@@ -155,14 +159,17 @@ fn damages() -> Vec<Damage> {
             corrupt_lines: 0,
             refused_records: 0,
             next_seq: 5,
-            after: |_| vec![json!({"kind": "gap", "from": 4, "to": 4})],
+            after: |_| vec![Finding::Gap { from: 4, to: 4 }],
         },
         Damage {
             name: "flipped newline between the last two lines",
             damage: |l| format!("{}{}{}x{}", l[0], l[1], l[2].trim_end(), l[3]),
             before: |l| {
-                vec![json!({"kind": "bad_tail", "offset": bytes_of(&l[..2]),
-                            "bytes": bytes_of(&l[2..]), "records": 2})]
+                vec![Finding::BadTail {
+                    offset: bytes_of(&l[..2]),
+                    bytes: bytes_of(&l[2..]),
+                    records: 2,
+                }]
             },
             restored: 2,
             lost_records: 2,
@@ -170,19 +177,19 @@ fn damages() -> Vec<Damage> {
             corrupt_lines: 0,
             refused_records: 0,
             next_seq: 5,
-            after: |_| vec![json!({"kind": "gap", "from": 3, "to": 4})],
+            after: |_| vec![Finding::Gap { from: 3, to: 4 }],
         },
         Damage {
             name: "an old line copied to the end",
             damage: |l| format!("{}{}{}{}{}", l[0], l[1], l[2], l[3], l[0]),
-            before: |_| vec![json!({"kind": "duplicate_seq", "line": 5, "seq": 1})],
+            before: |_| vec![Finding::DuplicateSeq { line: 5, seq: 1 }],
             restored: 4,
             lost_records: 0,
             quarantined_now: 0,
             corrupt_lines: 0,
             refused_records: 1,
             next_seq: 5,
-            after: |_| vec![json!({"kind": "duplicate_seq", "line": 5, "seq": 1})],
+            after: |_| vec![Finding::DuplicateSeq { line: 5, seq: 1 }],
         },
         Damage {
             name: "flipped byte in a middle line",
@@ -197,9 +204,13 @@ fn damages() -> Vec<Damage> {
             },
             before: |l| {
                 vec![
-                    json!({"kind": "corrupt_line", "line": 2, "offset": l[0].len(),
-                           "bytes": l[1].len(), "problem": "checksum mismatch"}),
-                    json!({"kind": "gap", "from": 2, "to": 2}),
+                    Finding::CorruptLine {
+                        line: 2,
+                        offset: l[0].len() as u64,
+                        bytes: l[1].len() as u64,
+                        problem: "checksum mismatch".into(),
+                    },
+                    Finding::Gap { from: 2, to: 2 },
                 ]
             },
             restored: 3,
@@ -211,9 +222,13 @@ fn damages() -> Vec<Damage> {
             // Unchanged: the new record follows seq 4.
             after: |l| {
                 vec![
-                    json!({"kind": "corrupt_line", "line": 2, "offset": l[0].len(),
-                           "bytes": l[1].len(), "problem": "checksum mismatch"}),
-                    json!({"kind": "gap", "from": 2, "to": 2}),
+                    Finding::CorruptLine {
+                        line: 2,
+                        offset: l[0].len() as u64,
+                        bytes: l[1].len() as u64,
+                        problem: "checksum mismatch".into(),
+                    },
+                    Finding::Gap { from: 2, to: 2 },
                 ]
             },
         },

@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
+use homeward_sim::demo_report::Report;
 use homeward_tests::{agent_bin, sim_bin, station_bin, unique, Child};
 
 // ×10 with the fleet-clock periods of ×25 at 125/25 Hz (T_c 0.2 s, T_g 1 s): a CI run at ×25 on
@@ -69,48 +70,38 @@ fn seven_agents_of_table_5_2_keep_the_guarantees() {
         .0
         .wait_timeout(Duration::from_secs(420))
         .unwrap_or_else(|| panic!("the demo did not finish:\n{}", demo.0.log_tail(40)));
-    let report: serde_json::Value = serde_json::from_slice(
+    let report: Report = serde_json::from_slice(
         &std::fs::read(out.join("report.json"))
             .unwrap_or_else(|e| panic!("no report.json ({e}):\n{}", demo.0.log_tail(40))),
     )
-    .expect("report.json is JSON");
-    let d = &report["demo"];
+    .expect("report.json decodes as the demo's Report");
+    let (d, r) = (&report.demo, &report.summary);
     assert!(
         status.success(),
-        "the demo exited with {status}:\n{}\nreport demo section: {d}",
+        "the demo exited with {status}:\n{}\nreport demo section: {d:?}",
         demo.0.log_tail(40)
     );
-    assert_eq!(d["stopped_by"], "cycles");
-    assert_eq!(d["children_reaped"], true, "every child is gone");
+    assert_eq!(d.stopped_by, "cycles");
+    assert!(d.children_reaped, "every child is gone");
     assert!(
-        d["exit_codes"]
-            .as_object()
-            .is_some_and(|m| m.len() == 15 && m.values().all(|c| c == 0)),
-        "every child exited 0 on SIGTERM: {}",
-        d["exit_codes"]
+        d.exit_codes.len() == 15 && d.exit_codes.values().all(|c| *c == Some(0)),
+        "every child exited 0 on SIGTERM: {:?}",
+        d.exit_codes
     );
     assert!(
-        (d["tolerance"]["tol"].as_f64().unwrap_or(f64::NAN) - tol).abs() < 1e-9,
+        (d.tolerance.tol - tol).abs() < 1e-9,
         "the demo derives the same tol"
     );
-    assert_eq!(report["robots"], 7);
-    assert!(report["cycles"][0].as_u64().unwrap_or(0) >= 2);
-    assert_eq!(report["runs_with_voltage_violation"], 0);
-    let margin = report["min_voltage_margin"].as_f64().unwrap_or(f64::NAN);
+    assert_eq!(r.robots, 7);
+    assert!(r.cycles.first().copied().unwrap_or(0) >= 2);
+    assert_eq!(r.runs_with_voltage_violation, 0);
+    let margin = r.min_voltage_margin;
     assert!(
         margin >= 0.0,
         "a battery fell below V_lb: min V - V_lb = {margin} V"
     );
-    assert_eq!(
-        report["station_overlaps"], 0,
-        "two robots were inside at once"
-    );
-    let errors: Vec<f64> = report["separation_errors"]
-        .as_array()
-        .expect("separation_errors")
-        .iter()
-        .filter_map(serde_json::Value::as_f64)
-        .collect();
+    assert_eq!(r.station_overlaps, 0, "two robots were inside at once");
+    let errors = &r.separation_errors;
     assert!(errors.len() >= 6, "steady separations measured: {errors:?}");
     let worst = errors.iter().copied().fold(f64::INFINITY, f64::min);
     assert!(

@@ -535,15 +535,35 @@ impl Agent {
                 });
             }
         }
-        // The floor is in every stage: whatever the pairwise rows ask, V_m never goes below
-        // V_lb + margin (the min-composition alone protects h_L only while h_ci ≥ 0, which a
-        // peer can break). In stages 0–1 as its level over the step, V_m + η dt ≥ V_f — exact
-        // for the integrator (5.21), and binding only next to the floor, so coordination keeps
-        // the room the thesis gives it; once coordination is dropped as h_L's own row
-        // (5.29)–(5.30).
+        self.objective = Some(Objective {
+            weights: [1.0, 1.0, g.w_eta],
+            nominal: [input.u_nom.x, input.u_nom.y, 0.0],
+            speed_limit: p.u_max.map(|max| SpeedLimit { max, axes: [0, 1] }),
+        });
+        a.eta_range = self.push_bound_rows(v_m, input.dt, lower, upper);
+        a
+    }
+
+    /// The rows that keep `V_m` in its band whatever coordination asks; returns the range of
+    /// `η` they allow.
+    ///
+    /// The floor is in every stage: whatever the pairwise rows ask, V_m never goes below
+    /// V_lb + margin (the min-composition alone protects h_L only while h_ci ≥ 0, which a
+    /// peer can break). In stages 0–1 as its level over the step, V_m + η dt ≥ V_f — exact
+    /// for the integrator (5.21), and binding only next to the floor, so coordination keeps
+    /// the room the thesis gives it; once coordination is dropped as h_L's own row
+    /// (5.29)–(5.30).
+    fn push_bound_rows(
+        &mut self,
+        v_m: f64,
+        dt: f64,
+        lower: &Barrier,
+        upper: &Barrier,
+    ) -> (f64, f64) {
+        let g = self.params.gains;
         let floor = Row {
             a: [0.0, 0.0, 1.0],
-            rhs: (p.v_m_floor() - v_m) / input.dt,
+            rhs: (self.params.v_m_floor() - v_m) / dt,
             class: RowClass::VmLower,
             stages: 0b0011,
         };
@@ -561,13 +581,7 @@ impl Agent {
             stages: 0b1100,
         });
         self.rows.push(guard);
-        self.objective = Some(Objective {
-            weights: [1.0, 1.0, g.w_eta],
-            nominal: [input.u_nom.x, input.u_nom.y, 0.0],
-            speed_limit: p.u_max.map(|max| SpeedLimit { max, axes: [0, 1] }),
-        });
-        a.eta_range = (floor.rhs, guard.rhs / guard.a[2]);
-        a
+        (floor.rhs, guard.rhs / guard.a[2])
     }
 
     /// Stage 1's rows: each pairwise condition (5.26) with its own `h`, relaxed by the least

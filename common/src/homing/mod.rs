@@ -370,23 +370,9 @@ impl Homing {
         // On the way home the mission's pull no longer matters, and its sideways part costs a
         // unicycle turning power the return is not priced for: follow the reference instead.
         let nominal_u = self.return_nominal(input, frozen, x_r, tangent, dxr_dt);
-        let objective = Objective {
-            weights: [1.0, 1.0, 1.0],
-            nominal: [nominal_eta, nominal_u.x, nominal_u.y],
-            speed_limit: Some(SpeedLimit {
-                max: p.u_max,
-                axes: [1, 2],
-            }),
-        };
         let chase = chase_reference(&p, tangent * fallback_eta + dxr_dt, e);
-        self.objective = Some(objective);
         let fallback = [fallback_eta, chase.x, chase.y];
-        let out = self.solve_within_speed(&objective, stages, fallback);
-        match out.resolution {
-            Resolution::Relaxed { .. } => self.counters.relaxations += 1,
-            Resolution::Fallback { .. } => self.counters.fallbacks += 1,
-            _ => {}
-        }
+        let out = self.solve([nominal_eta, nominal_u.x, nominal_u.y], stages, fallback);
         let eta = out.z[0];
         let u = Vec2::new(out.z[1], out.z[2]);
         self.last_eta = eta;
@@ -404,10 +390,7 @@ impl Homing {
             l_dot,
             reserve: reserve_power,
             frozen,
-            returning: match self.params.settings.policy {
-                ReturnPolicy::EsCbf => eta > 0.0 && s > 0.0 || frozen,
-                ReturnPolicy::Threshold { .. } => self.baseline_eta.is_some(),
-            },
+            returning: self.returning(eta, s, frozen),
             resolution: out.resolution,
         }
     }
@@ -514,6 +497,36 @@ impl Homing {
                 }
             }
             _ => input.nominal,
+        }
+    }
+
+    /// The QP over `z = [η, u]` toward `nominal` within the speed limit, counting what it
+    /// had to give up.
+    fn solve(&mut self, nominal: [f64; 3], stages: u8, fallback: [f64; 3]) -> FilterOutcome {
+        let objective = Objective {
+            weights: [1.0, 1.0, 1.0],
+            nominal,
+            speed_limit: Some(SpeedLimit {
+                max: self.params.u_max,
+                axes: [1, 2],
+            }),
+        };
+        self.objective = Some(objective);
+        let out = self.solve_within_speed(&objective, stages, fallback);
+        match out.resolution {
+            Resolution::Relaxed { .. } => self.counters.relaxations += 1,
+            Resolution::Fallback { .. } => self.counters.fallbacks += 1,
+            _ => {}
+        }
+        out
+    }
+
+    /// Whether the robot counts as going home: for ES-CBF once the reference moves (or the
+    /// path froze), for the baseline once its threshold tripped.
+    fn returning(&self, eta: f64, s: f64, frozen: bool) -> bool {
+        match self.params.settings.policy {
+            ReturnPolicy::EsCbf => eta > 0.0 && s > 0.0 || frozen,
+            ReturnPolicy::Threshold { .. } => self.baseline_eta.is_some(),
         }
     }
 

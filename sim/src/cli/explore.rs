@@ -80,7 +80,7 @@ fn exploration_config(args: &ExploreArgs) -> Result<ExplorationConfig, String> {
         exploration.sorties = n;
     }
     if let Some(e) = args.e_nom {
-        exploration.e_nom = e;
+        exploration.homing.e_nom = e;
     }
     Ok(exploration)
 }
@@ -127,10 +127,8 @@ fn campaign_config(args: &ExploreArgs) -> Result<MazeCampaignConfig, String> {
         return Err("--seeds must be at least 1".to_owned());
     }
     for &v_r in &return_speeds {
-        let cfg = ExplorationConfig {
-            v_r,
-            ..exploration.clone()
-        };
+        let mut cfg = exploration.clone();
+        cfg.homing.v_r = v_r;
         let st = cfg
             .homing_params(mazes[0].station)
             .validate()

@@ -682,48 +682,14 @@ pub fn voronoi_centroids(
         .filter(|k| !excluded.get(*k).copied().unwrap_or(false))
         .collect();
     if !active.is_empty() {
-        // Along a row at `qy` the squared distance to robot k is qx² − 2 p_x,k qx + c_k with
-        // c_k = p_x,k² + (qy − p_y,k)²: the qx² term is common, so the nearest robot is the
-        // lowest of the lines c_k − 2 p_x,k qx, and it owns a run of grid points until a line
-        // with a larger p_x crosses below its own. Each run's first point is decided by the
-        // distances themselves (first minimum, as a scan of every robot would).
-        // Where robot j's line crosses below robot o's is linear in the row:
-        // qx = (c_j − c_o) / (2 (p_x,j − p_x,o)) = α + β qy, one pair table per call.
-        // Per owner, (α, β, j) of every robot j to its right, contiguous.
-        let mut lines: Vec<(f64, f64, usize)> = Vec::with_capacity(n * n);
-        let mut span = vec![(0usize, 0usize); n];
-        for &o in &active {
-            let po = positions[o];
-            let start = lines.len();
-            for &j in &active {
-                let pj = positions[j];
-                if pj.x > po.x {
-                    let inv = 1.0 / (2.0 * (pj.x - po.x));
-                    let alpha = (pj.x * pj.x - po.x * po.x + pj.y * pj.y - po.y * po.y) * inv;
-                    lines.push((alpha, 2.0 * (po.y - pj.y) * inv, j));
-                }
-            }
-            span[o] = (start, lines.len());
-        }
+        let lines = CrossingLines::new(positions, &active);
         for iy in 0..ny {
             let qy = arena.min[1] + (iy as f64 + 0.5) * hy;
             let mut ix = 0;
             let mut owner = nearest(positions, &active, x_at(0), qy);
             while ix < nx {
                 let qx = x_at(ix);
-                // The line crossing first takes over where it crosses (the lower envelope).
-                let (a, b) = span[owner];
-                let (cross, next) =
-                    lines[a..b]
-                        .iter()
-                        .fold((f64::INFINITY, owner), |(m, k), &(alpha, beta, j)| {
-                            let x = alpha + beta * qy;
-                            if x < m {
-                                (x, j)
-                            } else {
-                                (m, k)
-                            }
-                        });
+                let (cross, next) = lines.first_crossing(owner, qy);
                 if cross < qx {
                     // A cell narrower than the grid: it holds no point of this row.
                     owner = next;
@@ -751,6 +717,59 @@ pub fn voronoi_centroids(
             }
         })
         .collect()
+}
+
+/// Along a row at `qy` the squared distance to robot k is qx² − 2 p_x,k qx + c_k with
+/// c_k = p_x,k² + (qy − p_y,k)²: the qx² term is common, so the nearest robot is the lowest of
+/// the lines c_k − 2 p_x,k qx, and it owns a run of grid points until a line with a larger p_x
+/// crosses below its own. Each run's first point is decided by the distances themselves
+/// (first minimum, as a scan of every robot would).
+///
+/// Where robot j's line crosses below robot o's is linear in the row:
+/// qx = (c_j − c_o) / (2 (p_x,j − p_x,o)) = α + β qy, one pair table per call.
+struct CrossingLines {
+    /// Per owner, (α, β, j) of every robot j to its right, contiguous.
+    lines: Vec<(f64, f64, usize)>,
+    /// Per owner, its range in `lines`.
+    span: Vec<(usize, usize)>,
+}
+
+impl CrossingLines {
+    fn new(positions: &[Vec2], active: &[usize]) -> Self {
+        let n = positions.len();
+        let mut lines = Vec::with_capacity(n * n);
+        let mut span = vec![(0usize, 0usize); n];
+        for &o in active {
+            let po = positions[o];
+            let start = lines.len();
+            for &j in active {
+                let pj = positions[j];
+                if pj.x > po.x {
+                    let inv = 1.0 / (2.0 * (pj.x - po.x));
+                    let alpha = (pj.x * pj.x - po.x * po.x + pj.y * pj.y - po.y * po.y) * inv;
+                    lines.push((alpha, 2.0 * (po.y - pj.y) * inv, j));
+                }
+            }
+            span[o] = (start, lines.len());
+        }
+        Self { lines, span }
+    }
+
+    /// Where along row `qy` another robot's line first crosses below `owner`'s, and which
+    /// robot that is (the lower envelope); `(∞, owner)` when none does.
+    fn first_crossing(&self, owner: usize, qy: f64) -> (f64, usize) {
+        let (a, b) = self.span[owner];
+        self.lines[a..b]
+            .iter()
+            .fold((f64::INFINITY, owner), |(m, k), &(alpha, beta, j)| {
+                let x = alpha + beta * qy;
+                if x < m {
+                    (x, j)
+                } else {
+                    (m, k)
+                }
+            })
+    }
 }
 
 /// The robot of `active` nearest to `(qx, qy)`; the first of equals.

@@ -13,7 +13,7 @@ use homeward_common::peers::Reject;
 use homeward_common::wire;
 use homeward_transport::logging::worth_logging;
 use homeward_transport::{clock::wall_unix_now, Inbox};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use tokio::sync::{broadcast, mpsc};
 use zenoh::sample::Locality;
 use zenoh::Session;
@@ -128,12 +128,20 @@ impl Shared {
 }
 
 /// A frame as the page receives it: the board's and the dashboard's own figures.
-#[derive(Debug, Clone, Serialize)]
-pub struct FrameMessage<'a> {
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameMessage {
     #[serde(flatten)]
-    pub frame: &'a super::board::Frame,
+    pub frame: super::board::Frame,
     pub dashboard: CountersView,
     pub recording: Option<RecordingStatus>,
+}
+
+/// `/api/snapshot`: the current frame and the history behind it, for a page that just opened.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SnapshotMessage {
+    pub frame: FrameMessage,
+    pub history: BTreeMap<String, Vec<super::board::Sample>>,
+    pub intervals: Vec<super::board::Interval>,
 }
 
 /// The task's inputs.
@@ -232,7 +240,7 @@ fn publish_frame(shared: &Shared, recorder: Option<&Recorder>, wall: f64) {
     }
     let frame = shared.board().frame(wall);
     let msg = FrameMessage {
-        frame: &frame,
+        frame,
         dashboard: shared.counters.view(),
         recording,
     };

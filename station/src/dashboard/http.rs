@@ -24,7 +24,7 @@ use serde::Deserialize;
 use tokio::sync::{broadcast, Semaphore};
 use zenoh::Session;
 
-use super::feed::{FrameMessage, Shared, StreamMessage};
+use super::feed::{FrameMessage, Shared, SnapshotMessage, StreamMessage};
 use crate::service::selector;
 
 const INDEX_HTML: &str = include_str!("page/index.html");
@@ -149,16 +149,22 @@ fn json_with(status: StatusCode, body: String) -> Response {
 async fn snapshot(State(app): State<App>) -> Response {
     let snap = app.shared.board().snapshot(wall_unix_now());
     let recording = app.shared.recording.lock().ok().and_then(|r| r.clone());
-    let body = serde_json::json!({
-        "frame": FrameMessage {
-            frame: &snap.frame,
+    let body = SnapshotMessage {
+        frame: FrameMessage {
+            frame: snap.frame,
             dashboard: app.shared.counters.view(),
             recording,
         },
-        "history": snap.history,
-        "intervals": snap.intervals,
-    });
-    json(body.to_string())
+        history: snap.history,
+        intervals: snap.intervals,
+    };
+    match serde_json::to_string(&body) {
+        Ok(body) => json(body),
+        Err(e) => {
+            tracing::error!("dashboard snapshot does not serialise: {e}");
+            StatusCode::INTERNAL_SERVER_ERROR.into_response()
+        }
+    }
 }
 
 async fn statuses(State(app): State<App>) -> Response {

@@ -13,7 +13,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The JSON Schema of each kind of message (draft 2020-12), as MCAP schema records.
 pub const SCHEMAS: [(Kind, &str, &str); 4] = [
@@ -52,7 +52,7 @@ pub enum Kind {
 }
 
 /// How a recording went, for the status and the closing log line.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RecordingStatus {
     pub path: String,
     /// Still writing (false after a write error).

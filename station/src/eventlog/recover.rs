@@ -4,14 +4,14 @@ use std::fs::File;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::line::{decode_line, LineProblem};
 use super::{LogError, LogRecord};
 
 /// Something wrong with a log, as [`read_log`] and `homeward-station log --check` report it.
 /// Lines are numbered from 1, offsets are bytes from the start of the file.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Finding {
     /// A complete line that is not a good record, with good records after it: left in place

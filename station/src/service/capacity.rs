@@ -89,25 +89,10 @@ pub fn query(
         })
     };
     if what_if.overrides_battery() || seen.is_empty() {
-        let base = neediest.or(defaults.fallback);
-        let full = [what_if.v0, what_if.k_b, what_if.k_e, what_if.v_lb]
-            .iter()
-            .all(Option::is_some);
-        let base = match (base, full) {
-            (Some(b), _) => b,
-            (None, true) => Discharge {
-                v0: 0.0,
-                k_b: 0.0,
-                k_e: 0.0,
-                v_lb: 0.0,
-            },
-            (None, false) => return Err(CapacityRequestError::NoBattery),
-        };
-        let d = Discharge {
-            v0: what_if.v0.unwrap_or(base.v0),
-            k_b: what_if.k_b.unwrap_or(base.k_b),
-            k_e: what_if.k_e.unwrap_or(base.k_e),
-            v_lb: what_if.v_lb.unwrap_or(base.v_lb),
+        let given = &what_if.battery;
+        let d = match neediest.or(defaults.fallback) {
+            Some(base) => given.over(base),
+            None => given.complete().ok_or(CapacityRequestError::NoBattery)?,
         };
         return Ok((homogeneous(d)?, FleetKind::Homogeneous));
     }
@@ -116,8 +101,20 @@ pub fn query(
         let d = d.ok_or(CapacityRequestError::NoBattery)?;
         return Ok((homogeneous(d)?, FleetKind::Homogeneous));
     }
-    let v0 = seen[0].1.v0;
     let v_lb = seen.iter().map(|(_, d)| d.v_lb).fold(f64::MIN, f64::max);
+    Ok((
+        CapacityQuery::Exponential {
+            fleet: heterogeneous(seen)?,
+            v_lb,
+            t_ch,
+            delta_t,
+        },
+        FleetKind::Heterogeneous,
+    ))
+}
+
+/// Every seen robot with its own discharge (Remark 9), the first one's `v0` for all.
+fn heterogeneous(seen: &[(RobotId, Discharge)]) -> Result<FleetDischarge, CapacityError> {
     let mut members = Vec::with_capacity(seen.len());
     for (id, d) in seen {
         let battery =
@@ -130,18 +127,10 @@ pub fn query(
             battery,
         });
     }
-    Ok((
-        CapacityQuery::Exponential {
-            fleet: FleetDischarge::Heterogeneous {
-                v0,
-                robots: members,
-            },
-            v_lb,
-            t_ch,
-            delta_t,
-        },
-        FleetKind::Heterogeneous,
-    ))
+    Ok(FleetDischarge::Heterogeneous {
+        v0: seen[0].1.v0,
+        robots: members,
+    })
 }
 
 /// Makes every figure of `report` mean something: times must be finite and not negative (else

@@ -13,6 +13,8 @@
 //! [`SelectorError`] naming the parameter; range checks are left to the capacity module, whose
 //! errors name the parameter too.
 
+use homeward_common::battery::DischargeOverrides;
+
 /// Why a selector was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SelectorError {
@@ -41,14 +43,8 @@ pub struct WhatIf {
     pub delta_t: Option<f64>,
     /// s, charging time `T_ch`.
     pub t_ch: Option<f64>,
-    /// V, full voltage `V0`.
-    pub v0: Option<f64>,
-    /// V, model amplitude `k_b`.
-    pub k_b: Option<f64>,
-    /// 1/s, discharge rate `k_e`.
-    pub k_e: Option<f64>,
-    /// V, lower bound `V_lb`.
-    pub v_lb: Option<f64>,
+    /// The battery parameters given (`v0`, `k_b`, `k_e`, `v_lb`).
+    pub battery: DischargeOverrides,
 }
 
 impl WhatIf {
@@ -59,7 +55,7 @@ impl WhatIf {
 
     /// Some battery parameter is overridden (the fleet is then treated as homogeneous).
     pub fn overrides_battery(&self) -> bool {
-        self.v0.is_some() || self.k_b.is_some() || self.k_e.is_some() || self.v_lb.is_some()
+        !self.battery.is_empty()
     }
 }
 
@@ -113,10 +109,10 @@ pub fn parse(parameters: &str) -> Result<WhatIf, SelectorError> {
             }
             "delta_t" => set(&mut w.delta_t, name, float(name, value)?)?,
             "t_ch" => set(&mut w.t_ch, name, float(name, value)?)?,
-            "v0" => set(&mut w.v0, name, float(name, value)?)?,
-            "k_b" => set(&mut w.k_b, name, float(name, value)?)?,
-            "k_e" => set(&mut w.k_e, name, float(name, value)?)?,
-            "v_lb" => set(&mut w.v_lb, name, float(name, value)?)?,
+            "v0" => set(&mut w.battery.v0, name, float(name, value)?)?,
+            "k_b" => set(&mut w.battery.k_b, name, float(name, value)?)?,
+            "k_e" => set(&mut w.battery.k_e, name, float(name, value)?)?,
+            "v_lb" => set(&mut w.battery.v_lb, name, float(name, value)?)?,
             _ => return Err(SelectorError::Unknown { name: name.into() }),
         }
     }
@@ -135,10 +131,11 @@ mod tests {
         assert_eq!(w.delta_t, Some(120.0));
         assert!(!w.overrides_battery());
         let w = parse("t_ch=65&k_e=0.00195;").expect("valid");
-        assert_eq!((w.t_ch, w.k_e), (Some(65.0), Some(0.00195)));
+        assert_eq!((w.t_ch, w.battery.k_e), (Some(65.0), Some(0.00195)));
         assert!(w.overrides_battery());
         let w = parse(" v0 = 8.1 ; v_lb=7.2;k_b=1.1911").expect("valid");
-        assert_eq!((w.v0, w.v_lb, w.k_b), (Some(8.1), Some(7.2), Some(1.1911)));
+        let b = w.battery;
+        assert_eq!((b.v0, b.v_lb, b.k_b), (Some(8.1), Some(7.2), Some(1.1911)));
     }
 
     #[test]

@@ -612,36 +612,27 @@ async fn measure_dashboard(swarm: &mut Swarm, secs: f64) -> anyhow::Result<()> {
     tokio::time::sleep(span).await;
     let closed = 100.0 * (cpu(pid) - c0) / t0.elapsed().as_secs_f64();
     let mut browser = homeward_tests::browser::Browser::launch().await;
-    browser
-        .ask(
-            "open",
-            serde_json::json!({ "url": format!("http://{addr}/") }),
-        )
-        .await;
+    browser.open(&format!("http://{addr}/")).await;
     let (b0, snapshot_bytes) = stream_bytes(&addr)?;
     let (c1, t1) = (cpu(pid), Instant::now());
     tokio::time::sleep(span).await;
     let open = 100.0 * (cpu(pid) - c1) / t1.elapsed().as_secs_f64();
     let (b1, _) = stream_bytes(&addr)?;
     let rate = (b1 - b0) as f64 / t1.elapsed().as_secs_f64();
-    let perf = browser.ask("perf", serde_json::json!({})).await;
-    let render: Vec<f64> = perf["render_ms"]
-        .as_array()
-        .map(|v| v.iter().filter_map(serde_json::Value::as_f64).collect())
-        .unwrap_or_default();
-    let (n, p50, p99, max) = bench::summary(render);
+    let perf = browser.perf().await;
+    let (n, p50, p99, max) = bench::summary(perf.render_ms.clone());
     println!("dashboard ({secs:.0} s closed, then {secs:.0} s open in headless chromium):");
     println!("  station CPU: {closed:.1} % closed, {open:.1} % open (100 % = one core)");
     println!(
         "  stream: {:.0} bytes/s to the page; snapshot {snapshot_bytes} bytes",
         rate
     );
-    let ms = |v: &serde_json::Value| v.as_f64().map_or("-".to_owned(), |m| format!("{m:.0}"));
+    let ms = |v: Option<f64>| v.map_or("-".to_owned(), |m| format!("{m:.0}"));
     println!(
         "  page: loaded in {} ms ({} bytes), first live frame drawn {} ms after navigation started",
-        ms(&perf["load_ms"]),
-        perf["load_bytes"],
-        ms(&perf["first_frame_ms"])
+        ms(perf.load_ms),
+        perf.load_bytes,
+        ms(perf.first_frame_ms)
     );
     println!(
         "  render per frame over {n} frames: p50 {p50:.1} ms, p99 {p99:.1} ms, max {max:.1} ms"

@@ -45,12 +45,13 @@ use homeward_common::keys;
 use homeward_common::occupancy::{ErrorStats, OccupancyEvent, Separation};
 use homeward_common::wire::{self, Phase};
 use homeward_sim::campaign::{write_json, ScenarioSummary, Timing};
+use homeward_sim::demo_report::{DemoSection, Report, RobotReport, Tolerance};
 use homeward_sim::fleet::Series;
 use homeward_sim::robot::config::RobotConfig;
 use homeward_sim::scenario::{Scenario, BUILT_IN};
 use homeward_transport::clock::wall_unix_now;
 use homeward_transport::{ClockSettings, ZenohMode, ZenohSettings};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use tokio::signal::unix::{signal, Signal, SignalKind};
 use zenoh::handlers::{FifoChannel, FifoChannelHandler, RingChannel, RingChannelHandler};
 use zenoh::pubsub::Subscriber;
@@ -71,9 +72,9 @@ mod report;
 mod tests;
 
 use monitor::*;
-pub use plan::*;
+use plan::*;
 use procs::*;
-pub use report::*;
+use report::*;
 
 /// Wall time the children get to exit after SIGTERM before they are SIGKILLed.
 pub const STOP_BUDGET: Duration = Duration::from_secs(5);
@@ -515,6 +516,68 @@ fn print_summary(r: &Report, plan: &Plan) {
     println!("  report: {}", plan.out.join("report.json").display());
 }
 
+/// The output directory, without the log of an earlier demo (the station would replay it).
+fn prepare_out(plan: &Plan) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&plan.out)
+        .with_context(|| format!("creating {}", plan.out.display()))?;
+    let log_path = plan.out.join("station-events.log");
+    if log_path.exists() {
+        std::fs::remove_file(&log_path)
+            .with_context(|| format!("removing the old {}", log_path.display()))?;
+    }
+    Ok(())
+}
+
+/// The report, the plots and the summary of a finished run, and its exit code.
+fn conclude(
+    plan: &Plan,
+    mon: &Monitor,
+    procs: &Procs,
+    stop: &Stop,
+    wall: f64,
+) -> anyhow::Result<ExitCode> {
+    let fleet_seconds = plan.speedup * wall;
+    let report = build_report(plan, mon, stop.as_str(), wall, fleet_seconds, procs)?;
+    write_json(&plan.out.join("report.json"), &report)?;
+    let title = format!(
+        "demo: {} ({} robots over Zenoh, delta_t {} s, x{})",
+        plan.scenario.name,
+        plan.robots.len(),
+        plan.scenario.delta_t,
+        plan.speedup
+    );
+    if let Err(e) = plots::sample_run(&mon.series, &title, &plan.out.join("sample_run.svg")) {
+        eprintln!("warning: {e}");
+    }
+    if let Err(e) = plots::separation_boxplot(
+        std::slice::from_ref(&report.summary),
+        &plan.out.join("separation_errors.svg"),
+    ) {
+        eprintln!("warning: {e}");
+    }
+    print_summary(&report, plan);
+    let s = &report.summary;
+    let guarantees_hold = s.runs_with_voltage_violation == 0
+        && s.station_overlaps == 0
+        && report.demo.separations_below_tol == 0;
+    if let Stop::ChildExit(name) = stop {
+        eprintln!("homeward-sim demo: {name} exited before the end of the run");
+        return Ok(ExitCode::from(EXIT_FAILURE));
+    }
+    if !guarantees_hold {
+        eprintln!("homeward-sim demo: a guarantee failed (see report.json)");
+        return Ok(ExitCode::from(EXIT_FAILURE));
+    }
+    if matches!(stop, Stop::Timeout) {
+        eprintln!(
+            "homeward-sim demo: timed out before every robot charged {} times",
+            plan.cycles
+        );
+        return Ok(ExitCode::from(EXIT_FAILURE));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let plan = match Plan::new(args) {
         Ok(p) => p,
@@ -523,14 +586,7 @@ fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(EXIT_USAGE));
         }
     };
-    std::fs::create_dir_all(&plan.out)
-        .with_context(|| format!("creating {}", plan.out.display()))?;
-    // A log left by an earlier demo would be replayed by the station: start afresh.
-    let log_path = plan.out.join("station-events.log");
-    if log_path.exists() {
-        std::fs::remove_file(&log_path)
-            .with_context(|| format!("removing the old {}", log_path.display()))?;
-    }
+    prepare_out(&plan)?;
     let ui = Ui {
         live: !args.quiet,
         tty: std::io::stderr().is_terminal(),
@@ -563,46 +619,7 @@ fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     if !graceful {
         eprintln!("warning: not every child stopped gracefully (see exit codes in the report)");
     }
-    let fleet_seconds = plan.speedup * wall;
-    let report = build_report(&plan, &mon, stop.as_str(), wall, fleet_seconds, &procs)?;
-    write_json(&plan.out.join("report.json"), &report)?;
-    let title = format!(
-        "demo: {} ({} robots over Zenoh, delta_t {} s, x{})",
-        plan.scenario.name,
-        plan.robots.len(),
-        plan.scenario.delta_t,
-        plan.speedup
-    );
-    if let Err(e) = plots::sample_run(&mon.series, &title, &plan.out.join("sample_run.svg")) {
-        eprintln!("warning: {e}");
-    }
-    if let Err(e) = plots::separation_boxplot(
-        std::slice::from_ref(&report.summary),
-        &plan.out.join("separation_errors.svg"),
-    ) {
-        eprintln!("warning: {e}");
-    }
-    print_summary(&report, &plan);
-    let s = &report.summary;
-    let guarantees_hold = s.runs_with_voltage_violation == 0
-        && s.station_overlaps == 0
-        && report.demo.separations_below_tol == 0;
-    if let Stop::ChildExit(name) = &stop {
-        eprintln!("homeward-sim demo: {name} exited before the end of the run");
-        return Ok(ExitCode::from(EXIT_FAILURE));
-    }
-    if !guarantees_hold {
-        eprintln!("homeward-sim demo: a guarantee failed (see report.json)");
-        return Ok(ExitCode::from(EXIT_FAILURE));
-    }
-    if matches!(stop, Stop::Timeout) {
-        eprintln!(
-            "homeward-sim demo: timed out before every robot charged {} times",
-            plan.cycles
-        );
-        return Ok(ExitCode::from(EXIT_FAILURE));
-    }
-    Ok(ExitCode::SUCCESS)
+    conclude(&plan, &mon, &procs, &stop, wall)
 }
 
 /// Runs `homeward-sim demo`; returns the process exit code (0 done, 1 a guarantee failed,

@@ -38,40 +38,6 @@ pub(super) struct Plan {
     pub(super) notes: Vec<String>,
 }
 
-/// The separation tolerance of the distributed fleet, fleet seconds.
-///
-/// `tol = 2 (T_g + T_c)`, with `T_g = speedup / gossip_rate` the fleet time between two
-/// estimates of a robot and `T_c = speedup / control_rate` the fleet time of one control step:
-/// * measurement: the station dates an arrival by the first estimate it receives from inside
-///   the region; the plant crossed the edge up to one control step before the step that saw it
-///   and the estimate leaves up to one gossip period after that step, so each arrival is dated
-///   late by `[0, T_g + T_c)` and a difference of two arrivals is off by less than `T_g + T_c`;
-/// * coordination: a peer's `T_a` is aged exactly on use, but whatever the peer did with its
-///   `η` since its last estimate (at most `T_g` old, used at the next control step) is unseen,
-///   which shifts the arrival it is spaced from by at most another `T_g + T_c`.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct Tolerance {
-    /// s (fleet), the gossip period `T_g`.
-    pub gossip_period: f64,
-    /// s (fleet), the control period `T_c`.
-    pub control_period: f64,
-    /// s (fleet), `2 (T_g + T_c)`.
-    pub tol: f64,
-}
-
-impl Tolerance {
-    /// `tol` for a clock speed-up and the agents' gossip and control rates (Hz wall).
-    pub fn new(speedup: f64, gossip_rate_hz: f64, control_rate_hz: f64) -> Self {
-        let gossip_period = speedup / gossip_rate_hz;
-        let control_period = speedup / control_rate_hz;
-        Self {
-            gossip_period,
-            control_period,
-            tol: 2.0 * (gossip_period + control_period),
-        }
-    }
-}
-
 pub(super) fn load_scenario(spec: &str) -> anyhow::Result<Scenario> {
     if BUILT_IN.contains(&spec) {
         return Scenario::built_in(spec).map_err(anyhow::Error::from);

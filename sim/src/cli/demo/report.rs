@@ -2,69 +2,6 @@
 
 use super::*;
 
-/// `report.json`: the simulator's summary of one run ([`ScenarioSummary`], flattened) and the
-/// demo's own figures.
-#[derive(Debug, Serialize)]
-pub struct Report {
-    #[serde(flatten)]
-    pub summary: ScenarioSummary,
-    pub demo: DemoSection,
-}
-
-/// The `demo` section of `report.json`.
-#[derive(Debug, Serialize)]
-pub struct DemoSection {
-    /// Why the run ended: `cycles`, `signal`, `timeout` or `child_exit`.
-    pub stopped_by: String,
-    /// Every robot charged `cycles_requested` times.
-    pub completed: bool,
-    pub cycles_requested: u32,
-    /// s, wall time from the first process start to the stop.
-    pub wall_seconds: f64,
-    pub speedup: f64,
-    /// s, Unix time at which the fleet clock read 0.
-    pub epoch: f64,
-    pub control_rate_hz: f64,
-    pub gossip_rate_hz: f64,
-    /// The separation tolerance of the distributed fleet and its terms (fleet s).
-    pub tolerance: Tolerance,
-    /// Steady separations (after each robot's first cycle) below `δ_t − tol`.
-    pub separations_below_tol: usize,
-    /// Every consecutive-arrival pair the station logged, first cycles included.
-    pub separations: Vec<Separation>,
-    /// Per robot.
-    pub robots: Vec<RobotReport>,
-    /// The station's last status counters (estimates accepted, rejections, events logged…).
-    pub station_counters: Option<homeward_station::service::status::Counters>,
-    /// Exit codes of every child (`null`: killed by a signal).
-    pub exit_codes: BTreeMap<String, Option<i32>>,
-    /// Every child was reaped before the report was written.
-    pub children_reaped: bool,
-    /// Feed messages the monitor could not decode.
-    pub bad_messages: u64,
-    /// What the distributed run does not reproduce of the scenario, and field notes.
-    pub notes: Vec<String>,
-}
-
-/// One robot in `report.json`.
-#[derive(Debug, Serialize)]
-pub struct RobotReport {
-    pub robot: String,
-    /// V, the initial `V_m` it was started with (distinct per robot, Remark 4).
-    pub initial_v_m: f64,
-    /// Battery swaps completed (from its status).
-    pub charges: u64,
-    /// Arrivals the station logged.
-    pub arrivals: u32,
-    /// V, least `V − V_lb` over its estimates.
-    pub min_voltage_margin: f64,
-    pub control_steps: u64,
-    pub fallbacks: u64,
-    pub relaxations: u64,
-    /// Messages its agent refused.
-    pub rejected: u64,
-}
-
 /// What the station's events add up to.
 #[derive(Default)]
 struct Tally {
