@@ -1,7 +1,8 @@
 //! `homeward-sim`: Homeward's lab. `robot` runs one simulated robot behind the robot I/O keys;
 //! `demo` runs a whole fleet (a station, agents and simulated robots) on this machine;
 //! `simulate` and `explore` run the thesis's FW1 and FW2 campaigns in one process;
-//! `drive-study` runs Appendix A's differential-drive robot with motor dynamics.
+//! `drive-study` runs Appendix A's differential-drive robot with motor dynamics, `drive-return`
+//! its Figure A.2 (current-limit and voltage barriers).
 //!
 //! Exit codes: 0 success, [`EXIT_FAILURE`] (1) when the command ran but its answer is "no" (a
 //! claim failed, a child died), [`EXIT_USAGE`] (2) for invalid arguments or input files.
@@ -44,6 +45,9 @@ enum Command {
     /// Appendix A's differential-drive robot with motor dynamics and a two-capacitor battery
     /// round the rounded square for several handle distances l; current-limit figures.
     DriveStudy(Box<cli::drive::DriveArgs>),
+    /// Figure A.2: the same robot patrols under the current-limit and voltage barriers until
+    /// they send it home, one run per return speed.
+    DriveReturn(Box<cli::drive_return::DriveReturnArgs>),
 }
 
 fn main() -> ExitCode {
@@ -77,6 +81,10 @@ fn main() -> ExitCode {
         Command::DriveStudy(args) => {
             homeward_transport::logging::init_tool();
             cli::drive::run(&args)
+        }
+        Command::DriveReturn(args) => {
+            homeward_transport::logging::init_tool();
+            cli::drive_return::run(&args)
         }
     }
 }

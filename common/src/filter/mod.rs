@@ -37,6 +37,10 @@ pub enum RowClass {
     PathProgress,
     /// FW2 tracking of the reference point `h_d`.
     PathTracking,
+    /// Appendix A's motor-current limit (A.11).
+    CurrentLimit,
+    /// Appendix A's voltage barrier (A.20).
+    DriveVoltage,
 }
 
 /// One linear row `a · z ≥ rhs`.

@@ -3,6 +3,7 @@
 pub mod battery;
 pub mod demo;
 pub mod drive;
+pub mod drive_return;
 pub mod explore;
 pub mod robot;
 pub mod simulate;

@@ -5,6 +5,8 @@
 //!   total current (A.6), the steady-state current relations (A.9), (A.12), (A.14).
 //! * [`battery`]: the two-capacitor battery (A.7) with Table A.2, its modal form (A.15)–(A.18).
 //! * [`study`]: the rounded-square case study of Figure A.1 for several handle distances.
+//! * [`guard`]: the current-limit (A.10)–(A.11) and voltage (A.18), (A.20) barriers in one QP;
+//!   [`patrol`]: Figure A.2, patrolling under that guard until it sends the robot home.
 //!
 //! Deterministic and synchronous: [`DrivePlant::step`] advances by the caller's `dt` with a
 //! fixed-step fourth-order Runge–Kutta, the command `u` held over the step. The electrical time
@@ -16,7 +18,9 @@ use homeward_common::check::{positive, ValueError};
 use nalgebra::{SVector, Vector2};
 
 pub mod battery;
+pub mod guard;
 pub mod motor;
+pub mod patrol;
 pub mod study;
 #[cfg(test)]
 mod tests;
