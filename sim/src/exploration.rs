@@ -29,6 +29,9 @@ pub struct ExplorationConfig {
     pub dt: f64,
     /// Returns to the station per run.
     pub sorties: u32,
+    /// s, when set the run ends at this simulated time whatever the sorties (a fixed-duration
+    /// comparison: as many returns as fit, the one under way at the end cut off, not counted).
+    pub duration: Option<f64>,
     /// s, a sortie that has not come home by then is cut off and counted as a violation.
     pub sortie_timeout: f64,
     /// s, the battery swap at the station.
@@ -63,6 +66,7 @@ impl Default for ExplorationConfig {
         Self {
             dt: 0.1,
             sorties: 2,
+            duration: None,
             sortie_timeout: 3600.0,
             t_ch: 10.0,
             u_max: 1.0,
@@ -184,7 +188,8 @@ pub fn run(
     seed: u64,
 ) -> Result<ExplorationRun, ExplorationError> {
     let mut run = Run::new(config, maze, method, seed)?;
-    while run.sortie < config.sorties && run.tick() {}
+    let within = |t: f64| config.duration.is_none_or(|d| t < d);
+    while run.sortie < config.sorties && within(run.t) && run.tick() {}
     Ok(run.finish())
 }
 
@@ -383,6 +388,9 @@ fn check(config: &ExplorationConfig) -> Result<(), ExplorationError> {
     positive("scan_period", config.scan_period)?;
     positive("replan_period", config.replan_period)?;
     positive("sortie_timeout", config.sortie_timeout)?;
+    if let Some(d) = config.duration {
+        positive("duration", d)?;
+    }
     match config.homing.robot {
         RobotModel::Unicycle { reserve, .. } if reserve.handle == config.drive.handle => Ok(()),
         RobotModel::Unicycle { .. } => Err(ExplorationError::Robot(
@@ -402,7 +410,7 @@ impl ExplorationRun {
             seed,
             method,
             v_r: config.homing.v_r,
-            eoa: Vec::with_capacity(config.sorties as usize),
+            eoa: Vec::with_capacity(config.sorties.min(64) as usize),
             violated: false,
             timeouts: 0,
             area: 0.0,

@@ -140,3 +140,23 @@ fn the_filter_models_the_robot_that_runs() {
     let refused = run(&cfg, &cave, Method::EsCbf, 0).expect_err("a single integrator");
     assert!(matches!(refused, ExplorationError::Robot(_)), "{refused}");
 }
+
+/// A fixed-duration run ends at its duration, however many returns fit; the return under way
+/// then is cut off, neither recorded nor counted as a violation.
+#[test]
+fn a_fixed_duration_run_ends_on_time_and_does_not_count_the_cut_return() {
+    let rooms = maze("rooms");
+    let mut cfg = short(0.5);
+    cfg.sorties = u32::MAX;
+    cfg.duration = Some(400.0);
+    let r = run(&cfg, &rooms, Method::Threshold { tau: 0.6 }, 3).expect("runs");
+    assert!(
+        r.time >= 400.0 && r.time < 400.0 + cfg.dt + cfg.t_ch + 1e-9,
+        "ended at {} s",
+        r.time
+    );
+    assert!(!r.eoa.is_empty(), "some return fits in 400 s: {r:?}");
+    assert!(!r.violated && r.timeouts == 0, "{r:?}");
+    cfg.duration = Some(-1.0);
+    assert!(run(&cfg, &rooms, Method::EsCbf, 3).is_err());
+}

@@ -37,9 +37,13 @@ pub struct ExploreArgs {
     /// Default: 0.3, 0.5 and 0.6.
     #[arg(long = "tau")]
     pub taus: Vec<f64>,
-    /// Returns to the station per run (default: the config's, 2).
+    /// Returns to the station per run (default: the config's, 2; with --duration, unlimited).
     #[arg(long)]
     pub sorties: Option<u32>,
+    /// s, end every run at this simulated time instead of after its sorties: a fixed-duration
+    /// comparison (the return under way at the end is cut off and not counted).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
     /// Energy budget E_nom, J (default: the config's, 12000).
     #[arg(long)]
     pub e_nom: Option<f64>,
@@ -73,6 +77,15 @@ fn exploration_config(args: &ExploreArgs) -> Result<ExplorationConfig, String> {
                 .map_err(|e| format!("`{}`: {e}", path.display()))?
         }
     };
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(format!(
+                "--duration {d}: must be a positive number of seconds"
+            ));
+        }
+        exploration.duration = Some(d);
+        exploration.sorties = u32::MAX;
+    }
     if let Some(n) = args.sorties {
         if n == 0 {
             return Err("--sorties must be at least 1".to_owned());
