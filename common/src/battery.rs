@@ -245,6 +245,15 @@ pub struct LinearBattery {
     e_lb: f64,
 }
 
+/// Table 4.1: `k_e` 0.012 V/s, `k_ch` 0.5 V/s, `E_max` 13.2 V, `E_lb` 10 V (the §4.5.1
+/// simulation, seven robots).
+pub const TABLE_4_1: LinearBattery = LinearBattery {
+    k_e: 0.012,
+    k_ch: 0.5,
+    e_max: 13.2,
+    e_lb: 10.0,
+};
+
 impl LinearBattery {
     /// `k_e`: discharge rate, `k_ch`: charge rate (units of E per second);
     /// `e_max`: full charge; `e_lb`: lowest admissible charge on arrival.

@@ -19,6 +19,7 @@ pub mod homing;
 pub mod ids;
 pub mod keys;
 pub mod limits;
+pub mod linear;
 pub mod occupancy;
 pub mod path;
 pub mod peers;

@@ -23,11 +23,14 @@ pub const DIM: usize = 3;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RowClass {
-    /// FW1 energy sufficiency (5.31).
+    /// FW1 energy sufficiency (5.31); chapter 4's `h_s` (4.7).
     Energy,
-    /// FW1 pairwise arrival-time separation (5.26), a member of the ε set.
+    /// Chapter 4's overcharge protection `h_ov` (4.19).
+    Overcharge,
+    /// FW1 pairwise arrival-time separation (5.26), a member of the ε set; chapter 4's
+    /// closest pair (4.45).
     Coordination,
-    /// FW1 `V_m` lower bound (5.29).
+    /// FW1 `V_m` lower bound (5.29); chapter 4's `E_min` bound (4.25).
     VmLower,
     /// FW1 `V_m` upper guard.
     VmUpper,

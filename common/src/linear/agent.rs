@@ -1,0 +1,198 @@
+//! One robot's chapter-4 step: Algorithm 1 picks `η`, then the motion rows of (4.53) pick `u`.
+//!
+//! The QP (4.53) is block-diagonal (the motion rows have no `η`, the coordination row no
+//! `u`), so it splits into two solves of the shared filter. Solving `η` first lets the energy
+//! row use the full derivative (4.50) with the chosen `η`: the `u'` of (4.52), so that a
+//! rising `E_min` cannot break `h_s ≥ 0` behind the motion row's back.
+
+use super::{
+    algorithm_1, conflict_margin, energy_barrier, overcharge_barrier, remark_2, switching_gain,
+    Choice, LinearError, LinearParams, Yield,
+};
+use crate::agent::PeerView;
+use crate::check::positive;
+use crate::filter::{
+    FilterSettings, Objective, Resolution, Row, RowClass, SafetyFilter, SpeedLimit,
+};
+use crate::Vec2;
+
+/// One step's inputs.
+#[derive(Debug, Clone, Copy)]
+pub struct LinearInput<'a> {
+    /// m, the controlled point.
+    pub position: Vec2,
+    /// V, the battery `E`.
+    pub energy: f64,
+    /// V, the current `E_min`.
+    pub e_min: f64,
+    /// Peers with their `T_L` (4.12) aged to now in `t_a`; a charging peer's is
+    /// `t_arrived − now`.
+    pub peers: &'a [PeerView<'a>],
+    /// m/s, the mission's nominal velocity.
+    pub u_nom: Vec2,
+    /// s, until the next step (integrates `Ė_min = η` (4.23)).
+    pub dt: f64,
+}
+
+/// One step's answer and what led to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearOutput {
+    /// m/s, the safe velocity.
+    pub u: Vec2,
+    /// V/s, `η` (4.23).
+    pub eta: f64,
+    /// V, `E_min + η dt`, the next step's `E_min`.
+    pub e_min: f64,
+    /// s, own arrival time (4.12) at the start of the step.
+    pub t_l: f64,
+    pub inside: bool,
+    pub h_s: f64,
+    pub h_ov: f64,
+    /// `β` of (4.13) used this step.
+    pub beta: f64,
+    /// The left-hand side of (4.22).
+    pub margin: f64,
+    pub yielded: Yield,
+    pub choice: Choice,
+    /// How the motion pass and the `η` pass ended.
+    pub motion: Resolution,
+    pub schedule: Resolution,
+}
+
+/// A robot's chapter-4 layer: its parameters, identity and the shared filter.
+#[derive(Debug, Clone)]
+pub struct LinearAgent {
+    id: String,
+    params: LinearParams,
+    filter: SafetyFilter,
+    rows: Vec<Row>,
+}
+
+impl LinearAgent {
+    pub fn new(id: impl Into<String>, params: LinearParams) -> Result<Self, LinearError> {
+        params.validate()?;
+        Ok(Self {
+            id: id.into(),
+            params,
+            filter: SafetyFilter::new(FilterSettings::default()),
+            rows: Vec::with_capacity(4),
+        })
+    }
+
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    pub fn params(&self) -> &LinearParams {
+        &self.params
+    }
+
+    /// One control step (sans-IO: the caller integrates the plant and `E_min`).
+    pub fn step(&mut self, input: &LinearInput<'_>) -> Result<LinearOutput, LinearError> {
+        let dt = positive("dt", input.dt)?;
+        crate::check::finite("u_nom.x", input.u_nom.x)?;
+        crate::check::finite("u_nom.y", input.u_nom.y)?;
+        let p = self.params;
+        let inside = p.station.contains(input.position);
+        let t_l = p.battery.arrival_time(input.energy, input.e_min);
+        let (eta, choice, schedule) = self.schedule(input, t_l, inside, dt);
+        let mut s = energy_barrier(&p, input.position, input.energy, input.e_min)?;
+        // The η gain folded into the drift: (4.50) at the η just chosen.
+        s.drift -= eta;
+        s.gain[2] = 0.0;
+        let ov = overcharge_barrier(&p, input.position, input.energy)?;
+        let beta = switching_gain(&p.gains, inside);
+        let margin = conflict_margin(&p.gains, beta, &s, &ov);
+        let yielded = remark_2(inside, margin);
+        self.rows.clear();
+        if yielded != Yield::Energy {
+            self.rows.push(row(s.gain, s.rhs(beta), RowClass::Energy));
+        }
+        if yielded != Yield::Overcharge {
+            let rhs = ov.rhs(p.gains.beta_ov);
+            self.rows.push(row(ov.gain, rhs, RowClass::Overcharge));
+        }
+        let objective = Objective {
+            weights: [1.0, 1.0, 1.0],
+            nominal: [input.u_nom.x, input.u_nom.y, 0.0],
+            speed_limit: p.u_max.map(|max| SpeedLimit { max, axes: [0, 1] }),
+        };
+        // Outside, the straight return at the fastest admissible speed; inside, stand still
+        // (the battery charges, and neither barrier is broken by not moving for long).
+        let fallback = if inside {
+            Vec2::zeros()
+        } else {
+            let d = p.station.distance(input.position);
+            let speed = p.u_max.unwrap_or_else(|| p.holding_speed(d));
+            p.station.straight_return(input.position, speed)
+        };
+        let out = self
+            .filter
+            .filter(&objective, &self.rows, 1, [fallback.x, fallback.y, 0.0]);
+        Ok(LinearOutput {
+            u: Vec2::new(out.z[0], out.z[1]),
+            eta,
+            e_min: input.e_min + eta * dt,
+            t_l,
+            inside,
+            h_s: s.h,
+            h_ov: ov.h,
+            beta,
+            margin,
+            yielded,
+            choice,
+            motion: out.resolution,
+            schedule,
+        })
+    }
+
+    /// `η` from Algorithm 1's row and the floor `E_min + η dt ≥ E_lb` (in every stage: the
+    /// finite-time `α` of (4.26) alone could step past `E_lb` in one period); stage 1 drops
+    /// the pair row when the two conflict.
+    fn schedule(
+        &mut self,
+        input: &LinearInput<'_>,
+        t_l: f64,
+        inside: bool,
+        dt: f64,
+    ) -> (f64, Choice, Resolution) {
+        let p = &self.params;
+        let c = algorithm_1(p, &self.id, t_l, inside, input.e_min, input.peers);
+        let class = match c.choice {
+            Choice::Pair { .. } => RowClass::Coordination,
+            Choice::LowerBound { .. } => RowClass::VmLower,
+        };
+        let floor = (p.battery.e_lb() - input.e_min) / dt;
+        self.rows.clear();
+        self.rows.push(Row {
+            a: c.barrier.gain,
+            rhs: c.rhs(),
+            class,
+            stages: 0b01,
+        });
+        self.rows.push(Row {
+            a: [0.0, 0.0, 1.0],
+            rhs: floor,
+            class: RowClass::VmLower,
+            stages: 0b11,
+        });
+        let objective = Objective {
+            weights: [1.0; 3],
+            nominal: [0.0; 3],
+            speed_limit: None,
+        };
+        let out = self
+            .filter
+            .filter(&objective, &self.rows, 2, [0.0, 0.0, floor.max(0.0)]);
+        (out.z[2], c.choice, out.resolution)
+    }
+}
+
+fn row(a: [f64; 3], rhs: f64, class: RowClass) -> Row {
+    Row {
+        a,
+        rhs,
+        class,
+        stages: 0b01,
+    }
+}
