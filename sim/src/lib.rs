@@ -11,6 +11,7 @@
 //!   battery drained by its motor currents (A.1)–(A.7), and the Figure A.1 study.
 //! * [`plant`]: bodies (single integrator, unicycle (5.44)), true batteries, the dock.
 //! * [`mission`]: the missions of section 5.7 and their first QP (5.49)/(5.53).
+//! * [`linear_fleet`]: chapter 4's fleet (linear battery, charging in place), §4.5.1.
 //! * [`gossip`]: delayed, lossy exchange of arrival estimates.
 //! * [`launch`]: child processes and loopback ports, shared by the demo and the test harness.
 //! * [`scenario`]: every parameter of a fleet, and the built-in scenarios.
@@ -33,6 +34,7 @@ pub mod explore;
 pub mod fleet;
 pub mod gossip;
 pub mod launch;
+pub mod linear_fleet;
 pub mod maze;
 pub mod maze_campaign;
 pub mod mission;

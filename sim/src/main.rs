@@ -1,7 +1,7 @@
 //! `homeward-sim`: Homeward's lab. `robot` runs one simulated robot behind the robot I/O keys;
 //! `demo` runs a whole fleet (a station, agents and simulated robots) on this machine;
 //! `simulate` and `explore` run the thesis's FW1 and FW2 campaigns in one process;
-//! `drive-study` runs Appendix A's differential-drive robot with motor dynamics.
+//! `linear` runs chapter 4's §4.5.1; `drive-study` runs Appendix A's differential-drive robot with motor dynamics.
 //!
 //! Exit codes: 0 success, [`EXIT_FAILURE`] (1) when the command ran but its answer is "no" (a
 //! claim failed, a child died), [`EXIT_USAGE`] (2) for invalid arguments or input files.
@@ -41,6 +41,9 @@ enum Command {
     /// FW1 with true batteries unlike the model (mismatch, spread, noise, ageing, sag), the
     /// online estimator off and on, side by side.
     BatteryCampaign(Box<cli::battery::BatteryArgs>),
+    /// Chapter 4's section 4.5.1: linear battery charging in place, h_s/h_ov and Algorithm 1;
+    /// prints E, arrival gaps and overshoots, writes summary.json and linear.svg.
+    Linear(Box<cli::linear::LinearArgs>),
     /// Appendix A's differential-drive robot with motor dynamics and a two-capacitor battery
     /// round the rounded square for several handle distances l; current-limit figures.
     DriveStudy(Box<cli::drive::DriveArgs>),
@@ -73,6 +76,10 @@ fn main() -> ExitCode {
         Command::BatteryCampaign(args) => {
             homeward_transport::logging::init_tool();
             cli::battery::run(&args)
+        }
+        Command::Linear(args) => {
+            homeward_transport::logging::init_tool();
+            cli::linear::run(&args)
         }
         Command::DriveStudy(args) => {
             homeward_transport::logging::init_tool();

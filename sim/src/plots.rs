@@ -207,6 +207,52 @@ pub fn sample_run(series: &Series, title: &str, path: &Path) -> Result<(), PlotE
     root.present().map_err(draw_err(path))
 }
 
+/// Figure 4.2a/b for one chapter-4 run: `E` of every robot (black: `E_lb`, grey: `E_max`),
+/// `E_min` of every robot, and the distances to the station, in one SVG at `path`. The
+/// series reuses [`Series`]: `voltage` holds `E`, `v_m` holds `E_min`.
+pub fn linear_run(series: &Series, e_max: f64, title: &str, path: &Path) -> Result<(), PlotError> {
+    if series.time.is_empty() {
+        return Err(PlotError::Empty("the run recorded no samples"));
+    }
+    let root = SVGBackend::new(path, (1400, 1100)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err(path))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(draw_err(path))?;
+    let areas = root.split_evenly((3, 1));
+    let ceiling = vec![e_max; series.time.len()];
+    let mut e_lines = lines(&series.voltage);
+    e_lines.push(&ceiling);
+    panel(
+        &areas[0],
+        path,
+        "(a) E (black: E_lb; last line: E_max)",
+        "E (V)",
+        &series.time,
+        &e_lines,
+        Some(series.v_lb),
+    )?;
+    panel(
+        &areas[1],
+        path,
+        "(b) E_min (black: E_lb)",
+        "E_min (V)",
+        &series.time,
+        &lines(&series.v_m),
+        Some(series.v_lb),
+    )?;
+    panel(
+        &areas[2],
+        path,
+        "(c) distance to the station centre",
+        "D (m)",
+        &series.time,
+        &lines(&series.distance),
+        None,
+    )?;
+    root.present().map_err(draw_err(path))
+}
+
 /// Box plot of the consecutive-arrival errors `ΔT − δ_t` (s) after the first cycle, one box
 /// per scenario (Figure 5.9), with the `−1 % δ_t` tolerance of each scenario marked.
 pub fn separation_boxplot(summaries: &[ScenarioSummary], path: &Path) -> Result<(), PlotError> {

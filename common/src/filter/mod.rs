@@ -32,7 +32,7 @@ pub enum RowClass {
     Coordination,
     /// FW1 `V_m` lower bound (5.29); chapter 4's `E_min` bound (4.25).
     VmLower,
-    /// FW1 `V_m` upper guard.
+    /// FW1 `V_m` upper guard; chapter 4's `E_min ≤ Ē_m` (4.28).
     VmUpper,
     /// FW2 energy along the path (6.36).
     PathEnergy,

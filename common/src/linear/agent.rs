@@ -10,6 +10,7 @@ use super::{
     Choice, LinearError, LinearParams, Yield,
 };
 use crate::agent::PeerView;
+use crate::capacity::linear_e_m_bar;
 use crate::check::positive;
 use crate::filter::{
     FilterSettings, Objective, Resolution, Row, RowClass, SafetyFilter, SpeedLimit,
@@ -117,15 +118,12 @@ impl LinearAgent {
             nominal: [input.u_nom.x, input.u_nom.y, 0.0],
             speed_limit: p.u_max.map(|max| SpeedLimit { max, axes: [0, 1] }),
         };
-        // Outside, the straight return at the fastest admissible speed; inside, stand still
-        // (the battery charges, and neither barrier is broken by not moving for long).
-        let fallback = if inside {
-            Vec2::zeros()
-        } else {
-            let d = p.station.distance(input.position);
-            let speed = p.u_max.unwrap_or_else(|| p.holding_speed(d));
-            p.station.straight_return(input.position, speed)
-        };
+        // Outside, the straight return at the fastest admissible speed; inside, straight out
+        // (only h_ov is left there, and leaving is what it asks).
+        let d = p.station.distance(input.position);
+        let speed = p.u_max.unwrap_or_else(|| p.holding_speed(d));
+        let home = p.station.straight_return(input.position, speed);
+        let fallback = if inside { -home } else { home };
         let out = self
             .filter
             .filter(&objective, &self.rows, 1, [fallback.x, fallback.y, 0.0]);
@@ -146,9 +144,12 @@ impl LinearAgent {
         })
     }
 
-    /// `η` from Algorithm 1's row and the floor `E_min + η dt ≥ E_lb` (in every stage: the
-    /// finite-time `α` of (4.26) alone could step past `E_lb` in one period); stage 1 drops
-    /// the pair row when the two conflict.
+    /// `η` from Algorithm 1's row, the floor `E_min + η dt ≥ E_lb + k_e dt` and the ceiling
+    /// `E_min + η dt ≤ Ē_m` (4.28), both in every stage (the finite-time `α` of (4.26) alone
+    /// could step past `E_lb` in one period, and the period in which the robot crosses into
+    /// the region still discharges, hence `k_e dt`; Algorithm 1 has no upper bound, and a robot
+    /// pushed early would raise `E_min` past `E_max`); stage 1 drops the pair row when it
+    /// conflicts with them.
     fn schedule(
         &mut self,
         input: &LinearInput<'_>,
@@ -162,7 +163,8 @@ impl LinearAgent {
             Choice::Pair { .. } => RowClass::Coordination,
             Choice::LowerBound { .. } => RowClass::VmLower,
         };
-        let floor = (p.battery.e_lb() - input.e_min) / dt;
+        let floor = (p.battery.e_lb() + p.battery.k_e() * dt - input.e_min) / dt;
+        let ceiling = (linear_e_m_bar(&p.battery, p.delta_t) - input.e_min) / dt;
         self.rows.clear();
         self.rows.push(Row {
             a: c.barrier.gain,
@@ -176,14 +178,23 @@ impl LinearAgent {
             class: RowClass::VmLower,
             stages: 0b11,
         });
+        self.rows.push(Row {
+            a: [0.0, 0.0, -1.0],
+            rhs: -ceiling,
+            class: RowClass::VmUpper,
+            stages: 0b11,
+        });
         let objective = Objective {
             weights: [1.0; 3],
             nominal: [0.0; 3],
             speed_limit: None,
         };
-        let out = self
-            .filter
-            .filter(&objective, &self.rows, 2, [0.0, 0.0, floor.max(0.0)]);
+        let out = self.filter.filter(
+            &objective,
+            &self.rows,
+            2,
+            [0.0, 0.0, floor.max(ceiling.min(0.0))],
+        );
         (out.z[2], c.choice, out.resolution)
     }
 }

@@ -52,7 +52,9 @@ pub struct LinearGains {
     /// on a full battery, below `k_e/3.3 ≈ 0.0036` it stays until `h_ov` ejects it.
     /// Default 0.001.
     pub beta_l: f64,
-    /// 1/s, `β_ov`, the linear class-K gain of `h_ov`. Default 1.
+    /// 1/s, `β_ov`, the linear class-K gain of `h_ov`. `h_ov` ejects the robot once
+    /// `β_ov h_ov` falls to about `k_ch` (4.22), i.e. at `E ≈ E_max − k_ch/β_ov`: 5 lets it
+    /// charge to within 0.1 V of `E_max`. Default 5.
     pub beta_ov: f64,
     /// `γ_h` of (4.46)–(4.47). Default 0.5.
     pub gamma_h: f64,
@@ -74,7 +76,7 @@ impl Default for LinearGains {
             k_ov: 0.5,
             beta_h: 1.0,
             beta_l: 0.001,
-            beta_ov: 1.0,
+            beta_ov: 5.0,
             gamma_h: 0.5,
             kappa: 0.5,
             rho: 0.5,

@@ -105,11 +105,11 @@ fn conflict_margin_is_4_22() {
     let s = energy_barrier(&p, x, 13.0, 10.0).expect("valid");
     let ov = overcharge_barrier(&p, x, 13.0).expect("valid");
     // h_s = 3 + 0.2 ln 2 = 3.138629; (0.001 · 3.138629 − 0.012)/0.2 = −0.044307;
-    // (k_ch − β_ov h_ov)/k_ov = (0.5 + 0.146574)/0.5 = 1.293147; margin = −1.337454.
+    // (k_ch − β_ov h_ov)/k_ov = (0.5 + 5 · 0.1465736)/0.5 = 2.465736; margin = −2.510043.
     close(s.h, 3.138_629, 1e-6);
     let m = conflict_margin(&p.gains, 0.001, &s, &ov);
-    close(m, -1.337_454, 1e-6);
-    let direct = (0.001 * s.h - 0.012) / 0.2 - (0.5 - ov.h) / 0.5;
+    close(m, -2.510_043, 1e-6);
+    let direct = (0.001 * s.h - 0.012) / 0.2 - (0.5 - 5.0 * ov.h) / 0.5;
     close(m, direct, 1e-12);
 }
 
@@ -276,7 +276,8 @@ proptest! {
     fn one_step_keeps_h_s(
         d in 0.3f64..4.0,
         angle in -3.2f64..3.2,
-        e_min in 10.0f64..12.0,
+        // Between the floor E_lb + k_e dt and the ceiling Ē_m = 11.50 (4.28), so that η = 0.
+        e_min in 10.01f64..11.49,
         spare in 0.0f64..1.5,
         ux in -0.3f64..0.3,
         uy in -0.3f64..0.3,

@@ -4,5 +4,6 @@ pub mod battery;
 pub mod demo;
 pub mod drive;
 pub mod explore;
+pub mod linear;
 pub mod robot;
 pub mod simulate;
