@@ -122,6 +122,8 @@ struct Robot {
     e_min: f64,
     /// s, entry time while inside.
     arrived: Option<f64>,
+    /// s, the last entry (kept after leaving).
+    last_arrival: Option<f64>,
 }
 
 /// Run `run` to its end: the summary and the series of `E`, `E_min` and `D`.
@@ -153,6 +155,7 @@ pub fn simulate(run: &LinearRun) -> Result<(LinearSummary, Series), LinearRunErr
                 e: p.battery.e_max(),
                 e_min: rng.gen_range(p.battery.e_lb()..e_m_bar),
                 arrived: None,
+                last_arrival: None,
             })
         })
         .collect::<Result<Vec<_>, LinearError>>()?;
@@ -192,12 +195,13 @@ fn advance(
         charging: &charging,
         obstacles: &[],
     };
+    // A robot that arrived less than δ_t ago shows its arrival (as a peer table would keep
+    // the stamp of its first charging estimate), even if it has left already.
     let arrivals: Vec<(String, f64, Phase)> = robots
         .iter()
-        .zip(&charging)
-        .map(|(r, inside)| match (inside, r.arrived) {
-            (true, Some(a)) => (r.agent.id().to_owned(), a - t, Phase::Charging),
-            _ => {
+        .map(|r| match r.last_arrival.filter(|a| t - a < p.delta_t) {
+            Some(a) => (r.agent.id().to_owned(), a - t, Phase::Charging),
+            None => {
                 let t_l = p.battery.arrival_time(r.e, r.e_min);
                 (r.agent.id().to_owned(), t_l, Phase::Mission)
             }
@@ -296,6 +300,7 @@ impl Measures {
         match (inside, r.arrived, last) {
             (true, None, _) => {
                 r.arrived = Some(t);
+                r.last_arrival = Some(t);
                 self.visits.push(Visit {
                     robot: k,
                     arrived: t,

@@ -330,15 +330,19 @@ impl Coordination {
 
 /// Whether a peer takes part: out of the station, or arrived less than `δ_t` ago (its `T_L`
 /// then `t_arrived − now ≤ 0`), the same rule as FW1's spacing. A peer charging longer ago
-/// would only sweep its rising `(E − E_min)/k_e` past everyone's arrival times.
+/// would only sweep its rising `(E − E_min)/k_e` past everyone's arrival times. The rule
+/// matters more here than in FW1: a robot may charge for less than `δ_t` (6.4 s against
+/// 20 s in §4.5.1), and once gone its arrival must still hold back the next robot.
 fn counts(peer: &PeerView<'_>, delta_t: f64) -> bool {
     peer.phase != Phase::Charging || (peer.t_a <= 0.0 && -peer.t_a < delta_t)
 }
 
 /// Algorithm 1: the pair with the least `h_cij` (4.43) over the peers, against
 /// `h_L = k_p (E_min − E_lb)` (4.24); the pair's row (4.45) if its `h` is the smaller, else the
-/// lower bound's (4.25). `γ_ij` is `γ_h` when both robots are out of the region, else 0
-/// (4.47). The peers' `t_a` fields carry their `T_L`, aged to now.
+/// lower bound's (4.25). `γ_ij` is `γ_h` while this robot is out of the region, else 0
+/// (4.47, see the body for why a charging peer keeps `γ_h`). The peers' `t_a` fields carry
+/// their `T_L`, aged to now; a peer that arrived less than `δ_t` ago is `Charging` with
+/// `t_a = t_arrived − now` whether or not it is still in the region.
 pub fn algorithm_1(
     p: &LinearParams,
     own_id: &str,
@@ -366,8 +370,11 @@ pub fn algorithm_1(
     }
     match best {
         Some((b, peer)) if b.h < lower.h => {
-            let both_out = !own_inside && peer.phase != Phase::Charging;
-            let gamma = if both_out { g.gamma_h } else { 0.0 };
+            // (4.47) zeroes γ when either robot is in the region, because a charging robot's
+            // (4.12) rises and can cross the other's (Theorem 2's proof). A charging peer's
+            // T_L here is its arrival, `t_arrived − now`, which falls at 1 s/s like any
+            // other: only the robot's own charging zeroes γ.
+            let gamma = if own_inside { 0.0 } else { g.gamma_h };
             Coordination {
                 alpha: alpha_power(gamma, g.rho, b.h),
                 choice: Choice::Pair {

@@ -154,14 +154,16 @@ fn algorithm_1_picks_the_closest_pair_or_the_bound() {
     let far = [peer("b", 130.0, Phase::Mission)];
     let c = algorithm_1(&p, "a", 100.0, false, 10.2, &far);
     assert!(matches!(c.choice, Choice::LowerBound { h } if (h - 0.2).abs() < 1e-12));
-    // A peer that arrived 30 s ago no longer counts; one 5 s ago does, with γ = 0.
+    // A peer that arrived 30 s ago no longer counts; one 5 s ago does, with γ_h (its T_L is
+    // fixed in the past, not (4.12)'s rising one).
     let old = [peer("b", -30.0, Phase::Charging)];
     let c = algorithm_1(&p, "a", 1.0, false, 11.0, &old);
     assert!(matches!(c.choice, Choice::LowerBound { .. }));
     let fresh = [peer("b", -5.0, Phase::Charging)];
     let c = algorithm_1(&p, "a", 1.0, false, 11.0, &fresh);
     assert!(matches!(c.choice, Choice::Pair { .. }));
-    assert_eq!(c.alpha, 0.0);
+    // h = ln(6/20) = −1.203973; α = −0.5 · 1.203973^0.5 = −0.548628.
+    close(c.alpha, -0.548_628, 1e-6);
 }
 
 #[test]
