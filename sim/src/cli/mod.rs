@@ -5,5 +5,6 @@ pub mod demo;
 pub mod drive;
 pub mod drive_return;
 pub mod explore;
+pub mod linear;
 pub mod robot;
 pub mod simulate;
