@@ -111,6 +111,19 @@ struct Damage {
     after: fn(&[String]) -> Vec<Finding>,
 }
 
+/// A damaged second line, left in place and skipped, its record lost.
+fn second_line_corrupt(l: &[String]) -> Vec<Finding> {
+    vec![
+        Finding::CorruptLine {
+            line: 2,
+            offset: l[0].len() as u64,
+            bytes: l[1].len() as u64,
+            problem: "checksum mismatch".into(),
+        },
+        Finding::Gap { from: 2, to: 2 },
+    ]
+}
+
 fn bytes_of(lines: &[String]) -> u64 {
     lines.iter().map(|l| l.len() as u64).sum()
 }
@@ -202,17 +215,7 @@ fn damages() -> Vec<Damage> {
                     l[3]
                 )
             },
-            before: |l| {
-                vec![
-                    Finding::CorruptLine {
-                        line: 2,
-                        offset: l[0].len() as u64,
-                        bytes: l[1].len() as u64,
-                        problem: "checksum mismatch".into(),
-                    },
-                    Finding::Gap { from: 2, to: 2 },
-                ]
-            },
+            before: second_line_corrupt,
             restored: 3,
             lost_records: 1,
             quarantined_now: 0,
@@ -220,17 +223,7 @@ fn damages() -> Vec<Damage> {
             refused_records: 0,
             next_seq: 5,
             // Unchanged: the new record follows seq 4.
-            after: |l| {
-                vec![
-                    Finding::CorruptLine {
-                        line: 2,
-                        offset: l[0].len() as u64,
-                        bytes: l[1].len() as u64,
-                        problem: "checksum mismatch".into(),
-                    },
-                    Finding::Gap { from: 2, to: 2 },
-                ]
-            },
+            after: second_line_corrupt,
         },
     ]
 }

@@ -23,6 +23,19 @@ impl TieBreak {
             TieBreak::PeerFirst
         }
     }
+
+    /// The arrival-time gap `raw` (s), or `∓floor` oriented by the tie when it is smaller
+    /// than `floor`: the log of the pairwise barrier is undefined at a tie.
+    pub fn gap(self, raw: f64, floor: f64) -> f64 {
+        if raw.abs() >= floor {
+            raw
+        } else {
+            match self {
+                TieBreak::SelfFirst => -floor,
+                TieBreak::PeerFirst => floor,
+            }
+        }
+    }
 }
 
 /// `h_cij = ln(|T_ai − T_aj| / δ_t)` (5.23) with the decentralised derivative (5.25)–(5.26),
@@ -40,15 +53,7 @@ pub fn pair_barrier(
     tie_floor: f64,
     tie: TieBreak,
 ) -> Barrier {
-    let raw = own_t_a - peer_t_a;
-    let diff = if raw.abs() >= tie_floor {
-        raw
-    } else {
-        match tie {
-            TieBreak::SelfFirst => -tie_floor,
-            TieBreak::PeerFirst => tie_floor,
-        }
-    };
+    let diff = tie.gap(own_t_a - peer_t_a, tie_floor);
     let dta_deta = -1.0 / (battery.k_e() * (battery.k_b() + v_m - battery.v0()));
     Barrier {
         h: (diff.abs() / delta_t).ln(),

@@ -278,15 +278,7 @@ pub fn arrival_pair(
     tie_floor: f64,
     tie: TieBreak,
 ) -> Barrier {
-    let raw = own_t_l - peer_t_l;
-    let diff = if raw.abs() >= tie_floor {
-        raw
-    } else {
-        match tie {
-            TieBreak::SelfFirst => -tie_floor,
-            TieBreak::PeerFirst => tie_floor,
-        }
-    };
+    let diff = tie.gap(own_t_l - peer_t_l, tie_floor);
     Barrier {
         h: (diff.abs() / delta_t).ln(),
         drift: 0.0,

@@ -1,13 +1,14 @@
 //! `homeward-sim drive-study`: Appendix A's differential-drive robot round the rounded square
 //! for several handle distances, and its current-limit figures; a table, optionally JSON.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Args;
 use homeward_sim::campaign::write_json;
 use homeward_sim::drive::study::{run_study, StudyConfig, StudyReport};
 use homeward_sim::drive::DriveError;
+use serde::Serialize;
 
 use crate::{EXIT_FAILURE, EXIT_USAGE};
 
@@ -104,23 +105,32 @@ fn print(report: &StudyReport) {
     println!("Figure A.1 claim, the smaller l the faster V_o declines: {claim}");
 }
 
+/// The exit code for a run that could not be made: usage for a bad parameter or step.
+pub(super) fn refused(e: &DriveError) -> ExitCode {
+    eprintln!("error: {e}");
+    let usage = matches!(e, DriveError::Parameter(_) | DriveError::Step { .. });
+    ExitCode::from(if usage { EXIT_USAGE } else { EXIT_FAILURE })
+}
+
+/// Writes `report` as JSON to `path` if one was given.
+pub(super) fn write_out(path: Option<&Path>, report: &impl Serialize) -> Result<(), ExitCode> {
+    let Some(path) = path else { return Ok(()) };
+    write_json(path, report).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_FAILURE)
+    })
+}
+
 /// Run the subcommand.
 pub fn run(args: &DriveArgs) -> ExitCode {
     let cfg = config(args);
     let report = match run_study(&cfg) {
         Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            let usage = matches!(e, DriveError::Parameter(_) | DriveError::Step { .. });
-            return ExitCode::from(if usage { EXIT_USAGE } else { EXIT_FAILURE });
-        }
+        Err(e) => return refused(&e),
     };
     print(&report);
-    if let Some(path) = &args.out {
-        if let Err(e) = write_json(path, &report) {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILURE);
-        }
+    if let Err(code) = write_out(args.out.as_deref(), &report) {
+        return code;
     }
     if report.smaller_handle_drains_faster == Some(false) {
         return ExitCode::from(EXIT_FAILURE);

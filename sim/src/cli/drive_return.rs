@@ -6,11 +6,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use homeward_sim::campaign::write_json;
 use homeward_sim::drive::patrol::{run_patrols, PatrolConfig, PatrolReport};
-use homeward_sim::drive::DriveError;
 
-use crate::{EXIT_FAILURE, EXIT_USAGE};
+use super::drive::{refused, write_out};
+use crate::EXIT_FAILURE;
 
 /// Flags of `drive-return`.
 #[derive(Debug, Clone, Args)]
@@ -79,18 +78,11 @@ pub fn run(args: &DriveReturnArgs) -> ExitCode {
     let cfg = config(args);
     let report = match run_patrols(&cfg) {
         Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            let usage = matches!(e, DriveError::Parameter(_) | DriveError::Step { .. });
-            return ExitCode::from(if usage { EXIT_USAGE } else { EXIT_FAILURE });
-        }
+        Err(e) => return refused(&e),
     };
     print(&report);
-    if let Some(path) = &args.out {
-        if let Err(e) = write_json(path, &report) {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILURE);
-        }
+    if let Err(code) = write_out(args.out.as_deref(), &report) {
+        return code;
     }
     let kept = report
         .runs
