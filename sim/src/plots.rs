@@ -157,6 +157,23 @@ fn lines(v: &[Vec<f64>]) -> Vec<&[f64]> {
     v.iter().map(Vec::as_slice).collect()
 }
 
+/// Panel (c) of the run figures: every robot's distance to the station centre.
+fn distance_panel(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    path: &Path,
+    series: &Series,
+) -> Result<(), PlotError> {
+    panel(
+        area,
+        path,
+        "(c) distance to the station centre",
+        "D (m)",
+        &series.time,
+        &lines(&series.distance),
+        None,
+    )
+}
+
 /// The four panels of Figures 5.6 / 5.8 for one run, in one SVG at `path`.
 pub fn sample_run(series: &Series, title: &str, path: &Path) -> Result<(), PlotError> {
     if series.time.is_empty() {
@@ -186,15 +203,7 @@ pub fn sample_run(series: &Series, title: &str, path: &Path) -> Result<(), PlotE
         &lines(&series.v_m),
         Some(series.v_lb),
     )?;
-    panel(
-        &areas[2],
-        path,
-        "(c) distance to the station centre",
-        "D (m)",
-        &series.time,
-        &lines(&series.distance),
-        None,
-    )?;
+    distance_panel(&areas[2], path, series)?;
     panel(
         &areas[3],
         path,
@@ -241,15 +250,7 @@ pub fn linear_run(series: &Series, e_max: f64, title: &str, path: &Path) -> Resu
         &lines(&series.v_m),
         Some(series.v_lb),
     )?;
-    panel(
-        &areas[2],
-        path,
-        "(c) distance to the station centre",
-        "D (m)",
-        &series.time,
-        &lines(&series.distance),
-        None,
-    )?;
+    distance_panel(&areas[2], path, series)?;
     root.present().map_err(draw_err(path))
 }
 
