@@ -64,9 +64,10 @@ impl GuardSettings {
         Ok(())
     }
 
-    /// V/s, the voltage's worst rate while `‖I‖ ≤ I_max`: `√2 I_max/(C_b + C_c)`.
+    /// V/s, the voltage's worst rate while `‖I‖ ≤ I_max`: the dominant mode's output rate at
+    /// the limit, `√2 I_max/(C_b + C_c)` ((A.16)–(A.17)).
     pub fn k_e(&self, battery: &TwoCapacitorParams) -> f64 {
-        std::f64::consts::SQRT_2 * self.i_max / (battery.c_b + battery.c_c)
+        -battery.output_rate_per_limit_amp() * self.i_max
     }
 }
 

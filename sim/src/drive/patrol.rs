@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use super::battery::{BatteryState, TwoCapacitorParams, CHOSEN_INITIAL_VOLTAGE};
 use super::guard::{DriveGuard, GuardSettings, GuardStep};
-use super::motor::{DriveParams, RobotState};
+use super::motor::DriveParams;
 use super::study::{RoundedSquare, CHOSEN_I_MAX, CHOSEN_K_D};
 use super::{DriveError, DrivePlant};
 use homeward_common::filter::Resolution;
@@ -102,7 +102,8 @@ pub struct PatrolRun {
     pub k_e: f64,
     /// The handle point came within `δ` of the station.
     pub arrived: bool,
-    /// s, when the voltage row first bound (the return began); `None`: never.
+    /// s, when the return began: the first guard step that changed the patrol's command while
+    /// `h_s` was below 10 mV (a current row may be what changed it); `None`: never.
     pub return_start: Option<f64>,
     /// s, when the run ended (arrival or `max_duration`).
     pub end: f64,
@@ -139,15 +140,11 @@ pub struct PatrolReport {
 
 /// The plant at rest with its handle point on `x_d(0)`, facing the target's initial motion.
 fn start(cfg: &PatrolConfig) -> Result<DrivePlant, DriveError> {
-    let p0 = cfg.path.position(0.0);
-    let ahead = cfg.path.position(1e-3) - p0;
-    let heading = ahead.y.atan2(ahead.x);
-    let centre = p0 - cfg.handle * Vector2::new(heading.cos(), heading.sin());
     DrivePlant::new(
         cfg.params,
         cfg.battery,
         cfg.handle,
-        RobotState::at_rest(centre, heading),
+        cfg.path.start_state(cfg.handle),
         BatteryState::charged(cfg.initial_voltage),
     )
 }

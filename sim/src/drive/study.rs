@@ -63,6 +63,16 @@ impl RoundedSquare {
         radius * Vector2::new(cos, sin)
     }
 
+    /// A robot at rest with its handle point (at `handle` m) on `x_d(0)`, facing the target's
+    /// initial motion.
+    pub fn start_state(&self, handle: f64) -> RobotState {
+        let p0 = self.position(0.0);
+        let ahead = self.position(1e-3) - p0;
+        let heading = ahead.y.atan2(ahead.x);
+        let centre = p0 - handle * Vector2::new(heading.cos(), heading.sin());
+        RobotState::at_rest(centre, heading)
+    }
+
     /// s, one lap `2π/|ω|`.
     pub fn period(&self) -> f64 {
         std::f64::consts::TAU / self.omega.abs()
@@ -215,15 +225,11 @@ fn sample(plant: &DrivePlant, target: &Vector2<f64>) -> TraceSample {
 
 /// The plant at rest with its handle point on `x_d(0)`, facing the target's initial motion.
 fn start_on_path(cfg: &StudyConfig, handle: f64) -> Result<DrivePlant, DriveError> {
-    let p0 = cfg.path.position(0.0);
-    let ahead = cfg.path.position(1e-3) - p0;
-    let heading = ahead.y.atan2(ahead.x);
-    let centre = p0 - handle * Vector2::new(heading.cos(), heading.sin());
     DrivePlant::new(
         cfg.params,
         cfg.battery,
         handle,
-        RobotState::at_rest(centre, heading),
+        cfg.path.start_state(handle),
         BatteryState::charged(cfg.initial_voltage),
     )
 }
