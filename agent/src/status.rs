@@ -190,6 +190,10 @@ pub struct AdmissionCounters {
     pub sequential: u64,
     /// Ignored: the path is frozen (6.38).
     pub frozen: u64,
+    /// Replaced a frozen path: `h_e` was well above the margin with the reference back at
+    /// the robot (`path.readmit_above`).
+    #[serde(default)]
+    pub readmitted: u64,
     /// Not a path (e.g. zero length).
     pub invalid: u64,
 }

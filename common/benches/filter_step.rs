@@ -247,6 +247,7 @@ fn run_homing() {
             energy,
             power: rng.gen_range(30.0..120.0),
             nominal: 0.5 * Vec2::new(angle.sin(), -angle.cos()),
+            heading: None,
         };
         let start = Instant::now();
         let step = black_box(homing.step(black_box(&input), 0.1));

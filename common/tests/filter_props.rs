@@ -523,6 +523,7 @@ fn the_exact_solver_solves_the_agents_own_problems() {
             energy: params.settings.e_nom - price * rng.gen_range(0.95..1.05),
             power: rng.gen_range(30.0..120.0),
             nominal: 0.5 * Vec2::new(angle.sin(), -angle.cos()),
+            heading: None,
         };
         homing.step(&input, 0.1);
         if let Some((objective, rows)) = homing.last_problem() {

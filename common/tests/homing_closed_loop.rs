@@ -79,6 +79,7 @@ fn run_single_integrator(
                 energy,
                 power: last_power,
                 nominal: nominal(x),
+                heading: None,
             },
             DT,
         );
@@ -158,9 +159,11 @@ fn admission_refuses_a_path_that_would_break_h_e_and_extends_by_spc() {
     assert_eq!(homing.counters().sequential, 1);
 }
 
-#[test]
-fn frozen_paths_refuse_new_plans() {
-    let p = params(single_integrator(), 600.0, 0.5);
+/// A robot with 600 J left of `e_nom` (having used `e_nom − 600`) whose reference has
+/// started home: the path froze.
+fn frozen_homing(readmit: bool, e_nom: f64) -> (Homing, Vec2) {
+    let mut p = params(single_integrator(), e_nom, 0.5);
+    p.settings.readmit = readmit;
     let start = Vec2::new(8.0, 0.0);
     let mut homing = Homing::new(p, start).expect("valid test input");
     // Little energy left: the reference must move at once.
@@ -169,17 +172,49 @@ fn frozen_paths_refuse_new_plans() {
         let step = homing.step(
             &HomingInput {
                 position: x,
-                energy: 0.0,
+                energy: e_nom - 600.0,
                 power: 40.0,
                 nominal: Vec2::new(0.5, 0.0),
+                heading: None,
             },
             DT,
         );
         x += Vec2::new(step.u[0], step.u[1]) * DT;
     }
     assert!(homing.frozen());
+    (homing, x)
+}
+
+#[test]
+fn frozen_paths_refuse_new_plans() {
+    // The thesis's rule (6.38): frozen until the station.
+    let (mut homing, x) = frozen_homing(false, 600.0);
     let plan = [x, Vec2::new(4.0, 3.0), Vec2::zeros()];
     assert_eq!(homing.offer(&plan, x, 0.0, 40.0), Admission::Frozen);
+    assert_eq!(homing.counters().frozen_refusals, 1);
+}
+
+#[test]
+fn a_frozen_path_is_replaced_only_by_a_plan_well_inside_the_budget() {
+    let (mut homing, x) = frozen_homing(true, 2000.0);
+    let p = *homing.params();
+    let per_metre = p.settings.robot.linear().per_metre(p.settings.v_r);
+    // h_e at s = 0 of the straight plan from here, with `used` joules spent.
+    let plan = [x, Vec2::zeros()];
+    let h_e = |used: f64| p.settings.e_nom - used - per_metre * (x.norm() - p.delta_m());
+    // As the robot is: the fresh plan is within 100 J of the margin, the path stays frozen.
+    assert!(h_e(1400.0) - p.settings.energy_margin < 100.0);
+    assert_eq!(homing.offer(&plan, x, 1400.0, 40.0), Admission::Frozen);
+    assert!(homing.frozen());
+    // With 1 kJ more (a corrected energy estimate): the plan replaces the path and the
+    // reference goes back to the robot.
+    match homing.offer(&plan, x, 400.0, 40.0) {
+        Admission::Readmitted { h_e: got } => assert!((got - h_e(400.0)).abs() < 1e-6),
+        other => panic!("expected a readmission, got {other:?}"),
+    }
+    assert_eq!(homing.s(), 0.0);
+    assert!(!homing.frozen());
+    assert_eq!(homing.counters().readmitted, 1);
 }
 
 #[test]
@@ -227,6 +262,7 @@ fn unicycle_reaches_the_station_inside_its_budget() {
                 energy,
                 power: last_power,
                 nominal,
+                heading: Some(pose.heading),
             },
             DT,
         );
@@ -316,6 +352,7 @@ fn on_the_way_home_the_robot_follows_the_reference_not_the_mission() {
                     energy,
                     power: power.power(0.5),
                     nominal: Vec2::new(0.0, 0.5),
+                    heading: None,
                 },
                 DT,
             );

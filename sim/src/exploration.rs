@@ -81,11 +81,18 @@ impl Default for ExplorationConfig {
             power_feed: PowerFeed::Measured,
             homing: HomingSettings {
                 tracking: 0.5,
+                energy_margin: MAZE_ENERGY_MARGIN,
                 ..HomingSettings::default()
             },
         }
     }
 }
+
+/// J, the maze runs' `energy_margin`: what one 0.1 s control period can cost before the next
+/// correction, `P dt` (≤ 12 J at full speed) plus the heading reserve's worst step,
+/// `c_ψ ω_max dt` = 179.9 J/rad × 2.5 rad/s × 0.1 s = 45 J. With the default 10 J the least
+/// `h_e` over the 600-return campaign was −27 J; with 60 J it was +27 J (docs/fw2.md).
+pub const MAZE_ENERGY_MARGIN: f64 = 60.0;
 
 impl ExplorationConfig {
     /// The filter parameters for a maze whose station is at `station`.
@@ -158,6 +165,19 @@ pub struct ExplorationRun {
     pub time: f64,
     /// J, the least `h_e` seen (ES-CBF's barrier; the baseline's is reported for comparison).
     pub min_h_e: f64,
+    /// J, per completed return: the turning reserve when the return began (the turning part
+    /// of the price), and the turning energy `P_u(v, ω) − P_u(v, 0)` the plant then spent on
+    /// the way home.
+    #[serde(default)]
+    pub turning_reserved: Vec<f64>,
+    #[serde(default)]
+    pub turning_used: Vec<f64>,
+    /// m, the path left when each of those returns began.
+    #[serde(default)]
+    pub return_length: Vec<f64>,
+    /// Frozen paths replaced by a plan well inside the budget (a return called off).
+    #[serde(default)]
+    pub readmitted: u64,
     /// Control steps with the wheel centre inside an occupied cell.
     pub wall_contacts: u64,
     pub steps: u64,
@@ -212,6 +232,9 @@ struct Run<'a> {
     next_plan: f64,
     sortie_start: f64,
     sortie: u32,
+    /// The return under way: its turning reserve and path left at the start, and the turning
+    /// energy since.
+    homeward: Option<(f64, f64, f64)>,
     out: ExplorationRun,
 }
 
@@ -251,6 +274,7 @@ impl<'a> Run<'a> {
             next_plan: 0.0,
             sortie_start: 0.0,
             sortie: 0,
+            homeward: None,
             out: ExplorationRun::new(config, maze, method, seed),
         })
     }
@@ -281,6 +305,7 @@ impl<'a> Run<'a> {
             energy: self.energy,
             power: self.power,
             nominal,
+            heading: Some(self.pose.heading),
         };
         let step = self.homing.step(&input, config.dt);
         self.out.min_h_e = self.out.min_h_e.min(step.h_e);
@@ -289,6 +314,12 @@ impl<'a> Run<'a> {
             .inputs(self.pose.heading, Vec2::new(step.u[0], step.u[1]));
         let true_power = config.power.power(v, w);
         self.energy += true_power * config.dt;
+        self.homeward = match (self.homeward, step.returning) {
+            (_, false) => None,
+            (None, true) => Some((step.turning, step.remaining, 0.0)),
+            (Some(r), true) => Some(r),
+        }
+        .map(|(reserved, left, used)| (reserved, left, used + config.power.turning(w) * config.dt));
         self.power = fed_power(config, &step, true_power);
         self.pose.advance(v, w, config.dt);
         self.t += config.dt;
@@ -331,6 +362,11 @@ impl<'a> Run<'a> {
     fn dock(&mut self) {
         let eoa = self.config.homing.e_nom - self.energy;
         self.out.eoa.push(eoa);
+        if let Some((reserved, left, used)) = self.homeward.take() {
+            self.out.turning_reserved.push(reserved);
+            self.out.turning_used.push(used);
+            self.out.return_length.push(left);
+        }
         self.out.violated |= eoa < 0.0;
         self.sortie += 1;
         // The robot waits at the station, then starts over with a full budget.
@@ -348,6 +384,7 @@ impl<'a> Run<'a> {
         self.out.sequential = c.sequential;
         self.out.frozen_refusals = c.frozen_refusals;
         self.out.fallbacks = c.fallbacks;
+        self.out.readmitted = c.readmitted;
         self.out.area = self.knowledge.area_covered();
         self.out.time = self.t;
         self.out
@@ -369,7 +406,10 @@ fn offer_plan(
     };
     match homing.offer(&path, x, energy, nominal_power) {
         Admission::Invalid { .. } => false,
-        Admission::Admitted | Admission::Sequential { .. } | Admission::Frozen => true,
+        Admission::Admitted
+        | Admission::Sequential { .. }
+        | Admission::Frozen
+        | Admission::Readmitted { .. } => true,
     }
 }
 
@@ -416,6 +456,10 @@ impl ExplorationRun {
             area: 0.0,
             time: 0.0,
             min_h_e: f64::INFINITY,
+            turning_reserved: Vec::new(),
+            turning_used: Vec::new(),
+            return_length: Vec::new(),
+            readmitted: 0,
             wall_contacts: 0,
             steps: 0,
             admitted: 0,

@@ -67,6 +67,18 @@ pub struct MethodSummary {
     pub frozen_refusals: u64,
     /// J, least `h_e` over the group.
     pub min_h_e: f64,
+    /// Completed returns.
+    #[serde(default)]
+    pub returns: usize,
+    /// Returns whose turning energy exceeded the turning reserve held when they began.
+    #[serde(default)]
+    pub turning_overruns: usize,
+    /// The largest turning energy / turning reserve over the returns (0 if none).
+    #[serde(default)]
+    pub turning_ratio_max: f64,
+    /// Frozen paths replaced by a plan well inside the budget, summed.
+    #[serde(default)]
+    pub readmitted: u64,
 }
 
 /// The claims of §6.7 this campaign checks, measured.
@@ -151,6 +163,15 @@ pub fn summarise(
             let abs: Vec<f64> = eoa.iter().map(|e| e.abs() / e_nom).collect();
             let unused: Vec<f64> = eoa.iter().copied().filter(|e| *e > 0.0).collect();
             let area: Vec<f64> = mine.iter().map(|r| r.area).collect();
+            let turning: Vec<(f64, f64)> = mine
+                .iter()
+                .flat_map(|r| {
+                    r.turning_reserved
+                        .iter()
+                        .copied()
+                        .zip(r.turning_used.iter().copied())
+                })
+                .collect();
             groups.push(MethodSummary {
                 method: method.label(),
                 tau: match method {
@@ -175,6 +196,10 @@ pub fn summarise(
                 sequential: mine.iter().map(|r| r.sequential).sum(),
                 frozen_refusals: mine.iter().map(|r| r.frozen_refusals).sum(),
                 min_h_e: mine.iter().map(|r| r.min_h_e).fold(f64::INFINITY, f64::min),
+                returns: turning.len(),
+                turning_overruns: turning.iter().filter(|(r, u)| u > r).count(),
+                turning_ratio_max: turning.iter().map(|(r, u)| u / r).fold(0.0, f64::max),
+                readmitted: mine.iter().map(|r| r.readmitted).sum(),
             });
         }
     }

@@ -16,6 +16,11 @@ fn short(v_r: f64) -> ExplorationConfig {
     cfg
 }
 
+/// J: what a return may bring back, the margin kept back on purpose plus 2 % of the budget.
+fn unused_at_most(cfg: &ExplorationConfig) -> f64 {
+    cfg.homing.energy_margin + 0.02 * cfg.homing.e_nom
+}
+
 fn maze(name: &str) -> Maze {
     Maze::builtin()
         .into_iter()
@@ -31,13 +36,21 @@ fn es_cbf_explores_and_comes_back_inside_its_budget() {
     assert!(!r.violated, "{r:?}");
     let eoa = r.eoa[0];
     assert!(
-        (0.0..=0.02 * cfg.homing.e_nom).contains(&eoa),
+        (0.0..=unused_at_most(&cfg)).contains(&eoa),
         "EOA {eoa} J of {}",
         cfg.homing.e_nom
     );
     assert!(r.area > 60.0, "explored only {} m²", r.area);
     assert!(r.admitted > 0, "the planner's paths were used");
     assert_eq!(r.timeouts, 0);
+    assert!(r.min_h_e >= 0.0, "h_e dipped to {} J", r.min_h_e);
+    // The heading reserve covers what the return's turns actually cost.
+    assert_eq!(r.turning_reserved.len(), 1, "{r:?}");
+    let (reserved, used) = (r.turning_reserved[0], r.turning_used[0]);
+    assert!(
+        used > 0.0 && used <= reserved,
+        "turning used {used} J, reserved {reserved} J"
+    );
 }
 
 #[test]
@@ -50,7 +63,7 @@ fn a_low_threshold_runs_dry_on_a_slow_return_where_es_cbf_does_not() {
     let es = run(&cfg, &m, Method::EsCbf, 2).expect("valid run");
     assert!(!es.violated, "{es:?}");
     assert!(
-        es.eoa[0] >= 0.0 && es.eoa[0] <= 0.02 * cfg.homing.e_nom,
+        es.eoa[0] >= 0.0 && es.eoa[0] <= unused_at_most(&cfg),
         "{es:?}"
     );
 }
@@ -65,7 +78,8 @@ fn campaigns_are_deterministic_and_summarise_per_method_and_speed() {
         methods: vec![Method::EsCbf, Method::Threshold { tau: 0.5 }],
         exploration: {
             let mut cfg = short(0.5);
-            cfg.homing.e_nom = 3000.0;
+            // The 2 % claim has to clear the 60 J margin.
+            cfg.homing.e_nom = 6000.0;
             cfg
         },
         threads,

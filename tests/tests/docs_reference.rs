@@ -328,3 +328,37 @@ fn the_estimator_page_documents_the_power_fit() {
         "the power fit misses report fields {undocumented:?}"
     );
 }
+
+#[test]
+fn the_fw2_page_documents_every_path_setting_reserve_field_and_counter() {
+    use homeward_common::homing::{HomingCounters, HomingSettings};
+    use homeward_common::path::TurningReserve;
+    let text = page("fw2.md");
+    let settings = keys(serde_json::to_value(HomingSettings::default()).expect("serialises"));
+    let absent: Vec<_> = settings
+        .iter()
+        .filter(|k| !text.contains(&format!("`path.{k}")))
+        .collect();
+    assert!(
+        absent.is_empty(),
+        "docs/fw2.md misses path settings {absent:?}"
+    );
+    for (what, value) in [
+        (
+            "reserve fields",
+            serde_json::to_value(TurningReserve::default()),
+        ),
+        ("counters", serde_json::to_value(HomingCounters::default())),
+        (
+            "admission counts",
+            serde_json::to_value(homeward_agent::status::AdmissionCounters::default()),
+        ),
+    ] {
+        let names = keys(value.expect("serialises"));
+        let undocumented = missing(&text, names.iter().map(String::as_str));
+        assert!(
+            undocumented.is_empty(),
+            "docs/fw2.md misses {what} {undocumented:?}"
+        );
+    }
+}

@@ -77,6 +77,7 @@ fn kind(a: &Admission) -> &'static str {
         Admission::Admitted => "admitted",
         Admission::Sequential { .. } => "sequential",
         Admission::Frozen => "frozen",
+        Admission::Readmitted { .. } => "readmitted",
         Admission::Invalid { .. } => "invalid",
     }
 }
@@ -165,6 +166,7 @@ impl PathMode {
             Admission::Admitted => self.admissions.admitted += 1,
             Admission::Sequential { .. } => self.admissions.sequential += 1,
             Admission::Frozen => self.admissions.frozen += 1,
+            Admission::Readmitted { .. } => self.admissions.readmitted += 1,
             Admission::Invalid { .. } => self.admissions.invalid += 1,
         }
         let changed = self
@@ -172,7 +174,7 @@ impl PathMode {
             .as_ref()
             .is_none_or(|l| kind(&l.admission) != kind(&admission));
         let (h_e, reason) = match &admission {
-            Admission::Sequential { h_e } => (Some(*h_e), None),
+            Admission::Sequential { h_e } | Admission::Readmitted { h_e } => (Some(*h_e), None),
             Admission::Invalid { reason } => (None, Some(reason.as_str())),
             _ => (None, None),
         };
@@ -252,6 +254,7 @@ impl PathMode {
                 energy: sensed.energy,
                 power: sensed.power,
                 nominal: self.nominal,
+                heading: sensed.heading,
             },
             dt,
         );

@@ -21,7 +21,10 @@ use crate::cbf::ChargingStation;
 use crate::filter::{
     FilterOutcome, FilterSettings, Objective, Resolution, Row, RowClass, SafetyFilter, SpeedLimit,
 };
-use crate::path::{sequential_path, PathError, SmoothPath, Smoothing, TurnProfile, TurningReserve};
+use crate::path::{
+    sequential_path, HeadingReserve, HeadingTerms, PathError, ReserveScheme, SmoothPath, Smoothing,
+    TurnProfile, TurningReserve,
+};
 use crate::power::{PowerError, PowerModel, ReturnStability, UnicyclePower};
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
@@ -40,6 +43,9 @@ pub enum Admission {
     Sequential { h_e: f64 },
     /// The path is frozen (`ζ(s) = 1`): the candidate was ignored.
     Frozen,
+    /// The path was frozen, but the candidate leaves `h_e` well above the margin at `s = 0`:
+    /// it replaced the path and the reference went back to the robot.
+    Readmitted { h_e: f64 },
     /// The candidate is not a path (too few waypoints, zero length, not finite).
     Invalid { reason: String },
 }
@@ -55,6 +61,9 @@ pub struct HomingInput {
     pub power: f64,
     /// m/s, the mission's nominal command.
     pub nominal: Vec2,
+    /// rad, the unicycle's heading, if measured. Without it the heading reserve prices the
+    /// worst turn-around, `π`.
+    pub heading: Option<f64>,
 }
 
 /// One control step's result.
@@ -82,6 +91,9 @@ pub struct HomingStep {
     pub l_dot: f64,
     /// W, the turning power reserved at `s` (0 for a single integrator).
     pub reserve: f64,
+    /// J, the turning part of the price: what is reserved for the turns still to do.
+    #[serde(default)]
+    pub turning: f64,
     /// `ζ(s)`: the path is frozen.
     pub frozen: bool,
     /// The reference is heading home (ES-CBF: `η > 0`; baseline: past `τ`).
@@ -99,6 +111,9 @@ pub struct HomingCounters {
     pub invalid_paths: u64,
     pub relaxations: u64,
     pub fallbacks: u64,
+    /// Frozen paths replaced by a plan that passed admission at `s = 0`.
+    #[serde(default)]
+    pub readmitted: u64,
 }
 
 /// The FW2 controller of one robot.
@@ -115,6 +130,8 @@ pub struct Homing {
     baseline_eta: Option<f64>,
     /// `η` of the last step.
     last_eta: f64,
+    /// rad, the heading of the last step.
+    heading: Option<f64>,
     counters: HomingCounters,
     rows: Vec<Row>,
     objective: Option<Objective>,
@@ -131,6 +148,8 @@ struct EnergyTerms {
     power: f64,
     /// W, the reserve's own drift `c L̇ (1 − s)` (see `path_drift`).
     dprice_dt: f64,
+    /// W·s/m, the heading reserve's dependence on the command, `−c_ψ ∂Θ/∂θ n(θ)/ℓ`.
+    per_command: Vec2,
 }
 
 /// The active path: raw waypoints (the first one tracks the robot) and their smoothing.
@@ -139,39 +158,94 @@ struct Track {
     raw: Vec<Vec2>,
     smooth: SmoothPath,
     turn: TurnProfile,
+    heading: HeadingReserve,
 }
 
 impl Track {
     fn new(raw: Vec<Vec2>, params: &HomingParams) -> Result<Self, PathError> {
         let smooth = SmoothPath::new(&raw, params.settings.smoothing)?;
-        let mut turn = TurnProfile::default();
-        if let RobotModel::Unicycle { power, reserve } = &params.settings.robot {
-            turn.rebuild(
-                &smooth,
-                power,
-                reserve,
-                params.settings.v_r,
-                params.settings.tracking,
-                params.settings.tracking + params.settings.lag_slack,
-            );
-        }
-        Ok(Self { raw, smooth, turn })
+        let mut track = Self {
+            raw,
+            smooth,
+            turn: TurnProfile::default(),
+            heading: HeadingReserve::default(),
+        };
+        track.reprice(params);
+        Ok(track)
     }
 
     fn refresh(&mut self, params: &HomingParams) -> Result<(), PathError> {
         self.smooth.rebuild(&self.raw)?;
-        if let RobotModel::Unicycle { power, reserve } = &params.settings.robot {
-            self.turn.rebuild(
-                &self.smooth,
-                power,
-                reserve,
-                params.settings.v_r,
-                params.settings.tracking,
-                params.settings.tracking + params.settings.lag_slack,
-            );
-        }
+        self.reprice(params);
         Ok(())
     }
+
+    /// The turning reserve of the smoothed path, by the configured scheme.
+    fn reprice(&mut self, params: &HomingParams) {
+        let RobotModel::Unicycle { power, reserve } = &params.settings.robot else {
+            return;
+        };
+        let p = &params.settings;
+        let trail = p.tracking + p.lag_slack;
+        match reserve.scheme {
+            ReserveScheme::Thesis => {
+                self.turn
+                    .rebuild(&self.smooth, power, reserve, p.v_r, p.tracking, trail)
+            }
+            ReserveScheme::Heading => {
+                let c = HeadingReserve::per_radian(power, p.v_r, reserve.handle);
+                let weave = reserve.weave / p.v_r;
+                self.heading
+                    .rebuild(&self.smooth, c, reserve.handle, trail, weave);
+            }
+        }
+    }
+
+    /// The turning reserve at `s` for a robot heading `heading`: (J, J per unit `s`, W at
+    /// pace `v_r`, the command coefficient).
+    fn turning(&self, params: &HomingParams, s: f64, heading: Option<f64>) -> Turning {
+        let RobotModel::Unicycle { reserve, .. } = &params.settings.robot else {
+            return Turning::default();
+        };
+        match reserve.scheme {
+            ReserveScheme::Thesis => Turning {
+                reserve: self.turn.integral(s),
+                release: self.turn.value(s),
+                power: self.turn.power(s),
+                per_command: Vec2::zeros(),
+            },
+            ReserveScheme::Heading => {
+                let HeadingTerms {
+                    reserve: r,
+                    release,
+                    per_heading,
+                } = self.heading.terms(s, heading);
+                // ω = n(θ)·u/ℓ under the handle map (6.49).
+                let per_command = heading.map_or(Vec2::zeros(), |h| {
+                    Vec2::new(-h.sin(), h.cos()) * (-per_heading / reserve.handle)
+                });
+                Turning {
+                    reserve: r,
+                    release,
+                    power: release * params.settings.v_r / self.smooth.length(),
+                    per_command,
+                }
+            }
+        }
+    }
+}
+
+/// The turning part of the price at one point.
+#[derive(Debug, Clone, Copy, Default)]
+struct Turning {
+    /// J, what is reserved for the turns still to do.
+    reserve: f64,
+    /// J per unit `s`, `−∂reserve/∂s`.
+    release: f64,
+    /// W, the turning power this reserve stands for at pace `v_r`.
+    power: f64,
+    /// W·s/m, `−∂reserve/∂θ ∂ω/∂u`.
+    per_command: Vec2,
 }
 
 impl Homing {
@@ -188,6 +262,7 @@ impl Homing {
             s: 0.0,
             baseline_eta: None,
             last_eta: 0.0,
+            heading: None,
             counters: HomingCounters::default(),
             rows: Vec::with_capacity(4),
             objective: None,
@@ -257,10 +332,10 @@ impl Homing {
         self.path = Track::new(raw, &self.params).ok();
     }
 
-    /// `h_e` (6.15)/(6.56) of `track` at `s` with energy `energy` consumed. The rows enforce
-    /// `h_e − energy_margin ≥ 0`.
-    fn energy_barrier(&self, track: &Track, s: f64, energy: f64) -> f64 {
-        self.params.settings.e_nom - energy - price(&self.params, track, s)
+    /// `h_e` (6.15)/(6.56) of `track` at `s` with energy `energy` consumed, for a robot
+    /// heading `heading`. The rows enforce `h_e − energy_margin ≥ 0`.
+    fn energy_barrier(&self, track: &Track, s: f64, energy: f64, heading: Option<f64>) -> f64 {
+        self.params.settings.e_nom - energy - price(&self.params, track, s, heading)
     }
 
     /// Algorithm 2: admit `candidate` (robot first, station last) if the path is not frozen
@@ -274,10 +349,14 @@ impl Homing {
         energy: f64,
         nominal_power: f64,
     ) -> Admission {
-        if self.frozen() {
-            self.counters.frozen_refusals += 1;
-            return Admission::Frozen;
-        }
+        let readmit = match (self.frozen(), self.readmit_above()) {
+            (false, _) => None,
+            (true, Some(above)) => Some(above),
+            (true, None) => {
+                self.counters.frozen_refusals += 1;
+                return Admission::Frozen;
+            }
+        };
         let mut raw = Vec::with_capacity(candidate.len());
         raw.push(position);
         raw.extend_from_slice(candidate.get(1..).unwrap_or(&[]));
@@ -291,28 +370,52 @@ impl Homing {
             }
         };
         if self.params.settings.policy == ReturnPolicy::EsCbf {
-            {
-                let h_e = self.energy_barrier(&track, self.s, energy);
-                // (6.47b) with η_nom = 0 and L̇ = 0 (w_1 is at the robot).
-                let h = h_e - self.params.settings.energy_margin;
-                let ok = h >= 0.0 && -nominal_power >= -self.params.settings.gains.gamma_e * h;
-                if !ok && self.path.is_some() {
-                    self.counters.sequential += 1;
-                    let kappa = self.params.settings.kappa;
-                    if let Some(current) = self.path.as_mut() {
-                        if current.raw.len() < crate::wire::MAX_PATH_WAYPOINTS {
-                            current.raw = sequential_path(&current.raw, kappa);
-                            // The inserted point is collinear: the smoothing cannot fail.
-                            let _ = current.refresh(&self.params);
-                        }
-                    }
-                    return Admission::Sequential { h_e };
+            // A frozen path is only replaced from `s = 0`, the reference back at the robot.
+            let s = if readmit.is_some() { 0.0 } else { self.s };
+            let h_e = self.energy_barrier(&track, s, energy, self.heading);
+            // (6.47b) with η_nom = 0 and L̇ = 0 (w_1 is at the robot).
+            let h = h_e - self.params.settings.energy_margin;
+            let ok = h >= 0.0 && -nominal_power >= -self.params.settings.gains.gamma_e * h;
+            if let Some(above) = readmit {
+                if !(ok && h >= above) {
+                    self.counters.frozen_refusals += 1;
+                    return Admission::Frozen;
                 }
+                self.counters.readmitted += 1;
+                self.s = 0.0;
+                self.last_eta = 0.0;
+                self.path = Some(track);
+                return Admission::Readmitted { h_e };
+            }
+            if !ok && self.path.is_some() {
+                self.counters.sequential += 1;
+                let kappa = self.params.settings.kappa;
+                if let Some(current) = self.path.as_mut() {
+                    if current.raw.len() < crate::wire::MAX_PATH_WAYPOINTS {
+                        current.raw = sequential_path(&current.raw, kappa);
+                        // The inserted point is collinear: the smoothing cannot fail.
+                        let _ = current.refresh(&self.params);
+                    }
+                }
+                return Admission::Sequential { h_e };
             }
         }
         self.counters.admitted += 1;
         self.path = Some(track);
         Admission::Admitted
+    }
+
+    /// J: ES-CBF re-admits a plan over a frozen path when it leaves `h_e` this far above the
+    /// margin at `s = 0`; the baseline never does.
+    fn readmit_above(&self) -> Option<f64> {
+        match self.params.settings.policy {
+            ReturnPolicy::EsCbf => self
+                .params
+                .settings
+                .readmit
+                .then_some(self.params.settings.readmit_above),
+            ReturnPolicy::Threshold { .. } => None,
+        }
     }
 
     /// One control step of `dt` seconds: solve the QP at the current state, then advance `s`
@@ -324,6 +427,8 @@ impl Homing {
             self.straight_path(x);
         }
         let p = self.params;
+        self.heading = input.heading.filter(|h| h.is_finite());
+        let heading = self.heading;
         let Some(track) = self.path.as_ref() else {
             // At the station centre: nothing to guard.
             return self.pass_through(input);
@@ -342,13 +447,10 @@ impl Homing {
         let w1 = track.raw[0];
         let (xi, l_dot) = first_waypoint_motion(track, x, frozen, p.settings.track_gain);
         let scratch = self.scratch.get_or_insert_with(|| track.clone());
-        let (dxr_dt, dprice_dt) = path_drift(&p, track, scratch, xi, s);
+        let (dxr_dt, dprice_dt) = path_drift(&p, track, scratch, xi, s, heading);
 
-        let (reserve_power, delta_tilde) = match p.settings.robot {
-            RobotModel::Unicycle { .. } => (track.turn.power(s), track.turn.value(s)),
-            RobotModel::SingleIntegrator { .. } => (0.0, 0.0),
-        };
-        let h_e = self.energy_barrier(track, s, input.energy);
+        let turning = track.turning(&p, s, heading);
+        let h_e = self.energy_barrier(track, s, input.energy, heading);
         let h_b = s;
         let h_d = 0.5 * (p.settings.tracking * p.settings.tracking - e.norm_squared());
 
@@ -361,10 +463,11 @@ impl Homing {
             stages: 0,
         };
         let energy = EnergyTerms {
-            price: c * l + delta_tilde,
+            price: c * l + turning.release,
             h_e,
             power: input.power,
             dprice_dt,
+            per_command: turning.per_command,
         };
         let (nominal_eta, stages, fallback_eta) = self.push_policy_rows(tracking_row, energy, h_b);
         // On the way home the mission's pull no longer matters, and its sideways part costs a
@@ -388,7 +491,8 @@ impl Homing {
             length: l,
             remaining: l * (1.0 - s),
             l_dot,
-            reserve: reserve_power,
+            reserve: turning.power,
+            turning: turning.reserve,
             frozen,
             returning: self.returning(eta, s, frozen),
             resolution: out.resolution,
@@ -423,14 +527,25 @@ impl Homing {
             (ReturnPolicy::EsCbf, _) => {
                 // (6.36)/(6.57): (cL + δ̃) η ≥ −γ_e h_e + P + c L̇ (1 − s), the last term
                 // measured with the reserve's own drift (see `path_drift`).
-                self.rows.push(Row {
+                let energy_row = Row {
                     a: [energy.price, 0.0, 0.0],
                     rhs: -p.settings.gains.gamma_e * (energy.h_e - p.settings.energy_margin)
                         + energy.power
                         + energy.dprice_dt,
                     class: RowClass::PathEnergy,
                     stages: 0b1,
-                });
+                };
+                self.rows.push(energy_row);
+                if energy.per_command != Vec2::zeros() {
+                    // The heading reserve: turning the robot away from the path costs reserve
+                    // through the command, turning it toward the path earns nothing here.
+                    // `max(0, −∂Θ/∂θ ω(u))` is convex, so it is the two rows together.
+                    // Credit for turning let the QP weave to satisfy the row.
+                    self.rows.push(Row {
+                        a: [energy.price, energy.per_command.x, energy.per_command.y],
+                        ..energy_row
+                    });
+                }
                 self.rows.push(Row {
                     a: [1.0, 0.0, 0.0],
                     rhs: -p.settings.gains.gamma_b * h_b,
@@ -587,6 +702,7 @@ impl Homing {
             remaining: 0.0,
             l_dot: 0.0,
             reserve: 0.0,
+            turning: 0.0,
             frozen: false,
             returning: false,
             resolution: Resolution::PassedThrough,
@@ -596,17 +712,13 @@ impl Homing {
 
 /// J, what the barrier reserves for the way home from `p(s)`:
 /// `(P(v_r)/v_r)(L(1 − s) − δ_m) + ∫_s^1 δ̃` (6.15)/(6.56).
-fn price(params: &HomingParams, track: &Track, s: f64) -> f64 {
+fn price(params: &HomingParams, track: &Track, s: f64, heading: Option<f64>) -> f64 {
     let c = params
         .settings
         .robot
         .linear()
         .per_metre(params.settings.v_r);
-    let reserve = match params.settings.robot {
-        RobotModel::Unicycle { .. } => track.turn.integral(s),
-        RobotModel::SingleIntegrator { .. } => 0.0,
-    };
-    c * (track.smooth.remaining(s) - params.delta_m()) + reserve
+    c * (track.smooth.remaining(s) - params.delta_m()) + track.turning(params, s, heading).reserve
 }
 
 /// The effect of `w_1` moving with velocity `ξ` on the reference point and on the price, at
@@ -622,6 +734,7 @@ fn path_drift(
     scratch: &mut Track,
     xi: Vec2,
     s: f64,
+    heading: Option<f64>,
 ) -> (Vec2, f64) {
     let speed = xi.norm();
     if speed == 0.0 {
@@ -633,7 +746,7 @@ fn path_drift(
         scratch.raw.extend_from_slice(&track.raw);
         scratch.raw[0] += offset * xi;
         scratch.refresh(params).ok()?;
-        Some((scratch.smooth.point(s), price(params, scratch, s)))
+        Some((scratch.smooth.point(s), price(params, scratch, s, heading)))
     };
     match (probe(h), probe(-h)) {
         (Some((xa, pa)), Some((xb, pb))) => ((xa - xb) / (2.0 * h), (pa - pb) / (2.0 * h)),

@@ -107,6 +107,14 @@ pub struct HomingSettings {
     /// m, the path freezes once the reference is this far along it: `ε_a = this / L` (6.38).
     /// Must be well below `d` (Proposition 3). Default 0.05.
     pub freeze_distance: f64,
+    /// ES-CBF only: a frozen path is replaced by a new plan that leaves `h_e` at least
+    /// `readmit_above` above `energy_margin` with the reference back at the robot (`s = 0`),
+    /// and the return is called off. A reference pushed ahead while the budget is still large
+    /// (by a drift of the price) then costs one planning period, not the sortie. `false` keeps
+    /// the thesis's rule (6.38): frozen until the station. Default true.
+    pub readmit: bool,
+    /// J, see `readmit`. Default 100.
+    pub readmit_above: f64,
     /// `κ` of SPC (6.43), in (0, 1). Default 0.9.
     pub kappa: f64,
     /// J, kept back from `E_nom`: the CBF condition holds in continuous time, but between
@@ -136,6 +144,8 @@ impl Default for HomingSettings {
             gains: HomingGains::default(),
             track_gain: 10.0,
             freeze_distance: 0.05,
+            readmit: true,
+            readmit_above: 100.0,
             kappa: 0.9,
             energy_margin: 10.0,
             smoothing: Smoothing::default(),
@@ -230,6 +240,7 @@ impl HomingParams {
                 && self.settings.freeze_distance < self.settings.tracking,
             "must satisfy 0 < freeze_distance < d (Proposition 3: ε_a ≪ ε̄_a)",
         )?;
+        non_negative("readmit_above", self.settings.readmit_above)?;
         require(
             "kappa",
             self.settings.kappa,

@@ -4,13 +4,15 @@
 //! * [`spc`]: turning angles (6.45) and Sequential Path Construction (6.43).
 //! * [`turning`]: the unicycle's turning reserve `δ̃(s)` (6.54)–(6.56), (6.62), (6.67).
 
+pub mod heading;
 pub mod smooth;
 pub mod spc;
 pub mod turning;
 
+pub use heading::{HeadingReserve, HeadingTerms};
 pub use smooth::{SmoothPath, Smoothing};
 pub use spc::{sequential_path, total_turning, turning_angles};
-pub use turning::{TurnProfile, TurningReserve};
+pub use turning::{ReserveScheme, TurnProfile, TurningReserve};
 
 /// Why a path was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

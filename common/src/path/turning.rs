@@ -25,16 +25,42 @@ use crate::power::UnicyclePower;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_2;
 
+/// How the turning reserve is priced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReserveScheme {
+    /// Per radian of heading change still to do, the robot's own heading included
+    /// ([`super::HeadingReserve`]).
+    #[default]
+    Heading,
+    /// The thesis's (6.54)–(6.56): turning power over a window of path around each corner
+    /// ([`TurnProfile`]), with `eps_omega` and `sharpness`.
+    Thesis,
+}
+
 /// Parameters of the reserve.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TurningReserve {
     /// m, the handle distance `ℓ` of (6.49).
     pub handle: f64,
-    /// `ε_ω` of Proposition 5: the turn rate counts as attenuated below `(v_r/ℓ) ε_ω`.
+    /// `ε_ω` of Proposition 5: the turn rate counts as attenuated below `(v_r/ℓ) ε_ω`
+    /// (`scheme = "thesis"` only).
     pub eps_omega: f64,
-    /// 1/m, `b̃` in `β̃ = b̃ L` (6.55).
+    /// 1/m, `b̃` in `β̃ = b̃ L` (6.55) (`scheme = "thesis"` only).
     pub sharpness: f64,
+    /// `"heading"` (default) or `"thesis"`.
+    #[serde(default)]
+    pub scheme: ReserveScheme,
+    /// rad/s, `scheme = "heading"` only: heading changes beyond the path's own corners that
+    /// tracking the reference costs, per second of the return still to go at `v_r` (the
+    /// analogue of the thesis's `Δ_ε` floor; measured, see docs/fw2.md). Default 0.04.
+    #[serde(default = "default_weave")]
+    pub weave: f64,
+}
+
+fn default_weave() -> f64 {
+    0.04
 }
 
 impl Default for TurningReserve {
@@ -43,6 +69,8 @@ impl Default for TurningReserve {
             handle: 0.3,
             eps_omega: 0.05,
             sharpness: 5.0,
+            scheme: ReserveScheme::default(),
+            weave: default_weave(),
         }
     }
 }
@@ -56,6 +84,7 @@ impl TurningReserve {
         ] {
             crate::check::positive(name, value)?;
         }
+        crate::check::non_negative("turning.weave", self.weave)?;
         Ok(())
     }
 

@@ -37,6 +37,9 @@ pub struct ExploreArgs {
     /// Default: 0.3, 0.5 and 0.6.
     #[arg(long = "tau")]
     pub taus: Vec<f64>,
+    /// Run ES-CBF alone, no baseline.
+    #[arg(long, conflicts_with = "taus")]
+    pub no_baselines: bool,
     /// Returns to the station per run (default: the config's, 2; with --duration, unlimited).
     #[arg(long)]
     pub sorties: Option<u32>,
@@ -129,7 +132,9 @@ fn campaign_config(args: &ExploreArgs) -> Result<MazeCampaignConfig, String> {
     } else {
         args.return_speeds.clone()
     };
-    let taus = if args.taus.is_empty() {
+    let taus = if args.no_baselines {
+        Vec::new()
+    } else if args.taus.is_empty() {
         vec![0.3, 0.5, 0.6]
     } else {
         args.taus.clone()
@@ -264,7 +269,7 @@ fn print_summary(s: &MazeCampaignSummary) {
         s.seeds
     );
     println!(
-        "{:<14} {:>5} {:>5} {:>10} {:>12} {:>13} {:>13} {:>13} {:>10}",
+        "{:<14} {:>5} {:>5} {:>10} {:>12} {:>13} {:>13} {:>13} {:>10} {:>10} {:>9} {:>11}",
         "method",
         "v_r",
         "runs",
@@ -273,11 +278,14 @@ fn print_summary(s: &MazeCampaignSummary) {
         "median EOA J",
         "unused J",
         "worst EOA J",
-        "area m2"
+        "area m2",
+        "min h_e J",
+        "returns",
+        "turn>res"
     );
     for g in &s.groups {
         println!(
-            "{:<14} {:>5.2} {:>5} {:>10} {:>11.2}% {:>13.0} {:>13.0} {:>13.0} {:>10.0}",
+            "{:<14} {:>5.2} {:>5} {:>10} {:>11.2}% {:>13.0} {:>13.0} {:>13.0} {:>10.0} {:>10.1} {:>9} {:>11}",
             g.method,
             g.v_r,
             g.runs,
@@ -286,7 +294,10 @@ fn print_summary(s: &MazeCampaignSummary) {
             g.eoa_median,
             g.unused_median,
             g.worst_overdraw,
-            g.area_median
+            g.area_median,
+            g.min_h_e,
+            g.returns,
+            g.turning_overruns
         );
     }
     println!(
