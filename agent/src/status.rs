@@ -65,6 +65,38 @@ pub struct Status {
     /// FW2 (`mode = "path"` only; absent in voltage mode).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<PathView>,
+    /// Chapter 4 (`mode = "linear"` only; absent otherwise): the last step's barriers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub linear: Option<LinearView>,
+}
+
+/// Chapter 4's last step (`mode = "linear"`): the barriers, Remark 2's verdict and
+/// Algorithm 1's choice. `state` holds `E` (as `voltage`), `E_min` (`v_m`) and `T_L` (`t_a`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LinearView {
+    /// s (fleet), the telemetry stamp the step answered.
+    pub stamp: f64,
+    /// Inside the charging region (charging at `k_ch`).
+    pub inside: bool,
+    /// V, `E_max` and `E_lb` of the configured battery (4.6).
+    pub e_max: f64,
+    pub e_lb: f64,
+    /// V, `h_s` (4.7) and `h_ov` (4.19); `null` when the step refused its input.
+    pub h_s: Option<f64>,
+    pub h_ov: Option<f64>,
+    /// 1/s, `β` of (4.13) used.
+    pub beta: Option<f64>,
+    /// The left-hand side of (4.22): negative is a conflict of the two barriers.
+    pub margin: Option<f64>,
+    /// Remark 2: `neither`, `energy` (inside: `h_s` gave way) or `overcharge` (outside).
+    pub yielded: Option<homeward_common::linear::Yield>,
+    /// Algorithm 1's row: `pair` (with `peer`) or `lower_bound`, and its `h`.
+    pub choice: Option<String>,
+    pub peer: Option<String>,
+    pub h_choice: Option<f64>,
+    /// How the motion pass and the `η` pass of (4.53) ended.
+    pub motion: Option<homeward_common::filter::Resolution>,
+    pub schedule: Option<homeward_common::filter::Resolution>,
 }
 
 /// What an alarm is about.

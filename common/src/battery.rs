@@ -287,6 +287,47 @@ pub struct LinearBattery {
     e_lb: f64,
 }
 
+/// The linear model's parameters as an estimate advertises them and a configuration gives
+/// them: `k_e`, `k_ch` (V/s), `E_max`, `E_lb` (V). Plain numbers, checked by
+/// [`LinearDischarge::build`] (a value read from a file or the network may be invalid).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinearDischarge {
+    /// V/s, discharge rate `k_e` outside the charging region.
+    pub k_e: f64,
+    /// V/s, charge rate `k_ch` inside it.
+    pub k_ch: f64,
+    /// V, full charge `E_max`.
+    pub e_max: f64,
+    /// V, lowest admissible charge `E_lb`.
+    pub e_lb: f64,
+}
+
+impl LinearDischarge {
+    /// The model, validated.
+    pub fn build(&self) -> Result<LinearBattery, BatteryError> {
+        LinearBattery::new(self.k_e, self.k_ch, self.e_max, self.e_lb)
+    }
+}
+
+impl From<LinearBattery> for LinearDischarge {
+    fn from(b: LinearBattery) -> Self {
+        Self {
+            k_e: b.k_e,
+            k_ch: b.k_ch,
+            e_max: b.e_max,
+            e_lb: b.e_lb,
+        }
+    }
+}
+
+impl Default for LinearDischarge {
+    /// Table 4.1.
+    fn default() -> Self {
+        TABLE_4_1.into()
+    }
+}
+
 /// Table 4.1: `k_e` 0.012 V/s, `k_ch` 0.5 V/s, `E_max` 13.2 V, `E_lb` 10 V (the §4.5.1
 /// simulation, seven robots).
 pub const TABLE_4_1: LinearBattery = LinearBattery {

@@ -84,7 +84,8 @@ mod tests {
                 k_b: LONG,
                 k_e: LONG,
                 v_lb: LONG,
-            },
+            }
+            .into(),
         };
         let n = wire::encode(&e).len();
         assert!(2 * n <= PayloadClass::Estimate.max_bytes(), "{n} bytes");

@@ -46,6 +46,7 @@ prop_compose! {
         phase in phase(),
         discharge in discharge(),
     ) -> Estimate {
+        let discharge = discharge.into();
         Estimate { robot, seq, incarnation, stamp, position, voltage, v_m, t_a, phase, discharge }
     }
 }
@@ -63,6 +64,14 @@ const FLOAT_FIELDS: [&str; 10] = [
     "discharge.v_lb",
 ];
 
+fn exp(e: &Estimate) -> Discharge {
+    *e.discharge.exponential().expect("exponential")
+}
+
+fn exp_mut(e: &mut Estimate) -> &mut Discharge {
+    e.discharge.exponential_mut().expect("exponential")
+}
+
 fn set_float(e: &mut Estimate, field: &str, x: f64) {
     let slot = match field {
         "stamp" => &mut e.stamp,
@@ -71,10 +80,10 @@ fn set_float(e: &mut Estimate, field: &str, x: f64) {
         "voltage" => &mut e.voltage,
         "v_m" => &mut e.v_m,
         "t_a" => &mut e.t_a,
-        "discharge.v0" => &mut e.discharge.v0,
-        "discharge.k_b" => &mut e.discharge.k_b,
-        "discharge.k_e" => &mut e.discharge.k_e,
-        "discharge.v_lb" => &mut e.discharge.v_lb,
+        "discharge.v0" => &mut exp_mut(e).v0,
+        "discharge.k_b" => &mut exp_mut(e).k_b,
+        "discharge.k_e" => &mut exp_mut(e).k_e,
+        "discharge.v_lb" => &mut exp_mut(e).v_lb,
         other => panic!("no field {other}"),
     };
     *slot = x;
@@ -97,10 +106,10 @@ fn json_close(a: &Estimate, b: &Estimate) -> bool {
         && ulp_eq(a.voltage, b.voltage)
         && ulp_eq(a.v_m, b.v_m)
         && ulp_eq(a.t_a, b.t_a)
-        && ulp_eq(a.discharge.v0, b.discharge.v0)
-        && ulp_eq(a.discharge.k_b, b.discharge.k_b)
-        && ulp_eq(a.discharge.k_e, b.discharge.k_e)
-        && ulp_eq(a.discharge.v_lb, b.discharge.v_lb)
+        && ulp_eq(exp(a).v0, exp(b).v0)
+        && ulp_eq(exp(a).k_b, exp(b).k_b)
+        && ulp_eq(exp(a).k_e, exp(b).k_e)
+        && ulp_eq(exp(a).v_lb, exp(b).v_lb)
 }
 
 /// A decode that succeeded must have produced a valid estimate.
@@ -245,7 +254,7 @@ proptest! {
     fn arbitrary_bodies_after_a_valid_version_never_panic(
         body in proptest::collection::vec(any::<u8>(), 0..160),
     ) {
-        let mut bytes = vec![1u8];
+        let mut bytes = vec![ESTIMATE_SCHEMA_VERSION as u8];
         bytes.extend_from_slice(&body);
         check_decode(&bytes);
     }

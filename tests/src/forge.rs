@@ -19,6 +19,6 @@ pub fn forged_estimate(robot: &str, incarnation: u64, seq: u64, stamp: f64, k_e:
         v_m: 7.5,
         t_a: 300.0,
         phase: Phase::Mission,
-        discharge: Discharge { k_e, ..TABLE_5_1 },
+        discharge: Discharge { k_e, ..TABLE_5_1 }.into(),
     }
 }

@@ -411,7 +411,7 @@ impl FakeAgent {
             v_m: 7.3,
             t_a: battery.arrival_time(voltage, 7.3),
             phase: Phase::Mission,
-            discharge: self.discharge,
+            discharge: self.discharge.into(),
         };
         let bytes = wire::try_encode(&e).expect("valid estimate");
         self.publisher.put(bytes).await.expect("put");

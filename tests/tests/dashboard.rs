@@ -82,7 +82,7 @@ async fn figures_match(browser: &mut Browser, swarm: &Swarm, observer: &Observer
                 }
                 let phase = serde_json::to_value(seen.phase).expect("a phase");
                 assert_eq!(shown.text("phase"), phase.as_str(), "{robot} phase");
-                let lb = seen.discharge.expect("a discharge").v_lb;
+                let lb = seen.discharge.expect("a discharge").lower_bound();
                 let margin = shown.number("margin").expect("margin");
                 assert!((margin - (seen.voltage.expect("V") - lb)).abs() < 1e-12);
                 let peers = shown.number("peers").map(|p| p as usize);

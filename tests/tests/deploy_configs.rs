@@ -88,6 +88,7 @@ fn the_deploy_agent_example_mentions_every_field() {
         ("control", "voltage_max"),
         ("model", "initial_v_m"),
         ("path", "delta_m"),
+        ("linear", "initial_e_min"),
         ("zenoh", "lease_ms"),
         ("zenoh", "config_file"),
         ("", "state_dir"),

@@ -440,7 +440,7 @@ async fn station_ignores_and_counts_malformed_input() {
         v_m: 7.3,
         t_a: 10.0,
         phase: Phase::Returning,
-        discharge: discharge(0.0012),
+        discharge: discharge(0.0012).into(),
     };
     x.raw(wire::encode(&e)).await; // NaN position
     e.position = [0.0, 0.0];
@@ -566,7 +566,10 @@ async fn station_sees_real_agents_and_their_departure() {
         .map(|r| {
             (
                 r.robot.as_str(),
-                r.discharge.expect("an advertised discharge"),
+                *r.discharge
+                    .expect("an advertised discharge")
+                    .exponential()
+                    .expect("exponential"),
             )
         })
         .collect();

@@ -49,7 +49,8 @@ fn pinned(robot: &str, incarnation: u64, seq: u64, stamp: f64, t_a: f64) -> Esti
             k_e: SPEC.k_e,
             v_lb: V_LB,
             ..TABLE_5_1
-        },
+        }
+        .into(),
     }
 }
 

@@ -18,12 +18,16 @@ use homeward_common::path::PathError;
 use homeward_common::peers::{PeerSite, PeerTableConfig};
 use homeward_common::power::{PowerError, ReturnStability};
 use homeward_common::site::StationSite;
+use homeward_common::wire::ModelKind;
 use homeward_transport::clock::ClockSettings;
 use homeward_transport::config::{ConfigError, Validate};
 use homeward_transport::flags::DaemonConfig;
 use homeward_transport::logging::LogSettings;
 use homeward_transport::session::ZenohSettings;
 use serde::{Deserialize, Serialize};
+
+mod linear;
+pub use linear::{LinearBatterySettings, LinearSettings};
 
 /// Prefix of the agent's environment variables.
 pub const ENV_PREFIX: &str = "HOMEWARD_";
@@ -38,8 +42,9 @@ pub struct AgentConfig {
     /// Robot id, one key chunk, unique in the fleet. Default `"r1"`. Flag `--robot`,
     /// env `HOMEWARD_ROBOT`.
     pub robot: RobotId,
-    /// `"voltage"` (FW1, default: the battery-voltage filter and the arrival gossip) or
-    /// `"path"` (FW2: energy sufficiency along a planner's path, `[path]`).
+    /// `"voltage"` (FW1, default: the battery-voltage filter and the arrival gossip),
+    /// `"path"` (FW2: energy sufficiency along a planner's path, `[path]`) or `"linear"`
+    /// (chapter 4: a linear battery that charges in place, `[linear]`, with the gossip).
     pub mode: Mode,
     /// The shared fleet clock.
     pub clock: ClockSettings,
@@ -66,6 +71,8 @@ pub struct AgentConfig {
     pub station: StationSettings,
     /// FW2 (`mode = "path"`).
     pub path: HomingSettings,
+    /// Chapter 4 (`mode = "linear"`).
+    pub linear: LinearSettings,
     /// Zenoh.
     pub zenoh: ZenohSettings,
     /// The fleet's members by role (`[access]`: `robots`, `stations`, `dashboards`,
@@ -93,6 +100,7 @@ impl Default for AgentConfig {
             power_fit: PowerFitSettings::default(),
             station: StationSettings::default(),
             path: HomingSettings::default(),
+            linear: LinearSettings::default(),
             zenoh: ZenohSettings::default(),
             access: None,
             log: LogSettings::default(),
@@ -108,6 +116,9 @@ pub enum Mode {
     Voltage,
     /// FW2 (chapter 6): energy barrier along `robot/<robot>/path`; single robot, no gossip.
     Path,
+    /// Chapter 4: linear battery charging in place (`h_s`, `h_ov`, Algorithm 1), gossip of
+    /// `T_L` (4.12); telemetry `voltage` is the charge `E`.
+    Linear,
 }
 
 /// The configuration field a core FW2 error is about.
@@ -405,11 +416,13 @@ impl AgentConfig {
         wall_s * self.clock.speedup
     }
 
-    /// V, the highest plausible voltage reading.
+    /// V, the highest plausible voltage reading (with the linear model, of `E`).
     pub fn voltage_max(&self) -> f64 {
-        self.control
-            .voltage_max
-            .unwrap_or(self.model.battery.v0 + 0.5)
+        let full = match self.mode {
+            Mode::Linear => self.linear.battery.e_max,
+            Mode::Voltage | Mode::Path => self.model.battery.v0,
+        };
+        self.control.voltage_max.unwrap_or(full + 0.5)
     }
 
     /// The peer table's settings.
@@ -449,6 +462,12 @@ impl AgentConfig {
                 radius: self.station.radius,
                 max_speed,
             }),
+            model: match self.mode {
+                Mode::Linear => ModelKind::Linear,
+                Mode::Voltage | Mode::Path => ModelKind::Exponential,
+            },
+            // Chapter 4's stays are shorter than δ_t: keep a departed arrival for δ_t.
+            keep_arrival: (self.mode == Mode::Linear).then_some(self.linear.delta_t),
         }
     }
 
@@ -475,6 +494,10 @@ impl AgentConfig {
         if self.mode == Mode::Path {
             let (h, _) = self.homing_params()?;
             c.path.delta_m = Some(h.delta_m());
+        }
+        if self.mode == Mode::Linear {
+            let p = self.linear_params()?;
+            c.linear.initial_e_min = Some(self.initial_e_min(&p));
         }
         Ok(c)
     }
@@ -506,6 +529,9 @@ impl Validate for AgentConfig {
                 "power_fit.enabled",
                 "the power fit is FW2's: it needs mode = \"path\"".to_owned(),
             ));
+        }
+        if self.mode == Mode::Linear {
+            self.validate_linear()?;
         }
         if self.estimator.enabled && self.mode != Mode::Voltage {
             return Err(ConfigError::invalid(
@@ -553,7 +579,7 @@ impl Validate for AgentConfig {
             }
         }
         let v_max = self.voltage_max();
-        if !(v_max.is_finite() && v_max >= params.battery.v0()) {
+        if self.mode != Mode::Linear && !(v_max.is_finite() && v_max >= params.battery.v0()) {
             return Err(ConfigError::invalid(
                 "control.voltage_max",
                 format!(

@@ -2,6 +2,7 @@
 
 use super::*;
 use homeward_common::homing::RobotModel;
+use homeward_common::wire::ModelKind;
 use homeward_transport::config::{Loader, Override};
 
 #[test]
@@ -99,4 +100,68 @@ fn the_example_config_parses() {
     let text = include_str!("../../agent.example.toml");
     let c: AgentConfig = toml::from_str(text).expect("example parses");
     c.validate().expect("example is valid");
+}
+
+fn load_sets(sets: &[&str]) -> Result<AgentConfig, ConfigError> {
+    Loader::new(ENV_PREFIX)
+        .overrides(
+            sets.iter()
+                .map(|s| Override::parse_assignment("--set", s).expect("assignment")),
+        )
+        .load::<AgentConfig>()
+}
+
+#[test]
+fn linear_mode_is_validated_and_errors_name_the_field() {
+    let c = load_sets(&["mode=linear"]).expect("the defaults run (Table 4.1, §4.5.1 gains)");
+    assert_eq!(c.mode, Mode::Linear);
+    let p = c.linear_params().expect("valid");
+    assert_eq!(p.battery, homeward_common::battery::TABLE_4_1);
+    assert_eq!(p.delta_t, 20.0);
+    assert_eq!(c.peer_table().model, ModelKind::Linear);
+    assert_eq!(c.peer_table().keep_arrival, Some(20.0));
+    assert_eq!(c.voltage_max(), 13.7, "E_max + 0.5");
+    // FW1 keeps its own table rules.
+    let fw1 = load_sets(&[]).expect("valid");
+    assert_eq!(fw1.peer_table().model, ModelKind::Exponential);
+    assert_eq!(fw1.peer_table().keep_arrival, None);
+    for (set, field) in [
+        ("linear.k_c=0", "linear.k_c"),
+        ("linear.beta_l=2", "linear.beta_l"),
+        ("linear.rho=1", "linear.rho"),
+        ("linear.delta_t=-1", "linear.delta_t"),
+        ("linear.battery.k_ch=0", "linear.battery.k_ch"),
+        ("linear.battery.e_lb=14", "linear.battery.e_lb"),
+        // k_ov ≥ k_ch δ / u_max = 0.5 × 0.3 / 0.3.
+        ("linear.k_ov=0.4", "linear.k_ov"),
+        ("linear.initial_e_min=9", "linear.initial_e_min"),
+        ("control.voltage_max=13", "control.voltage_max"),
+        // δ_t so long that no E_min fits below Ē_m (4.28).
+        ("linear.delta_t=400", "linear.delta_t"),
+    ] {
+        let e = load_sets(&["mode=linear", set]).expect_err(set);
+        assert!(e.to_string().contains(field), "{set}: {e}");
+    }
+    // Settings of the other frameworks that the linear core cannot honour.
+    let e = load_sets(&["mode=linear", "estimator.enabled=true"]).expect_err("estimator");
+    assert!(e.to_string().contains("estimator.enabled"), "{e}");
+    let e = load_sets(&["mode=linear", "power_fit.enabled=true"]).expect_err("power fit");
+    assert!(e.to_string().contains("power_fit.enabled"), "{e}");
+    // [linear] is ignored in voltage mode.
+    load_sets(&["linear.k_c=0"]).expect("FW1 unchanged");
+}
+
+#[test]
+fn linear_initial_e_min_is_scheduled_by_fleet_index_and_printed() {
+    let c =
+        load_sets(&["mode=linear", "model.fleet_size=3", "model.fleet_index=2"]).expect("valid");
+    let p = c.linear_params().expect("valid");
+    let top = homeward_common::capacity::linear_e_m_bar(&p.battery, p.delta_t);
+    let e = c.initial_e_min(&p);
+    assert!((e - (top - 2.0 * 0.012 * 20.0)).abs() < 1e-12, "{e}");
+    let r = c.resolved().expect("resolves");
+    assert_eq!(r.linear.initial_e_min, Some(e));
+    let text = DaemonConfig::printable(&c).expect("prints");
+    let back: AgentConfig = toml::from_str(&text).expect("parses");
+    assert_eq!(back, r);
 }

@@ -14,6 +14,7 @@
 //!   exceeds what those robots can keep (the over-capacity alarm).
 
 pub mod input;
+pub mod linear;
 pub mod path;
 mod report;
 pub mod voltage;
@@ -34,6 +35,7 @@ use crate::config::{AgentConfig, Mode, TelemetryLossPolicy};
 use crate::status::{ControlCounters, GossipCounters, StateFileCounters};
 use homeward_common::estimator::{BatteryEstimator, RestoreError};
 use input::{InputReject, InputRules, Needs, NominalGate, TelemetryGate};
+use linear::LinearMode;
 use path::PathMode;
 use voltage::VoltageMode;
 
@@ -45,6 +47,7 @@ const LATENCY_WINDOW: usize = 512;
 enum Framework {
     Voltage(Box<VoltageMode>),
     Path(Box<PathMode>),
+    Linear(Box<LinearMode>),
 }
 
 /// The agent's state machine. See the [module docs](self).
@@ -73,6 +76,25 @@ pub struct AgentCore {
     /// Saves of the estimator's state file (the daemon reports them here).
     pub state_file: StateFileCounters,
     gossip_latencies: VecDeque<f64>,
+}
+
+/// Chapter 4's framework and what its telemetry needs (`voltage` read as `E`, within
+/// `(0, control.voltage_max]`).
+fn linear_framework(cfg: &AgentConfig) -> Result<(Framework, Needs), ConfigError> {
+    let params = cfg.linear_params()?;
+    let agent = homeward_common::linear::LinearAgent::new(cfg.robot.as_str(), params)
+        .map_err(|e| ConfigError::invalid("linear", e.to_string()))?;
+    let mode = LinearMode::new(
+        agent,
+        cfg.initial_e_min(&params),
+        cfg.fleet_s(1.0 / cfg.control.rate_hz),
+        cfg.fleet_s(cfg.control.telemetry_timeout_s),
+    );
+    let needs = Needs::Voltage {
+        floor: 0.0,
+        max: cfg.voltage_max(),
+    };
+    Ok((Framework::Linear(Box::new(mode)), needs))
 }
 
 /// Adds one to `map[key]` and returns the new count.
@@ -125,6 +147,7 @@ impl AgentCore {
                 Framework::Path(Box::new(PathMode::new(&cfg)?)),
                 Needs::Energy,
             ),
+            Mode::Linear => linear_framework(&cfg)?,
         };
         Ok(Self {
             telemetry: TelemetryGate::new(rules(cfg.control.telemetry_timeout_s), needs),
@@ -170,7 +193,15 @@ impl AgentCore {
     pub fn voltage(&self) -> Option<&VoltageMode> {
         match &self.framework {
             Framework::Voltage(v) => Some(v),
-            Framework::Path(_) => None,
+            Framework::Path(_) | Framework::Linear(_) => None,
+        }
+    }
+
+    /// The chapter-4 part, in linear mode.
+    pub fn linear(&self) -> Option<&LinearMode> {
+        match &self.framework {
+            Framework::Linear(l) => Some(l),
+            Framework::Voltage(_) | Framework::Path(_) => None,
         }
     }
 
@@ -199,7 +230,7 @@ impl AgentCore {
     pub fn path(&self) -> Option<&PathMode> {
         match &self.framework {
             Framework::Path(p) => Some(p),
-            Framework::Voltage(_) => None,
+            Framework::Voltage(_) | Framework::Linear(_) => None,
         }
     }
 
@@ -288,6 +319,14 @@ impl AgentCore {
                 }
                 (d.u, d.vw, d.mode, d.step_us)
             }
+            Framework::Linear(l) => {
+                let mut views: Vec<PeerView<'_>> = Vec::new();
+                self.table.view(now, &mut views);
+                let d = l.step(t, u_nom, &views);
+                self.control.fallbacks = l.fallbacks;
+                self.control.step_errors = l.step_errors;
+                (d.command, None, d.mode, d.step_us)
+            }
         };
         self.control.steps += 1;
         self.control.qp_us_last = step_us;
@@ -352,6 +391,7 @@ impl AgentCore {
         let (station, v_r) = match &self.framework {
             Framework::Voltage(v) => (v.params().station, v.params().v_r),
             Framework::Path(p) => (p.params().station, p.params().settings.v_r),
+            Framework::Linear(l) => (l.params().station, self.cfg.model.v_r),
         };
         let policy = self.cfg.control.on_telemetry_loss;
         let (u, mode) = match (policy, known) {
@@ -497,12 +537,15 @@ impl AgentCore {
         }
     }
 
-    /// The next estimate to gossip (FW1, after the first step); counts it as sent.
+    /// The next estimate to gossip (FW1 or chapter 4, after the first step); counts it as
+    /// sent.
     pub fn estimate(&mut self) -> Option<Estimate> {
-        let Framework::Voltage(v) = &self.framework else {
-            return None;
+        let (robot, seq) = (&self.cfg.robot, self.seq + 1);
+        let e = match &self.framework {
+            Framework::Voltage(v) => v.estimate(robot, self.incarnation, seq)?,
+            Framework::Linear(l) => l.estimate(robot, self.incarnation, seq)?,
+            Framework::Path(_) => return None,
         };
-        let e = v.estimate(&self.cfg.robot, self.incarnation, self.seq + 1)?;
         if let Err(err) = e.validate() {
             tracing::warn!(error = %err, "own estimate invalid; not sent");
             return None;
@@ -523,5 +566,7 @@ impl AgentCore {
     }
 }
 
+#[cfg(test)]
+mod linear_tests;
 #[cfg(test)]
 mod tests;

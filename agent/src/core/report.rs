@@ -94,6 +94,7 @@ impl AgentCore {
                 })
                 .collect(),
             path: self.path().map(|p| p.view()),
+            linear: self.linear().and_then(|l| l.view()),
         }
     }
 
@@ -123,10 +124,41 @@ impl AgentCore {
             }
             // FW2's state is its `path` object.
             Framework::Path(_) => None,
+            // Chapter 4: `voltage` is `E`, `v_m` the current `E_min`, `t_a` `T_L` (4.12).
+            Framework::Linear(m) => {
+                let l = m.last()?;
+                Some(StateView {
+                    stamp: l.stamp,
+                    position: [l.position.x, l.position.y],
+                    voltage: l.energy,
+                    v_m: m.e_min(),
+                    t_a: l.t_l,
+                    eta: l.out.as_ref().map_or(0.0, |o| o.eta),
+                    phase: m.phase(),
+                    command: cmd,
+                    mode: mode.unwrap_or(l.mode),
+                    valid_until,
+                    charges: m.charges,
+                    arrivals: m.arrivals,
+                })
+            }
         }
     }
 
     fn capacity_view(&self) -> Option<CapacityView> {
+        if let Some(l) = self.linear() {
+            // (4.32) for the robots in view; chapter 4 keeps δ_t whatever it finds.
+            let f = l.fleet?;
+            let delta_t = l.params().delta_t;
+            return Some(CapacityView {
+                robots: f.robots,
+                delta_t,
+                delta_t_cr: f.delta_t_cr,
+                delta_t_kept: delta_t,
+                over_capacity: delta_t > f.delta_t_cr,
+                neediest: None,
+            });
+        }
         let v = self.voltage()?;
         let c = v.capacity.as_ref()?;
         let delta_t = v.params().delta_t;

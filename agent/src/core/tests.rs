@@ -250,7 +250,7 @@ fn peer_estimate(robot: &str, seq: u64, stamp: f64, voltage: f64, v_m: f64) -> (
         v_m,
         t_a: b.arrival_time(voltage, v_m),
         phase: Phase::Mission,
-        discharge: d,
+        discharge: d.into(),
     };
     (keys::estimate(&fleet(), &id), wire::encode(&e))
 }
@@ -355,9 +355,12 @@ fn with_the_estimator_the_core_fits_its_battery_reports_it_and_restores_it() {
         .any(|a| a.kind == AlarmKind::BatteryOutOfRange));
     // The gossiped model is the fitted one, and T_a is consistent with it.
     let e = c.estimate().expect("an estimate");
-    assert_eq!(e.discharge.k_e, fitted.k_e);
-    let b =
-        ExponentialBattery::new(e.discharge.v0, e.discharge.k_b, e.discharge.k_e).expect("valid");
+    let d = *e
+        .discharge
+        .exponential()
+        .expect("FW1 gossips the exponential model");
+    assert_eq!(d.k_e, fitted.k_e);
+    let b = ExponentialBattery::new(d.v0, d.k_b, d.k_e).expect("valid");
     assert!((b.arrival_time(e.voltage, e.v_m) - e.t_a).abs() < 1e-6);
     // The fit survives a restart; another prior is refused and the fit starts over.
     let saved = c.estimator_state().expect("a state to save");

@@ -377,7 +377,7 @@ impl VoltageMode {
             v_m: l.v_m,
             t_a: l.t_a,
             phase: self.own.phase,
-            discharge: self.discharge(),
+            discharge: self.discharge().into(),
         })
     }
 

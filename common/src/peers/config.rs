@@ -3,6 +3,7 @@
 use std::collections::BTreeSet;
 
 use crate::ids::RobotId;
+use crate::wire::ModelKind;
 
 /// The fleet's station and top speed, for the reachability check of peers' positions.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,6 +66,16 @@ pub struct PeerTableConfig {
     pub quarantine: f64,
     /// The station and the fleet's top speed; `None` (default): positions are not judged.
     pub station: Option<PeerSite>,
+    /// The battery model the fleet runs; estimates of the other are refused
+    /// ([`Reject::OtherModel`]). Default exponential (FW1).
+    ///
+    /// [`Reject::OtherModel`]: super::Reject::OtherModel
+    pub model: ModelKind,
+    /// s, how long after its arrival a peer that has left the station still shows that
+    /// arrival in the view (`Charging`, `t_a = t_arrived − now`): chapter 4's stays are shorter
+    /// than `δ_t`, and the next robot must still keep `δ_t` from the arrival. `None`
+    /// (default, FW1): the arrival is shown only while the peer charges.
+    pub keep_arrival: Option<f64>,
 }
 
 impl Default for PeerTableConfig {
@@ -83,6 +94,8 @@ impl Default for PeerTableConfig {
             overdue_slack: 60.0,
             quarantine: 60.0,
             station: None,
+            model: ModelKind::Exponential,
+            keep_arrival: None,
         }
     }
 }

@@ -1,10 +1,9 @@
 //! The station capacity the fleet in view needs, for an over-capacity alarm.
 
-use super::plausibility::t_a_full;
 use super::PeerTable;
 use crate::capacity::exponential_delta_t_cr;
 use crate::ids::RobotId;
-use crate::wire::Discharge;
+use crate::wire::{Discharge, DischargeModel};
 
 /// The capacity limit of ourselves plus the peers in the view.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,16 +25,20 @@ impl PeerTable {
     /// each charging `t_ch` s.
     pub fn capacity(&self, now: f64, own: &Discharge, t_ch: f64) -> FleetCapacity {
         let mut robots = 1usize;
-        let mut fastest = t_a_full(own);
+        let mut fastest = DischargeModel::from(*own).t_a_full();
         let mut neediest = None;
         let mut neediest_discharge = *own;
         for (robot, entry) in self.peers_in_view(now) {
             robots += 1;
-            let t = t_a_full(&entry.estimate.discharge);
+            // The table refuses the other model: every peer here is exponential.
+            let Some(d) = entry.estimate.discharge.exponential() else {
+                continue;
+            };
+            let t = entry.estimate.discharge.t_a_full();
             if t < fastest {
                 fastest = t;
                 neediest = Some(robot.clone());
-                neediest_discharge = entry.estimate.discharge;
+                neediest_discharge = *d;
             }
         }
         let n = u32::try_from(robots).unwrap_or(u32::MAX);

@@ -35,6 +35,11 @@
 //!   ([`Reject::TooOld`]) and leaves the view once it ages past `max_age`; one stamped more than
 //!   `max_future` ahead of `now` is refused ([`Reject::FromFuture`]). Peers' `T_a` are aged on
 //!   use: `T_a(now) = T_a − (now − stamp)`.
+//! * **Model.** The table follows one battery model ([`PeerTableConfig::model`]); an estimate
+//!   of the other is [`Reject::OtherModel`], never stored.
+//! * **Departed arrivals.** With [`PeerTableConfig::keep_arrival`] (chapter 4), a peer that
+//!   has left the station still shows its arrival (`Charging`, `t_a = t_arrived − now`) in the
+//!   view until `keep_arrival` after it.
 //! * **Membership.** With `require_liveliness` a peer is in the view only while its liveliness
 //!   token is up; a token going down removes it at once.
 //! * **Plausibility.** Every accepted estimate is stored, then judged
@@ -137,6 +142,8 @@ pub struct PeerEntry {
     /// s, fleet time of the robot's arrival at the station, while it charges: the stamp of
     /// its first charging estimate seen at the station (never earlier than the arrival).
     arrived: Option<f64>,
+    /// s, the arrival of its last stay once it has left (for [`PeerTableConfig::keep_arrival`]).
+    departed: Option<f64>,
 }
 
 impl PeerEntry {
@@ -151,6 +158,7 @@ impl PeerEntry {
             quarantine: None,
             offences: 0,
             arrived: None,
+            departed: None,
         }
     }
 
@@ -158,11 +166,17 @@ impl PeerEntry {
     /// counted in `suspected` and quarantines the stream.
     fn accept(&mut self, e: Estimate, now: f64, cfg: &PeerTableConfig, suspected: &mut [u64]) {
         let was_charging = self.accepted > 0 && self.estimate.phase == Phase::Charging;
+        let before = self.arrived;
         self.arrived = match (e.phase, self.arrived) {
             (Phase::Charging, Some(at)) if was_charging => Some(at),
             (Phase::Charging, _) => at_station(&e, cfg).then_some(e.stamp),
             _ => None,
         };
+        if self.arrived.is_some() {
+            self.departed = None;
+        } else if before.is_some() {
+            self.departed = before;
+        }
         self.estimate = e;
         self.received_at = now;
         self.accepted += 1;
@@ -395,6 +409,9 @@ impl PeerTable {
     }
 
     fn check(&mut self, e: &Estimate, now: f64) -> Result<Accepted, Reject> {
+        if e.discharge.kind() != self.cfg.model {
+            return Err(Reject::OtherModel);
+        }
         if let Some((own, own_incarnation)) = &self.own {
             if &e.robot == own {
                 let accepted = *own_incarnation;
@@ -549,13 +566,27 @@ impl PeerTable {
     /// to `now`; rival incarnations of a robot id included.
     pub fn view<'a>(&'a self, now: f64, out: &mut Vec<PeerView<'a>>) {
         out.clear();
+        let keep = self.cfg.keep_arrival;
         out.extend(self.peers_in_view(now).map(|(robot, entry)| {
-            PeerView {
-                id: robot.as_str(),
-                t_a: entry
-                    .arrived
-                    .map_or(entry.estimate.t_a_at(now), |at| at - now),
-                phase: entry.estimate.phase,
+            let departed = entry
+                .departed
+                .filter(|at| keep.is_some_and(|k| now - at < k));
+            match (entry.arrived, departed) {
+                (Some(at), _) => PeerView {
+                    id: robot.as_str(),
+                    t_a: at - now,
+                    phase: entry.estimate.phase,
+                },
+                (None, Some(at)) => PeerView {
+                    id: robot.as_str(),
+                    t_a: at - now,
+                    phase: Phase::Charging,
+                },
+                (None, None) => PeerView {
+                    id: robot.as_str(),
+                    t_a: entry.estimate.t_a_at(now),
+                    phase: entry.estimate.phase,
+                },
             }
         }));
     }

@@ -7,8 +7,7 @@
 //! so an honest peer passes whatever the rest of the fleet does.
 
 use super::PeerTableConfig;
-use crate::battery::ExponentialBattery;
-use crate::wire::{Discharge, Estimate, Phase};
+use crate::wire::{Estimate, Phase};
 
 /// A rise of the voltage above the baseline by more than this fraction of `V0 − V_lb` is a
 /// recharge (its charging-phase estimates were lost), not evidence.
@@ -101,26 +100,6 @@ pub(super) struct Tracking {
     returning_since: Option<f64>,
 }
 
-/// The model, if the discharge parameters make one.
-fn model(d: &Discharge) -> Option<ExponentialBattery> {
-    ExponentialBattery::new(d.v0, d.k_b, d.k_e).ok()
-}
-
-/// s, `T_a,full` (5.19) down to the robot's own `V_lb`; NaN for an invalid model.
-pub(super) fn t_a_full(d: &Discharge) -> f64 {
-    model(d).map_or(f64::NAN, |b| b.full_discharge_time(d.v_lb))
-}
-
-/// s, model time for the voltage to fall from `from` to `to`. Infinite once `to` is at or
-/// below the model's asymptote (no model time is long enough); −∞ or NaN if only `from` is.
-fn model_elapsed(d: &Discharge, from: f64, to: f64) -> f64 {
-    let (a, b) = (d.k_b + from - d.v0, d.k_b + to - d.v0);
-    if b <= 0.0 {
-        return f64::INFINITY;
-    }
-    (a / b).ln() / d.k_e
-}
-
 /// The verdicts on an accepted estimate, updating the history. Each kind at most once.
 pub(super) fn judge(
     e: &Estimate,
@@ -128,7 +107,7 @@ pub(super) fn judge(
     cfg: &PeerTableConfig,
 ) -> impl Iterator<Item = Suspicion> {
     let arrival = (!arrival_consistent(e, cfg)).then_some(Suspicion::InconsistentArrival);
-    let floor = (e.v_m < e.discharge.v_lb).then_some(Suspicion::VmBelowFloor);
+    let floor = (e.v_m < e.discharge.lower_bound()).then_some(Suspicion::VmBelowFloor);
     // The discharge check runs first: a detected recharge also ends a returning stretch.
     let discharging = check_discharging(e, track, cfg);
     let overdue = check_overdue(e, track, cfg);
@@ -165,10 +144,9 @@ pub(super) fn at_station(e: &Estimate, cfg: &PeerTableConfig) -> bool {
 }
 
 fn arrival_consistent(e: &Estimate, cfg: &PeerTableConfig) -> bool {
-    let Some(b) = model(&e.discharge) else {
+    let Some(expected) = e.discharge.arrival_time(e.voltage, e.v_m) else {
         return false;
     };
-    let expected = b.arrival_time(e.voltage, e.v_m);
     // Written so that NaN fails.
     (e.t_a - expected).abs() <= cfg.t_a_tolerance + 1e-6 * e.t_a.abs()
 }
@@ -188,7 +166,7 @@ fn check_discharging(
         return None;
     };
     let d = &e.discharge;
-    if e.voltage > v_b + RECHARGE_RISE * (d.v0 - d.v_lb) {
+    if e.voltage > v_b + RECHARGE_RISE * d.span() {
         track.baseline = Some(here);
         track.returning_since = None;
         return None;
@@ -198,7 +176,7 @@ fn check_discharging(
         return None;
     }
     track.baseline = Some(here);
-    let tau = model_elapsed(d, v_b, e.voltage);
+    let tau = d.elapsed(v_b, e.voltage);
     // A NaN τ is not enough either.
     let enough = tau >= cfg.min_discharge_ratio * window;
     (!enough).then_some(Suspicion::NotDischarging)
@@ -210,6 +188,6 @@ fn check_overdue(e: &Estimate, track: &mut Tracking, cfg: &PeerTableConfig) -> O
         return None;
     }
     let since = *track.returning_since.get_or_insert(e.stamp);
-    let limit = t_a_full(&e.discharge) + cfg.overdue_slack;
+    let limit = e.discharge.t_a_full() + cfg.overdue_slack;
     (e.stamp - since > limit).then_some(Suspicion::Overdue)
 }

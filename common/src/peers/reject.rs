@@ -41,11 +41,14 @@ pub enum Reject {
     TooOld,
     /// A robot the table has no room for (`max_robots` others, none displaceable).
     TableFull,
+    /// An estimate of the other battery model (exponential against linear): its numbers
+    /// mean something else, so it is never mixed into the arrival table.
+    OtherModel,
 }
 
 impl Reject {
     /// Every reason, in counter order.
-    pub const ALL: [Reject; 17] = [
+    pub const ALL: [Reject; 18] = [
         Reject::Malformed,
         Reject::Version,
         Reject::TrailingBytes,
@@ -63,6 +66,7 @@ impl Reject {
         Reject::FromFuture,
         Reject::TooOld,
         Reject::TableFull,
+        Reject::OtherModel,
     ];
 
     /// The snake_case counter name.
@@ -85,6 +89,7 @@ impl Reject {
             Reject::FromFuture => "from_future",
             Reject::TooOld => "too_old",
             Reject::TableFull => "table_full",
+            Reject::OtherModel => "other_model",
         }
     }
 

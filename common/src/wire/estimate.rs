@@ -1,5 +1,6 @@
 //! The gossiped arrival estimate: postcard encoding, strict decoding and its JSON form.
 
+use super::model::model_finite;
 use super::*;
 
 /// What a robot is doing, as gossiped in its [`Estimate`]. JSON: `"mission"`, `"returning"`,
@@ -15,18 +16,9 @@ pub enum Phase {
     Charging,
 }
 
-/// Every number of a [`Discharge`] finite (checked before any range, so NaN reads as NaN).
-fn discharge_finite(d: &Discharge) -> Result<(), WireError> {
-    finite("discharge.v0", d.v0)?;
-    finite("discharge.k_b", d.k_b)?;
-    finite("discharge.k_e", d.k_e)?;
-    finite("discharge.v_lb", d.v_lb)?;
-    Ok(())
-}
-
 impl Validate for Discharge {
     fn validate(&self) -> Result<(), WireError> {
-        discharge_finite(self)?;
+        model_finite(&DischargeModel::Exponential(*self))?;
         positive("discharge.v0", self.v0)?;
         positive("discharge.k_b", self.k_b)?;
         positive("discharge.k_e", self.k_e)?;
@@ -69,17 +61,17 @@ pub struct Estimate {
     pub stamp: f64,
     /// m, position `[x, y]` at `stamp`; each coordinate within ±[`MAX_ABS_POSITION`].
     pub position: [f64; 2],
-    /// V, battery voltage at `stamp`; > 0.
+    /// V, battery voltage at `stamp` (the charge `E` with the linear model); > 0.
     pub voltage: f64,
-    /// V, target arrival voltage `V_m`; > 0.
+    /// V, target arrival voltage `V_m` (`E_min` with the linear model); > 0.
     pub v_m: f64,
-    /// s, arrival time `T_a` (5.20) at `stamp`; may be negative (the voltage is already below
-    /// `V_m`); within ±[`MAX_ABS_T_A`].
+    /// s, arrival time `T_a` (5.20) at `stamp` (`T_L` (4.12) with the linear model); may be
+    /// negative (the voltage is already below `V_m`); within ±[`MAX_ABS_T_A`].
     pub t_a: f64,
     /// What the robot is doing.
     pub phase: Phase,
-    /// The robot's discharge model.
-    pub discharge: Discharge,
+    /// The robot's battery model, which says how to read the numbers above.
+    pub discharge: DischargeModel,
 }
 
 impl Estimate {
@@ -94,7 +86,7 @@ impl Estimate {
         finite("voltage", self.voltage)?;
         finite("v_m", self.v_m)?;
         finite("t_a", self.t_a)?;
-        discharge_finite(&self.discharge)?;
+        model_finite(&self.discharge)?;
 
         stamp(self.stamp)?;
         position(["position[0]", "position[1]"], self.position)?;
@@ -133,7 +125,7 @@ pub(super) struct Body<'a> {
     v_m: f64,
     t_a: f64,
     phase: Phase,
-    discharge: Discharge,
+    discharge: DischargeModel,
 }
 
 impl<'a> From<&'a Estimate> for Body<'a> {
@@ -229,10 +221,13 @@ pub fn decode(bytes: &[u8]) -> Result<Estimate, WireError> {
 /// The JSON form of an [`Estimate`], for dashboards and clients without Homeward's code:
 ///
 /// ```json
-/// {"schema": 1, "robot": "r1", "seq": 42, "incarnation": 17, "stamp": 12.5,
+/// {"schema": 2, "robot": "r1", "seq": 42, "incarnation": 17, "stamp": 12.5,
 ///  "position": [3.0, -4.0], "voltage": 7.9, "v_m": 7.4, "t_a": 310.2, "phase": "mission",
-///  "discharge": {"v0": 8.1, "k_b": 1.1911, "k_e": 0.0012, "v_lb": 7.2}}
+///  "discharge": {"exponential": {"v0": 8.1, "k_b": 1.1911, "k_e": 0.0012, "v_lb": 7.2}}}
 /// ```
+///
+/// A linear-battery robot's `discharge` is `{"linear": {"k_e": 0.012, "k_ch": 0.5,
+/// "e_max": 13.2, "e_lb": 10.0}}`, and its `voltage`, `v_m`, `t_a` are `E`, `E_min`, `T_L`.
 ///
 /// Unknown fields are refused; every field is required. `seq` and `incarnation` are JSON
 /// integers up to 2⁶⁴ − 1: JavaScript clients should parse them as `BigInt` (or treat
@@ -260,8 +255,9 @@ pub struct EstimateJson {
     pub t_a: f64,
     /// `"mission"`, `"returning"` or `"charging"`.
     pub phase: Phase,
-    /// Discharge model: `v0` V, `k_b` V, `k_e` 1/s, `v_lb` V.
-    pub discharge: Discharge,
+    /// Battery model: `{"exponential": {v0 V, k_b V, k_e 1/s, v_lb V}}` or
+    /// `{"linear": {k_e V/s, k_ch V/s, e_max V, e_lb V}}`.
+    pub discharge: DischargeModel,
 }
 
 impl From<&Estimate> for EstimateJson {
@@ -316,7 +312,7 @@ impl Validate for EstimateJson {
     }
 }
 
-/// The JSON form of `estimate` ([`EstimateJson`], with `"schema": 1`). A non-finite number
+/// The JSON form of `estimate` ([`EstimateJson`], with `"schema"` [`ESTIMATE_SCHEMA_VERSION`]). A non-finite number
 /// becomes `null` (JSON has no NaN), which [`from_json`] refuses: validate before sending.
 pub fn to_json(estimate: &Estimate) -> serde_json::Value {
     serde_json::to_value(EstimateJson::from(estimate))

@@ -7,17 +7,20 @@
 //!
 //! | # | field | postcard type | unit / meaning |
 //! |---|---|---|---|
-//! | 0 | schema version | `u16` varint | [`ESTIMATE_SCHEMA_VERSION`] (= 1) |
+//! | 0 | schema version | `u16` varint | [`ESTIMATE_SCHEMA_VERSION`] (= 2) |
 //! | 1 | `robot` | string (varint length + UTF-8) | sender's [`RobotId`] |
 //! | 2 | `seq` | `u64` varint | increases by at least 1 per message within one incarnation |
 //! | 3 | `incarnation` | `u64` varint | nonce chosen at process start |
 //! | 4 | `stamp` | `f64` (8 bytes LE) | s, fleet clock, when the estimate was computed |
 //! | 5 | `position` | 2 × `f64` | m, `[x, y]` |
-//! | 6 | `voltage` | `f64` | V, battery voltage `V` |
-//! | 7 | `v_m` | `f64` | V, target arrival voltage `V_m` |
-//! | 8 | `t_a` | `f64` | s, arrival time `T_a` (5.20) at `stamp` |
+//! | 6 | `voltage` | `f64` | V, battery voltage `V` (linear: the charge `E`) |
+//! | 7 | `v_m` | `f64` | V, target arrival voltage `V_m` (linear: `E_min`) |
+//! | 8 | `t_a` | `f64` | s, arrival time `T_a` (5.20) at `stamp` (linear: `T_L` (4.12)) |
 //! | 9 | `phase` | varint | 0 = mission, 1 = returning, 2 = charging |
-//! | 10 | `discharge` | 4 × `f64` | `v0` V, `k_b` V, `k_e` 1/s, `v_lb` V |
+//! | 10 | `discharge` | varint + 4 × `f64` | 0 = exponential: `v0` V, `k_b` V, `k_e` 1/s, `v_lb` V; 1 = linear: `k_e` V/s, `k_ch` V/s, `e_max` V, `e_lb` V |
+//!
+//! The model in field 10 says how fields 6–8 read ([`DischargeModel`]); a peer table follows
+//! one model and refuses the other's estimates (`other_model`).
 //!
 //! The version comes first so that a reader can refuse a message of another schema before
 //! looking at the rest. [`decode`] is strict: other versions, trailing bytes, malformed bytes,
@@ -28,7 +31,7 @@
 //! peer would refuse.
 //!
 //! The same estimate as JSON, for dashboards and non-Rust clients, is [`EstimateJson`]
-//! (`"schema": 1` plus every field by name, see [`to_json`] and [`from_json`]).
+//! (`"schema": 2` plus every field by name, see [`to_json`] and [`from_json`]).
 //!
 //! # Robot I/O (keys `robot/<robot>/…`)
 //!
@@ -50,17 +53,21 @@ use crate::check::{finite, non_negative, positive, ValueError};
 use crate::ids::{check_id, IdError, IdKind, RobotId};
 
 mod estimate;
+mod model;
 mod robot_io;
 #[cfg(test)]
 mod tests;
 
-pub use crate::battery::Discharge;
+pub use crate::battery::{Discharge, LinearDischarge};
 pub use estimate::*;
+pub use model::{DischargeModel, ModelKind};
 pub use robot_io::*;
 
 /// The version of the estimate schema, the first thing in every encoded [`Estimate`] and the
 /// `"schema"` field of [`EstimateJson`].
-pub const ESTIMATE_SCHEMA_VERSION: u16 = 1;
+/// Version 2: `discharge` is a [`DischargeModel`] (exponential or linear); version 1 carried
+/// the exponential parameters only.
+pub const ESTIMATE_SCHEMA_VERSION: u16 = 2;
 
 /// The largest accepted absolute value of a position coordinate, m.
 pub const MAX_ABS_POSITION: f64 = 1e6;

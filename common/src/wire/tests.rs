@@ -14,8 +14,12 @@ pub(crate) fn sample() -> Estimate {
         v_m: 7.4,
         t_a: 310.2,
         phase: Phase::Mission,
-        discharge: TABLE_5_1,
+        discharge: TABLE_5_1.into(),
     }
+}
+
+fn exp_mut(e: &mut Estimate) -> &mut Discharge {
+    e.discharge.exponential_mut().expect("exponential sample")
 }
 
 /// Every float field of an estimate, by the name `NonFinite` uses.
@@ -27,10 +31,10 @@ fn float_field<'a>(e: &'a mut Estimate, name: &str) -> &'a mut f64 {
         "voltage" => &mut e.voltage,
         "v_m" => &mut e.v_m,
         "t_a" => &mut e.t_a,
-        "discharge.v0" => &mut e.discharge.v0,
-        "discharge.k_b" => &mut e.discharge.k_b,
-        "discharge.k_e" => &mut e.discharge.k_e,
-        "discharge.v_lb" => &mut e.discharge.v_lb,
+        "discharge.v0" => &mut exp_mut(e).v0,
+        "discharge.k_b" => &mut exp_mut(e).k_b,
+        "discharge.k_e" => &mut exp_mut(e).k_e,
+        "discharge.v_lb" => &mut exp_mut(e).v_lb,
         other => panic!("no field {other}"),
     }
 }
@@ -53,10 +57,10 @@ fn round_trip() {
     let e = sample();
     e.validate().expect("sample is valid");
     let bytes = encode(&e);
-    assert_eq!(bytes[0], 1, "version first, varint 1");
+    assert_eq!(bytes[0], 2, "version first, varint 2");
     assert_eq!(decode(&bytes).expect("decodes"), e);
     assert_eq!(try_encode(&e).expect("valid"), bytes);
-    assert_eq!(peek_version(&bytes).expect("version"), 1);
+    assert_eq!(peek_version(&bytes).expect("version"), 2);
 }
 
 #[test]
@@ -75,42 +79,35 @@ fn encode_into_reuses_and_clears() {
 fn layout_is_as_documented() {
     let e = sample();
     let bytes = encode(&e);
-    // version 1, string length 2, "r1", seq 42, incarnation, then the floats.
-    assert_eq!(&bytes[..5], &[1, 2, b'r', b'1', 42]);
+    // version 2, string length 2, "r1", seq 42, incarnation, then the floats.
+    assert_eq!(&bytes[..5], &[2, 2, b'r', b'1', 42]);
     // 0xDEADBEEF00000001 >= 2^63 needs 10 varint bytes.
     let floats_start = 5 + 10;
     assert_eq!(
         &bytes[floats_start..floats_start + 8],
         &12.5f64.to_le_bytes()
     );
-    // stamp 8, position 16, voltage/v_m/t_a 24, phase 1, discharge 32.
-    assert_eq!(bytes.len(), floats_start + 8 + 16 + 24 + 1 + 32);
+    // stamp 8, position 16, voltage/v_m/t_a 24, phase 1, model 1, discharge 32.
+    assert_eq!(bytes.len(), floats_start + 8 + 16 + 24 + 1 + 1 + 32);
     assert_eq!(
         &bytes[bytes.len() - 32..bytes.len() - 24],
         &8.1f64.to_le_bytes()
     );
-    assert_eq!(bytes[bytes.len() - 33], 0, "phase mission = 0");
+    assert_eq!(bytes[bytes.len() - 33], 0, "model exponential = 0");
+    assert_eq!(bytes[bytes.len() - 34], 0, "phase mission = 0");
 }
 
 #[test]
 fn other_versions_are_refused() {
     let mut bytes = encode(&sample());
-    bytes[0] = 2;
-    assert_eq!(
-        decode(&bytes),
-        Err(WireError::Version {
-            found: 2,
-            expected: 1
-        })
-    );
-    bytes[0] = 0;
-    assert_eq!(
-        decode(&bytes),
-        Err(WireError::Version {
-            found: 0,
-            expected: 1
-        })
-    );
+    // Version 1 (the exponential-only layout) is refused like any other.
+    for found in [1u16, 3, 0] {
+        bytes[0] = found as u8;
+        assert_eq!(
+            decode(&bytes),
+            Err(WireError::Version { found, expected: 2 })
+        );
+    }
     // A version that does not fit a u16 is malformed.
     assert!(matches!(
         decode(&[0xFF, 0xFF, 0xFF, 0x01]),
@@ -146,7 +143,7 @@ fn non_finite_fields_are_named() {
 fn nan_is_reported_before_range_errors() {
     let mut e = sample();
     e.voltage = -1.0;
-    e.discharge.k_e = f64::NAN;
+    exp_mut(&mut e).k_e = f64::NAN;
     assert_eq!(
         e.validate(),
         Err(WireError::NonFinite {
@@ -225,8 +222,8 @@ fn invalid_robot_id_is_an_id_error() {
 
 #[test]
 fn huge_length_prefixes_do_not_allocate_or_panic() {
-    // version 1, then a string length of u64::MAX (10-byte varint), then a few bytes.
-    let mut bytes = vec![1u8];
+    // version 2, then a string length of u64::MAX (10-byte varint), then a few bytes.
+    let mut bytes = vec![2u8];
     bytes.extend_from_slice(&[0xFF; 9]);
     bytes.push(0x01);
     bytes.extend_from_slice(b"abc");
@@ -237,7 +234,7 @@ fn huge_length_prefixes_do_not_allocate_or_panic() {
     bytes[1] = 0x7F;
     assert!(decode(&bytes).is_err());
     // Overlong varint (11 bytes).
-    let mut bytes = vec![1u8];
+    let mut bytes = vec![2u8];
     bytes.extend_from_slice(&[0x80; 10]);
     bytes.push(0x00);
     assert!(matches!(decode(&bytes), Err(WireError::Malformed(_))));
@@ -246,7 +243,7 @@ fn huge_length_prefixes_do_not_allocate_or_panic() {
 #[test]
 fn unknown_phase_is_malformed() {
     let mut bytes = encode(&sample());
-    let phase_at = bytes.len() - 33;
+    let phase_at = bytes.len() - 34;
     bytes[phase_at] = 3;
     assert!(matches!(decode(&bytes), Err(WireError::Malformed(_))));
 }
@@ -255,10 +252,10 @@ fn unknown_phase_is_malformed() {
 fn json_round_trip_and_shape() {
     let e = sample();
     let v = to_json(&e);
-    assert_eq!(v["schema"], 1);
+    assert_eq!(v["schema"], 2);
     assert_eq!(v["robot"], "r1");
     assert_eq!(v["phase"], "mission");
-    assert_eq!(v["discharge"]["k_b"], 1.1911);
+    assert_eq!(v["discharge"]["exponential"]["k_b"], 1.1911);
     let bytes = serde_json::to_vec(&v).expect("serialise");
     assert_eq!(from_json(&bytes).expect("decodes"), e);
     assert_eq!(from_json_value(v).expect("decodes"), e);
@@ -273,7 +270,7 @@ fn json_is_strict() {
         matches!(from_json_value(extra), Err(WireError::Malformed(m)) if m.contains("unknown field"))
     );
     let mut extra = v.clone();
-    extra["discharge"]["k_x"] = 1.into();
+    extra["discharge"]["exponential"]["k_x"] = 1.into();
     assert!(matches!(
         from_json_value(extra),
         Err(WireError::Malformed(_))
@@ -288,12 +285,12 @@ fn json_is_strict() {
         Err(WireError::Malformed(_))
     ));
     let mut v2 = v.clone();
-    v2["schema"] = 2.into();
+    v2["schema"] = 1.into();
     assert_eq!(
         from_json_value(v2),
         Err(WireError::Version {
-            found: 2,
-            expected: 1
+            found: 1,
+            expected: 2
         })
     );
     let mut bad_id = v.clone();
@@ -546,4 +543,82 @@ fn ageing() {
     assert_eq!(e.t_a_at(e.stamp), e.t_a);
     assert!((e.t_a_at(e.stamp + 10.0) - (e.t_a - 10.0)).abs() < 1e-12);
     assert_eq!(e.position_vec(), crate::Vec2::new(3.0, -4.0));
+}
+
+/// A chapter-4 estimate: `E` 12 V, `E_min` 10.5 V, `T_L` (4.12), Table 4.1.
+fn linear_sample() -> Estimate {
+    let b = crate::battery::TABLE_4_1;
+    Estimate {
+        voltage: 12.0,
+        v_m: 10.5,
+        t_a: b.arrival_time(12.0, 10.5),
+        discharge: b.into(),
+        ..sample()
+    }
+}
+
+#[test]
+fn a_linear_estimate_round_trips_and_says_its_model() {
+    let e = linear_sample();
+    e.validate().expect("valid");
+    let bytes = encode(&e);
+    assert_eq!(bytes[bytes.len() - 33], 1, "model linear = 1");
+    assert_eq!(
+        &bytes[bytes.len() - 32..bytes.len() - 24],
+        &0.012f64.to_le_bytes(),
+        "k_e first"
+    );
+    assert_eq!(
+        &bytes[bytes.len() - 8..],
+        &10.0f64.to_le_bytes(),
+        "e_lb last"
+    );
+    let back = decode(&bytes).expect("decodes");
+    assert_eq!(back, e);
+    assert_eq!(back.discharge.kind(), ModelKind::Linear);
+    assert_eq!(sample().discharge.kind(), ModelKind::Exponential);
+    // JSON: the model is the key.
+    let v = to_json(&e);
+    assert_eq!(v["discharge"]["linear"]["k_ch"], 0.5);
+    assert_eq!(v["discharge"]["linear"]["e_max"], 13.2);
+    let text = serde_json::to_vec(&v).expect("serialise");
+    assert_eq!(from_json(&text).expect("decodes"), e);
+    // An unknown model, or exponential fields under the linear key, are malformed.
+    let mut other = v.clone();
+    other["discharge"] = serde_json::json!({"quadratic": {"k_e": 1.0}});
+    assert!(matches!(
+        from_json_value(other),
+        Err(WireError::Malformed(_))
+    ));
+    let mut mixed = v.clone();
+    mixed["discharge"]["linear"]["v0"] = 8.1.into();
+    assert!(matches!(
+        from_json_value(mixed),
+        Err(WireError::Malformed(_))
+    ));
+    // A model index beyond linear is malformed.
+    let mut bytes = encode(&e);
+    let at = bytes.len() - 33;
+    bytes[at] = 2;
+    assert!(matches!(decode(&bytes), Err(WireError::Malformed(_))));
+}
+
+#[test]
+fn impossible_linear_parameters_are_named() {
+    let set = |f: fn(&mut LinearDischarge)| {
+        let mut e = linear_sample();
+        if let DischargeModel::Linear(d) = &mut e.discharge {
+            f(d);
+        }
+        e.validate()
+    };
+    let field = |r: Result<(), WireError>| match r {
+        Err(WireError::Invalid { field, .. }) | Err(WireError::NonFinite { field }) => field,
+        other => panic!("unexpected {other:?}"),
+    };
+    assert_eq!(field(set(|d| d.k_e = 0.0)), "discharge.k_e");
+    assert_eq!(field(set(|d| d.k_ch = -0.5)), "discharge.k_ch");
+    assert_eq!(field(set(|d| d.e_max = f64::NAN)), "discharge.e_max");
+    assert_eq!(field(set(|d| d.e_lb = 13.2)), "discharge.e_lb");
+    assert_eq!(field(set(|d| d.e_lb = 0.0)), "discharge.e_lb");
 }

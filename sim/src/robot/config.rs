@@ -3,7 +3,7 @@
 //! (`HOMEWARD_SIM_<SECTION>__<FIELD>`) → flags, like the daemons'.
 
 use homeward_common::access::{rules_for, AccessSettings};
-use homeward_common::battery::BatterySettings;
+use homeward_common::battery::{BatterySettings, LinearBattery, LinearDischarge, TABLE_4_1};
 use homeward_common::check::{loop_rate, positive};
 use homeward_common::homing::RobotModel;
 use homeward_common::ids::{FleetId, RobotId};
@@ -31,6 +31,43 @@ pub enum PlantKind {
     /// The energy consumed since the last charge, integrating the `[power]` model (6.4) (for
     /// FW2 agents), with the power drawn.
     Energy,
+    /// Chapter 4's linear battery `[linear_battery]` (4.6), charging at `k_ch` inside the
+    /// region and reported as `voltage` (for `mode = "linear"` agents); no dock.
+    Linear,
+}
+
+/// `[linear_battery]`: the true linear battery of the `"linear"` plant. Defaults: Table 4.1.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinearBatteryTruth {
+    /// V/s, discharge rate `k_e` outside the region. Default 0.012.
+    pub k_e: f64,
+    /// V/s, charge rate `k_ch` inside it. Default 0.5.
+    pub k_ch: f64,
+    /// V, full charge `E_max` (the start, unless `initial_voltage`). Default 13.2.
+    pub e_max: f64,
+    /// V, lowest admissible charge `E_lb` (validation only). Default 10.
+    pub e_lb: f64,
+}
+
+impl Default for LinearBatteryTruth {
+    fn default() -> Self {
+        let d = LinearDischarge::from(TABLE_4_1);
+        Self {
+            k_e: d.k_e,
+            k_ch: d.k_ch,
+            e_max: d.e_max,
+            e_lb: d.e_lb,
+        }
+    }
+}
+
+impl LinearBatteryTruth {
+    /// The validated battery; the error names `linear_battery`.
+    pub fn build(&self) -> Result<LinearBattery, ConfigError> {
+        LinearBattery::new(self.k_e, self.k_ch, self.e_max, self.e_lb)
+            .map_err(|e| ConfigError::invalid("linear_battery", e.to_string()))
+    }
 }
 
 /// The whole configuration of one simulated robot.
@@ -42,7 +79,7 @@ pub struct RobotConfig {
     /// Robot id: it answers `robot/<robot>/command` and writes `robot/<robot>/{telemetry,nominal}`.
     /// Default `"r1"`. Flag `--robot`.
     pub robot: RobotId,
-    /// `"voltage"` (default) or `"energy"`.
+    /// `"voltage"` (default), `"energy"` or `"linear"`.
     pub plant: PlantKind,
     /// The shared fleet clock (the agents' and the station's).
     pub clock: ClockSettings,
@@ -57,7 +94,9 @@ pub struct RobotConfig {
     pub start: Option<[f64; 2]>,
     /// The true battery (`"voltage"` plant). Default: Table 5.1.
     pub battery: BatterySettings,
-    /// V, the true start voltage. Unset: full.
+    /// The true battery of the `"linear"` plant. Default: Table 4.1.
+    pub linear_battery: LinearBatteryTruth,
+    /// V, the true start voltage (the `"linear"` plant: the start `E`). Unset: full.
     pub initial_voltage: Option<f64>,
     /// V, standard deviation of the voltage measurement noise. Default 0.
     pub noise_std: f64,
@@ -98,6 +137,7 @@ impl Default for RobotConfig {
             seed: None,
             start: None,
             battery: BatterySettings::default(),
+            linear_battery: LinearBatteryTruth::default(),
             initial_voltage: None,
             noise_std: 0.0,
             kinematics: Kinematics::SingleIntegrator,
@@ -148,7 +188,9 @@ impl Validate for RobotConfig {
             .battery
             .build()
             .map_err(|e| ConfigError::invalid("battery", e.to_string()))?;
-        if let Some(v) = self.initial_voltage {
+        if self.plant == PlantKind::Linear {
+            self.validate_linear()?;
+        } else if let Some(v) = self.initial_voltage {
             if !(v.is_finite() && v > battery.floor() && v <= battery.v0()) {
                 return Err(ConfigError::invalid(
                     "initial_voltage",
@@ -198,6 +240,29 @@ impl Validate for RobotConfig {
             reserve.map_err(|e| ConfigError::invalid("power.reserve", e.to_string()))?;
         }
         self.session_settings()?.validate("zenoh")?;
+        Ok(())
+    }
+}
+
+impl RobotConfig {
+    /// The `"linear"` plant's checks: its battery, a start `E` in `(0, E_max]`, and a body
+    /// that needs no battery voltage (a differential drive's motors run on (A.7)).
+    fn validate_linear(&self) -> Result<(), ConfigError> {
+        let b = self.linear_battery.build()?;
+        if let Some(e) = self.initial_voltage {
+            if !(e.is_finite() && e > 0.0 && e <= b.e_max()) {
+                return Err(ConfigError::invalid(
+                    "initial_voltage",
+                    format!("{e} V must lie in (0, E_max] = (0, {}]", b.e_max()),
+                ));
+            }
+        }
+        if matches!(self.kinematics, Kinematics::DifferentialDrive { .. }) {
+            return Err(ConfigError::invalid(
+                "kinematics",
+                "the linear plant drives a single integrator or a unicycle: a differential drive's motors need the voltage battery",
+            ));
+        }
         Ok(())
     }
 }

@@ -19,7 +19,7 @@ use homeward_transport::config::ConfigError;
 use serde::{Deserialize, Serialize};
 
 use self::config::{PlantKind, RobotConfig};
-use self::plant::{EnergyRobot, VoltageRobot};
+use self::plant::{EnergyRobot, LinearRobot, VoltageRobot};
 use crate::mission::MissionError;
 
 /// The JSON ground truth published on `sim/<robot>/status`.
@@ -36,15 +36,16 @@ pub struct SimStatus {
     pub position: [f64; 2],
     /// rad, for a unicycle.
     pub heading: Option<f64>,
-    /// V, the true voltage (voltage plant).
+    /// V, the true voltage (voltage plant; the charge `E` for the linear plant).
     pub voltage: Option<f64>,
-    /// V, the lowest true voltage at any tick so far (voltage plant).
+    /// V, the lowest true voltage (linear plant: `E`) at any tick so far.
     pub min_voltage: Option<f64>,
     /// J, energy consumed since the last charge (energy plant).
     pub energy: Option<f64>,
-    /// J, the highest energy consumed before any charge so far (energy plant).
+    /// J, the highest energy consumed before any charge so far (energy plant); V, the highest
+    /// true `E` at any tick (linear plant).
     pub max_energy: Option<f64>,
-    /// Battery swaps (charges) so far.
+    /// Battery swaps (charges) so far; for the linear plant, visits to the region completed.
     pub charges: u64,
     /// Held in the dock now.
     pub docked: bool,
@@ -93,6 +94,7 @@ pub struct SimCounters {
 enum Plant {
     Voltage(Box<VoltageRobot>),
     Energy(Box<EnergyRobot>),
+    Linear(Box<LinearRobot>),
 }
 
 /// One simulated robot.
@@ -115,6 +117,7 @@ impl RobotSim {
         let plant = match cfg.plant {
             PlantKind::Voltage => Plant::Voltage(Box::new(VoltageRobot::new(cfg)?)),
             PlantKind::Energy => Plant::Energy(Box::new(EnergyRobot::new(cfg)?)),
+            PlantKind::Linear => Plant::Linear(Box::new(LinearRobot::new(cfg)?)),
         };
         Ok(Self {
             robot: cfg.robot.clone(),
@@ -171,6 +174,7 @@ impl RobotSim {
             u: match &mut self.plant {
                 Plant::Voltage(r) => r.nominal(now, dt.max(1e-3)),
                 Plant::Energy(r) => r.nominal(now, dt.max(1e-3)),
+                Plant::Linear(r) => r.nominal(now, dt.max(1e-3)),
             }
             .map(|u| [u.x, u.y])?,
         };
@@ -204,6 +208,7 @@ impl RobotSim {
                 Plant::Energy(r) => {
                     r.advance(u, span, t);
                 }
+                Plant::Linear(r) => r.advance(u, span),
             }
         }
     }
@@ -218,6 +223,11 @@ impl RobotSim {
                 let e = r.energy;
                 self.max_energy = Some(self.max_energy.map_or(e, |m| m.max(e)));
             }
+            Plant::Linear(r) => {
+                let e = r.energy;
+                self.min_voltage = Some(self.min_voltage.map_or(e, |m| m.min(e)));
+                self.max_energy = Some(self.max_energy.map_or(e, |m| m.max(e)));
+            }
         }
     }
 
@@ -229,6 +239,17 @@ impl RobotSim {
                     .body
                     .unicycle_inputs(Vec2::zeros())
                     .map(|_| r.body.heading);
+                Telemetry {
+                    stamp,
+                    position: [r.body.position.x, r.body.position.y],
+                    heading,
+                    voltage: Some(r.measure()),
+                    energy: None,
+                    power: None,
+                }
+            }
+            Plant::Linear(r) => {
+                let heading = r.body.kinematics.handle().map(|_| r.body.heading);
                 Telemetry {
                     stamp,
                     position: [r.body.position.x, r.body.position.y],
@@ -272,6 +293,14 @@ impl RobotSim {
                 Some(r.energy),
                 r.charges,
                 r.dock.holding(),
+            ),
+            Plant::Linear(r) => (
+                r.body.position,
+                r.body.kinematics.handle().map(|_| r.body.heading),
+                Some(r.energy),
+                None,
+                r.charges,
+                false,
             ),
         };
         SimStatus {

@@ -1,13 +1,15 @@
 //! The simulated robot's plants, advanced on the fleet clock: [`VoltageRobot`] (a battery
-//! voltage following (5.6), for FW1 agents) and [`EnergyRobot`] (the energy integrating a power
-//! model (6.4)–(6.5)/(6.51), for FW2 agents). Each carries its own mission, which writes the
+//! voltage following (5.6), for FW1 agents), [`EnergyRobot`] (the energy integrating a power
+//! model (6.4)–(6.5)/(6.51), for FW2 agents) and [`LinearRobot`] (chapter 4's linear battery
+//! charging in place, for `mode = "linear"` agents). Each carries its own mission, which writes the
 //! nominal command a mission controller would.
 
+use homeward_common::battery::LinearBattery;
 use homeward_common::homing::RobotModel;
 use homeward_common::unicycle::{HandleMap, Pose};
 use homeward_common::Vec2;
 use homeward_transport::config::ConfigError;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::config::RobotConfig;
@@ -277,4 +279,88 @@ fn solo_nominal(
         obstacles: &[],
     };
     mission.nominal(0, &world)
+}
+
+/// A robot with chapter 4's linear battery (4.6) that charges in place: `Ė = −k_e` outside
+/// the charging region, `+k_ch` inside (membership at the start of each step, as in
+/// `homeward-sim linear`). No dock: the base does what the command says while it charges, and
+/// `E` is not clamped at `E_max` (an overshoot stays visible).
+#[derive(Debug)]
+pub struct LinearRobot {
+    /// The body (single integrator or unicycle).
+    pub body: Body,
+    /// The true battery.
+    pub battery: LinearBattery,
+    /// V, the true charge `E`.
+    pub energy: f64,
+    noise_std: f64,
+    mission: Mission,
+    rng: ChaCha8Rng,
+    station: Vec2,
+    radius: f64,
+    was_inside: bool,
+    /// Visits completed (the robot entered the region and left it again).
+    pub charges: u64,
+}
+
+impl LinearRobot {
+    /// Builds the robot from a validated configuration: full (`E_max`) unless
+    /// `initial_voltage` says otherwise.
+    pub fn new(cfg: &RobotConfig) -> Result<Self, ConfigError> {
+        let (mission, start, rng) = mission_and_start(cfg)?;
+        let battery = cfg.linear_battery.build()?;
+        let station = cfg.station_center();
+        let body = Body::new(start, 0.0, cfg.kinematics, cfg.u_max);
+        let inside = (body.position - station).norm() <= cfg.station.radius;
+        Ok(Self {
+            body,
+            battery,
+            energy: cfg.initial_voltage.unwrap_or(battery.e_max()),
+            noise_std: cfg.noise_std,
+            mission,
+            rng,
+            station,
+            radius: cfg.station.radius,
+            was_inside: inside,
+            charges: 0,
+        })
+    }
+
+    /// Whether the controlled point is inside the charging region.
+    pub fn inside(&self) -> bool {
+        (self.body.position - self.station).norm() <= self.radius
+    }
+
+    /// Advances by `dt` fleet seconds under `command` (zero-order hold).
+    pub fn advance(&mut self, command: Vec2, dt: f64) {
+        if dt <= 0.0 {
+            return;
+        }
+        let charging = self.inside();
+        self.energy += self.battery.rate(charging) * dt;
+        self.body.advance(command, dt);
+        let inside = self.inside();
+        if self.was_inside && !inside {
+            self.charges += 1;
+        }
+        self.was_inside = inside;
+    }
+
+    /// A measurement of `E`, V: the truth plus Gaussian noise of `noise_std` (Box–Muller).
+    pub fn measure(&mut self) -> f64 {
+        if self.noise_std <= 0.0 {
+            return self.energy;
+        }
+        let u1: f64 = self.rng.gen_range(f64::MIN_POSITIVE..1.0);
+        let u2: f64 = self.rng.gen();
+        let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        self.energy + self.noise_std * g
+    }
+
+    /// The mission's nominal velocity at fleet time `now`, m/s.
+    pub fn nominal(&mut self, now: f64, dt: f64) -> Result<Vec2, MissionError> {
+        let heading = self.body.kinematics.handle().map(|_| self.body.heading);
+        let (position, inside) = (self.body.position, self.inside());
+        solo_nominal(&mut self.mission, now, dt, position, heading, inside)
+    }
 }

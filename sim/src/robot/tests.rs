@@ -1,5 +1,6 @@
 use super::*;
 use homeward_common::battery::TABLE_5_1;
+use homeward_transport::config::Validate as _;
 
 fn config() -> RobotConfig {
     RobotConfig {
@@ -142,4 +143,57 @@ fn the_energy_plant_reports_energy_and_power() {
         "E = ∫P dt over 1 s: {e} J, {p} W"
     );
     assert!(t.heading.is_some(), "the default power model is a unicycle");
+}
+
+#[test]
+fn the_linear_plant_charges_in_place_and_obeys_the_command_while_it_charges() {
+    let cfg = RobotConfig {
+        plant: PlantKind::Linear,
+        start: Some([1.0, 0.0]),
+        initial_voltage: Some(11.0),
+        ..RobotConfig::default()
+    };
+    cfg.validate().expect("valid");
+    let b = homeward_common::battery::TABLE_4_1;
+    let mut sim = RobotSim::new(&cfg).expect("valid");
+    sim.tick(0.0).expect("tick");
+    // Outside: −k_e, the base standing still without a command.
+    let (_, t) = sim.tick(10.0).expect("tick");
+    assert!((t.voltage.expect("E") - (11.0 - 10.0 * b.k_e())).abs() < 1e-12);
+    // Driven into the region (radius 0.3) at 0.1 m/s for 10 s: x = 0.
+    sim.on_command(&command(10.0, 100.0, [-0.1, 0.0]))
+        .expect("accepted");
+    sim.tick(20.0).expect("tick");
+    assert!(x(&sim, 20.0).abs() < 1e-9);
+    // Inside, still moving as told (no dock), charging at k_ch.
+    let e0 = sim.status(20.0).voltage.expect("E");
+    sim.on_command(&command(20.0, 100.0, [0.01, 0.0]))
+        .expect("accepted");
+    let (_, t) = sim.tick(22.0).expect("tick");
+    assert!((t.voltage.expect("E") - (e0 + 2.0 * b.k_ch())).abs() < 1e-9);
+    assert!(
+        (x(&sim, 22.0) - 0.02).abs() < 1e-9,
+        "it moves while charging"
+    );
+    let st = sim.status(22.0);
+    assert!(!st.docked);
+    assert_eq!(st.charges, 0, "still inside");
+    // Out again: one visit completed.
+    sim.on_command(&command(22.0, 100.0, [0.2, 0.0]))
+        .expect("accepted");
+    sim.tick(25.0).expect("tick");
+    let st = sim.status(25.0);
+    assert_eq!(st.charges, 1);
+    assert!(st.min_voltage.expect("min E") < 11.0);
+    // A start above E_max and a differential drive are refused.
+    let high = RobotConfig {
+        initial_voltage: Some(13.3),
+        ..cfg.clone()
+    };
+    assert!(high.validate().is_err());
+    let drive = RobotConfig {
+        kinematics: crate::plant::Kinematics::DifferentialDrive { handle: 0.05 },
+        ..cfg
+    };
+    assert!(drive.validate().is_err());
 }

@@ -417,7 +417,9 @@ impl Board {
     ) -> Row {
         let a = agent.map(|e| &e.status);
         let state = a.and_then(|s| s.state.as_ref());
-        let v_lb = st.and_then(|r| r.discharge.as_ref()).map(|d| d.v_lb);
+        let v_lb = st
+            .and_then(|r| r.discharge.as_ref())
+            .map(|d| d.lower_bound());
         let voltage = st.and_then(|r| r.voltage).or(state.map(|s| s.voltage));
         let status_age = agent.map(|e| (now - e.received).max(0.0));
         let duplicate = self

@@ -46,7 +46,7 @@ fn heard(core: &mut StationCore, robot: &str, seq: u64, stamp: f64, voltage: f64
         v_m: V_M,
         t_a,
         phase: Phase::Mission,
-        discharge: TABLE_5_1,
+        discharge: TABLE_5_1.into(),
     };
     let key = keys::estimate(&FleetId::new(FLEET).expect("id"), &e.robot);
     let mut events = Vec::new();

@@ -6,7 +6,7 @@ use homeward_common::capacity::{
     capacity_report, CapacityError, CapacityQuery, CapacityReport, FleetDischarge, RobotDischarge,
 };
 use homeward_common::ids::RobotId;
-use homeward_common::wire::Discharge;
+use homeward_common::wire::{Discharge, DischargeModel, ModelKind};
 
 use super::selector::WhatIf;
 use super::status::{CapacityStatus, FleetKind};
@@ -29,6 +29,13 @@ pub enum CapacityRequestError {
     /// The answer holds a figure that is not finite or not physical.
     #[error("no physical answer: {0}")]
     NotPhysical(String),
+    /// A linear fleet (chapter 4): its battery comes from the robots' estimates, and the
+    /// exponential model's overrides do not apply.
+    #[error(
+        "the fleet runs the linear battery: {0} (its battery comes from the robots' estimates; \
+         give robots, delta_t or t_ch only)"
+    )]
+    Linear(&'static str),
 }
 
 /// What the station asks of the capacity module: its configuration's part.
@@ -40,6 +47,8 @@ pub struct Defaults {
     pub delta_t: f64,
     /// Battery for answers when no robot is seen.
     pub fallback: Option<Discharge>,
+    /// The model the fleet runs (the station's peer table refuses the other).
+    pub model: ModelKind,
 }
 
 fn t_a_full(d: &Discharge) -> f64 {
@@ -61,10 +70,19 @@ fn t_a_full(d: &Discharge) -> f64 {
 ///   with `robots=N` other than the count seen, homogeneous with the neediest robot's battery
 ///   (the conservative answer).
 pub fn query(
-    seen: &[(RobotId, Discharge)],
+    seen: &[(RobotId, DischargeModel)],
     defaults: &Defaults,
     what_if: &WhatIf,
 ) -> Result<(CapacityQuery, FleetKind), CapacityRequestError> {
+    if defaults.model == ModelKind::Linear {
+        return linear_query(seen, defaults, what_if);
+    }
+    // The table holds one model: every seen robot is exponential.
+    let seen: Vec<(RobotId, Discharge)> = seen
+        .iter()
+        .filter_map(|(r, d)| d.exponential().map(|d| (r.clone(), *d)))
+        .collect();
+    let seen = seen.as_slice();
     let t_ch = what_if.t_ch.unwrap_or(defaults.t_ch);
     let delta_t = Some(what_if.delta_t.unwrap_or(defaults.delta_t));
     let neediest = seen
@@ -110,6 +128,47 @@ pub fn query(
             delta_t,
         },
         FleetKind::Heterogeneous,
+    ))
+}
+
+/// A linear fleet's query (chapter 4, `LinearCapacity`): `N` the robots seen (or
+/// `robots=N`), the battery the neediest seen robot's (the shortest `(E_max − E_lb)/k_e`),
+/// `δ_t` the configured one (or `delta_t=`). A linear robot recharges at `k_ch` for as long as
+/// it needs, so `t_ch` plays no part.
+fn linear_query(
+    seen: &[(RobotId, DischargeModel)],
+    defaults: &Defaults,
+    what_if: &WhatIf,
+) -> Result<(CapacityQuery, FleetKind), CapacityRequestError> {
+    if what_if.overrides_battery() {
+        return Err(CapacityRequestError::Linear(
+            "v0, k_b, k_e and v_lb describe the exponential model",
+        ));
+    }
+    let neediest = seen
+        .iter()
+        .filter(|(_, d)| d.linear().is_some())
+        .min_by(|a, b| a.1.t_a_full().total_cmp(&b.1.t_a_full()))
+        .and_then(|(_, d)| d.linear().copied())
+        .ok_or(CapacityRequestError::Linear("no robot is seen"))?;
+    let all_same = seen.windows(2).all(|w| w[0].1 == w[1].1);
+    let robots = what_if.robots.unwrap_or(seen.len() as u64);
+    if robots == 0 {
+        return Err(CapacityRequestError::NoRobots);
+    }
+    let battery = neediest.build().map_err(CapacityError::from)?;
+    let kind = if all_same {
+        FleetKind::Homogeneous
+    } else {
+        FleetKind::Heterogeneous
+    };
+    Ok((
+        CapacityQuery::Linear {
+            battery,
+            robots,
+            delta_t: Some(what_if.delta_t.unwrap_or(defaults.delta_t)),
+        },
+        kind,
     ))
 }
 

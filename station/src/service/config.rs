@@ -11,7 +11,7 @@ use homeward_common::ids::{FleetId, RobotId, StationId};
 use homeward_common::occupancy::OccupancyConfig;
 use homeward_common::peers::PeerTableConfig;
 use homeward_common::site::{check_charging_time, COVERAGE_DELTA_T, TABLE_5_1_T_CH};
-use homeward_common::wire::{Discharge, Validate as _};
+use homeward_common::wire::{Discharge, ModelKind, Validate as _};
 use homeward_transport::config::Validate;
 use homeward_transport::logging::LogSettings;
 use homeward_transport::{ClockSettings, ConfigError, ZenohSettings};
@@ -84,6 +84,10 @@ pub struct StationConfig {
     pub log_path: Option<PathBuf>,
     /// Directory of the default log file. Default the working directory. Flag `--state-dir`.
     pub state_dir: Option<PathBuf>,
+    /// The battery model the fleet runs: `"exponential"` (default, FW1 agents) or `"linear"`
+    /// (chapter-4 agents, `mode = "linear"`). Estimates of the other model are refused
+    /// (`other_model`); a linear fleet's capacity is chapter 4's (4.32)–(4.39).
+    pub model: ModelKind,
     /// Battery used for capacity answers while no robot is seen (table `[capacity_discharge]`
     /// with `v0`, `k_b`, `k_e`, `v_lb`). Default none: such queries must give the battery.
     pub capacity_discharge: Option<Discharge>,
@@ -123,6 +127,7 @@ impl Default for StationConfig {
             status_separations: 10,
             log_path: None,
             state_dir: None,
+            model: ModelKind::Exponential,
             capacity_discharge: None,
             zenoh: ZenohSettings::default(),
             access: None,
@@ -170,6 +175,13 @@ impl Validate for StationConfig {
         )?;
         if self.stats_window == 0 {
             return Err(ConfigError::invalid("stats_window", "must be at least 1"));
+        }
+        if self.model == ModelKind::Linear && self.capacity_discharge.is_some() {
+            return Err(ConfigError::invalid(
+                "capacity_discharge",
+                "is the exponential model's; with model = \"linear\" the capacity uses the \
+                 robots' advertised batteries: remove it",
+            ));
         }
         if let Some(d) = &self.capacity_discharge {
             d.validate()
@@ -248,6 +260,7 @@ impl StationConfig {
             max_robots: self.max_robots,
             seq_slack: SEQ_SLACK,
             max_seq_rate: MAX_SEQ_RATE,
+            model: self.model,
             ..PeerTableConfig::default()
         }
     }

@@ -16,7 +16,7 @@ use homeward_common::ids::{FleetId, RobotId, StationId};
 use homeward_common::keys;
 use homeward_common::occupancy::{ArrivalTracker, ErrorStats, OccupancyConfig, OccupancyEvent};
 use homeward_common::peers::{PeerTable, PeerTableConfig, Reject};
-use homeward_common::wire::Discharge;
+use homeward_common::wire::{Discharge, DischargeModel};
 
 use super::capacity::{self, CapacityRequestError, Defaults};
 use super::selector::WhatIf;
@@ -293,7 +293,7 @@ impl StationCore {
 
     /// The robots counted for capacity now, with their advertised discharge: heard within
     /// `stale_after`, token not down, not quarantined.
-    pub fn seen(&self, now: f64) -> Vec<(RobotId, Discharge)> {
+    pub fn seen(&self, now: f64) -> Vec<(RobotId, DischargeModel)> {
         self.peers
             .summary(now)
             .into_iter()
@@ -307,6 +307,7 @@ impl StationCore {
             t_ch: self.cfg.t_ch,
             delta_t: self.cfg.occupancy.delta_t,
             fallback: self.cfg.fallback_discharge,
+            model: self.cfg.peers.model,
         }
     }
 

@@ -23,7 +23,11 @@ pub(crate) fn core_with(members: Option<&[&str]>) -> StationCore {
 }
 
 fn core_for(members: Option<&[&str]>, max_robots: usize) -> StationCore {
-    StationCore::new(CoreConfig {
+    StationCore::new(config_for(members, max_robots))
+}
+
+fn config_for(members: Option<&[&str]>, max_robots: usize) -> CoreConfig {
+    CoreConfig {
         fleet: FleetId::new("f").expect("id"),
         station: StationId::new("s").expect("id"),
         position: [1.0, 1.0],
@@ -43,7 +47,7 @@ fn core_for(members: Option<&[&str]>, max_robots: usize) -> StationCore {
             max_robots,
             ..PeerTableConfig::default()
         },
-    })
+    }
 }
 
 fn est(robot: &str, seq: u64, stamp: f64, pos: [f64; 2], k_e: f64) -> (String, Vec<u8>) {
@@ -61,7 +65,7 @@ fn est(robot: &str, seq: u64, stamp: f64, pos: [f64; 2], k_e: f64) -> (String, V
             .expect("battery")
             .arrival_time(8.0, 7.3),
         phase: Phase::Mission,
-        discharge: disc(k_e),
+        discharge: disc(k_e).into(),
     };
     let key = keys::estimate(&FleetId::new("f").expect("id"), &e.robot);
     (key, wire::encode(&e))
@@ -463,4 +467,53 @@ fn a_flood_of_invented_ids_stays_bounded_and_ages_out() {
     assert_eq!(with_estimates, 0);
     assert!(c.tracker().len() <= 1 + cap);
     eprintln!("status of a flooded station: {bytes} bytes");
+}
+
+/// A linear estimate (chapter 4): `E` 12 V, `E_min` 10.5 V, `T_L` (4.12), Table 4.1.
+fn linear_est(robot: &str, seq: u64, stamp: f64) -> (String, Vec<u8>) {
+    let b = homeward_common::battery::TABLE_4_1;
+    let e = Estimate {
+        robot: RobotId::new(robot).expect("id"),
+        seq,
+        incarnation: 7,
+        stamp,
+        position: [4.0, 1.0],
+        voltage: 12.0,
+        v_m: 10.5,
+        t_a: b.arrival_time(12.0, 10.5),
+        phase: Phase::Mission,
+        discharge: b.into(),
+    };
+    let key = keys::estimate(&FleetId::new("f").expect("id"), &e.robot);
+    (key, wire::encode(&e))
+}
+
+#[test]
+fn a_linear_station_follows_linear_robots_refuses_the_other_model_and_answers_4_32() {
+    use homeward_common::capacity::CapacityModel;
+    use homeward_common::wire::ModelKind;
+    let mut cfg = config_for(None, PeerTableConfig::default().max_robots);
+    cfg.peers.model = ModelKind::Linear;
+    let mut c = StationCore::new(cfg);
+    let mut ev = Vec::new();
+    for (k, robot) in ["a", "b"].iter().enumerate() {
+        let (key, p) = linear_est(robot, 1, 1.0 + k as f64);
+        c.on_estimate(2.0, &key, &p, &mut ev).expect("accepted");
+    }
+    let (key, p) = est("x", 1, 2.0, [4.0, 1.0], 0.0012);
+    let r = c.on_estimate(2.0, &key, &p, &mut ev).expect_err("other model");
+    assert_eq!(r.reason(), "other_model");
+    let reply = c.capacity(2.0, &WhatIf::default()).expect("an answer");
+    assert_eq!(reply.report.model, CapacityModel::Linear);
+    assert_eq!(reply.report.robots, 2);
+    assert_eq!(reply.robots_seen, ["a", "b"]);
+    assert_eq!(reply.report.k_ch, Some(0.5));
+    // The exponential model's overrides do not apply to a linear fleet.
+    let w = crate::service::selector::parse("k_e=0.002").expect("parses");
+    assert!(matches!(
+        c.capacity(2.0, &w),
+        Err(CapacityRequestError::Linear(_))
+    ));
+    let (st, _) = c.status(2.0, &log());
+    assert_eq!(st.counters.rejected.get("other_model"), Some(&1));
 }

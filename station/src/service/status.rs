@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 
 use homeward_common::capacity::CapacityReport;
 use homeward_common::occupancy::{ErrorStats, Separation};
-use homeward_common::wire::{Discharge, Phase};
+use homeward_common::wire::{DischargeModel, Phase};
 use homeward_transport::InboxStats;
 use serde::{Deserialize, Serialize};
 
@@ -94,8 +94,8 @@ pub struct RobotStatus {
     pub t_a: Option<f64>,
     /// `mission`, `returning` or `charging`.
     pub phase: Option<Phase>,
-    /// Its advertised discharge model.
-    pub discharge: Option<Discharge>,
+    /// Its advertised battery model (`{"exponential": {…}}` or `{"linear": {…}}`).
+    pub discharge: Option<DischargeModel>,
     /// The incarnation the station follows.
     pub incarnation: Option<u64>,
     /// A plausibility verdict in force: the robot is not counted for capacity.

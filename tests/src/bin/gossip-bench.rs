@@ -244,7 +244,7 @@ async fn measure(a: &Args, pki: Option<&Pki>) -> anyhow::Result<serde_json::Valu
         // (5.20) of the voltage and V_m below: a self-consistent estimate, as agents send.
         t_a: TABLE_5_1.battery().arrival_time(7.9, 7.4),
         phase: Phase::Mission,
-        discharge: TABLE_5_1,
+        discharge: TABLE_5_1.into(),
     };
     let mut buf = Vec::with_capacity(128);
     let half = Duration::from_micros(a.interval_us / 2);

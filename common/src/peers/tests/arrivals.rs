@@ -8,7 +8,7 @@ fn charging(seq: u64, stamp: f64, position: [f64; 2]) -> Estimate {
     let mut e = est("a", 1, seq, stamp);
     e.phase = Phase::Charging;
     e.position = position;
-    e.t_a = consistent_t_a(&e.discharge, e.voltage, e.v_m);
+    e.t_a = consistent_t_a(&exp(&e), e.voltage, e.v_m);
     e
 }
 

@@ -95,7 +95,7 @@ impl Stream {
 
     /// Charges to full, then stays `dwell` s at the station.
     fn charge(&mut self, dwell: f64) {
-        while self.h.v_true < self.h.e.discharge.v0 {
+        while self.h.v_true < exp(&self.h.e).v0 {
             self.tick(Phase::Charging);
         }
         self.run(Phase::Charging, dwell);
@@ -103,7 +103,7 @@ impl Stream {
 
     /// `T_a,full` (5.19) of the model, s.
     fn t_full(&self) -> f64 {
-        let d = self.h.e.discharge;
+        let d = exp(&self.h.e);
         battery(&d).full_discharge_time(d.v_lb)
     }
 

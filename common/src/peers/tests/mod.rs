@@ -8,6 +8,7 @@ mod arrivals;
 mod bounds;
 mod capacity;
 mod honest;
+mod models;
 mod quarantine;
 mod rivals;
 mod sequence;
@@ -18,6 +19,17 @@ const TABLE_5_1: Discharge = crate::battery::TABLE_5_1;
 
 /// Table 5.2 of the thesis: the faster discharge.
 const TABLE_5_2: Discharge = crate::battery::TABLE_5_2;
+
+/// The exponential parameters of an estimate of this table's model.
+fn exp(e: &Estimate) -> Discharge {
+    *e.discharge.exponential().expect("an exponential estimate")
+}
+
+fn exp_mut(e: &mut Estimate) -> &mut Discharge {
+    e.discharge
+        .exponential_mut()
+        .expect("an exponential estimate")
+}
 
 fn id(s: &str) -> RobotId {
     RobotId::new(s).expect("valid id")
@@ -44,7 +56,7 @@ fn est(robot: &str, inc: u64, seq: u64, stamp: f64) -> Estimate {
         v_m: 7.4,
         t_a: consistent_t_a(&TABLE_5_1, 7.9, 7.4),
         phase: Phase::Mission,
-        discharge: TABLE_5_1,
+        discharge: TABLE_5_1.into(),
     }
 }
 
@@ -101,7 +113,7 @@ impl Honest {
             v_m,
             t_a: consistent_t_a(&d, voltage, v_m),
             phase: Phase::Mission,
-            discharge: d,
+            discharge: d.into(),
         };
         Self {
             e,
@@ -114,7 +126,7 @@ impl Honest {
     /// The estimate after `dt` s of measurement time in `phase`, the measurement off by
     /// `noise` V.
     fn step_noisy(&mut self, dt: f64, phase: Phase, noise: f64) -> Estimate {
-        let d = self.e.discharge;
+        let d = exp(&self.e);
         self.v_true = match phase {
             Phase::Charging => (self.v_true + self.charge_rate * dt).min(d.v0),
             _ => {

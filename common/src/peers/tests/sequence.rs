@@ -113,7 +113,7 @@ fn any_field_makes_a_conflict() {
         |e| e.voltage -= 0.001,
         |e| e.v_m += 0.01,
         |e| e.phase = Phase::Returning,
-        |e| e.discharge.k_e *= 1.01,
+        |e| exp_mut(e).k_e *= 1.01,
         |e| e.t_a += 0.1,
     ];
     for change in variants {

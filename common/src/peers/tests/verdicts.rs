@@ -101,7 +101,7 @@ fn a_small_rise_away_from_the_station_is_not_discharging() {
     e.seq = 1;
     e.stamp = 60.0;
     e.voltage += 0.05;
-    e.t_a = consistent_t_a(&e.discharge, e.voltage, e.v_m);
+    e.t_a = consistent_t_a(&exp(&e), e.voltage, e.v_m);
     assert!(t.offer(e, 60.0).is_ok());
     assert_eq!(reason(&t, "a", 60.0), Some(Suspicion::NotDischarging));
 }
