@@ -108,7 +108,7 @@ fn bad_estimates_are_counted_by_reason() {
         "out_of_order"
     );
     let r = c
-        .on_estimate(1.0, &k, b"\x01garbage", &mut ev)
+        .on_estimate(1.0, &k, b"\x02garbage", &mut ev)
         .expect_err("bad");
     assert_eq!(r.reason(), "malformed");
     let r = c
@@ -501,7 +501,9 @@ fn a_linear_station_follows_linear_robots_refuses_the_other_model_and_answers_4_
         c.on_estimate(2.0, &key, &p, &mut ev).expect("accepted");
     }
     let (key, p) = est("x", 1, 2.0, [4.0, 1.0], 0.0012);
-    let r = c.on_estimate(2.0, &key, &p, &mut ev).expect_err("other model");
+    let r = c
+        .on_estimate(2.0, &key, &p, &mut ev)
+        .expect_err("other model");
     assert_eq!(r.reason(), "other_model");
     let reply = c.capacity(2.0, &WhatIf::default()).expect("an answer");
     assert_eq!(reply.report.model, CapacityModel::Linear);
