@@ -62,7 +62,7 @@ async fn garbage_is_refused_and_counted_while_agents_keep_running() {
     for _ in 0..5 {
         let mut b = vec![0u8; 1 + (rng.next_u32() % 64) as usize];
         rng.fill_bytes(&mut b);
-        b[0] = 1; // version 1, then garbage
+        b[0] = ESTIMATE_SCHEMA_VERSION as u8; // the current version, then garbage
         payloads.push(b);
     }
     let mut wrong_version = wire::encode(&estimate("r1", 7, 1, now));

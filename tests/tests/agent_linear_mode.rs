@@ -213,6 +213,14 @@ async fn three_linear_agents_charge_in_place_twice_each_one_at_a_time() {
         .then_some(())
     })
     .await;
+    wait_two_charges_each(&rec, &robots, &mut children).await;
+    check_guarantees(&rec.lock().unwrap_or_else(|p| p.into_inner()), &robots);
+    drop(children);
+}
+
+/// Waits (80 s wall at most) until every robot has charged twice by its agent's status and by
+/// its ground truth; panics with the counts, or with the log of a child that exited.
+async fn wait_two_charges_each(rec: &Mutex<Record>, robots: &[String], children: &mut [Child]) {
     // Two charges each: the third robot's first arrival is ≈ 185 s of fleet time, its second
     // ≈ 135 s later (about 32 s of wall time at ×10); 80 s leaves room for a loaded machine.
     let charged_twice = |r: &Record| {
@@ -226,7 +234,7 @@ async fn three_linear_agents_charge_in_place_twice_each_one_at_a_time() {
     };
     let deadline = Duration::from_secs(80);
     let end = std::time::Instant::now() + deadline;
-    while !with(&charged_twice) {
+    while !charged_twice(&rec.lock().unwrap_or_else(|p| p.into_inner())) {
         for c in children.iter_mut() {
             assert!(
                 c.try_status().is_none(),
@@ -254,10 +262,13 @@ async fn three_linear_agents_charge_in_place_twice_each_one_at_a_time() {
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
+}
 
-    let g = rec.lock().unwrap_or_else(|p| p.into_inner());
+/// `E ≥ E_lb` in every sample and in the ground truth, no peer refused for its model or
+/// suspected, never two robots inside at once.
+fn check_guarantees(g: &Record, robots: &[String]) {
     let e_lb = TABLE_4_1.e_lb();
-    for id in &robots {
+    for id in robots {
         let min = g.min_e[id];
         let truth = g.sim[id]
             .min_voltage
@@ -274,6 +285,12 @@ async fn three_linear_agents_charge_in_place_twice_each_one_at_a_time() {
             "{id}: the true E fell to {truth} V below E_lb"
         );
         let s = &g.status[id];
+        let refused: BTreeMap<&String, &u64> = s
+            .rejected
+            .get("estimate")
+            .map(|m| m.iter().filter(|(_, n)| **n > 0).collect())
+            .unwrap_or_default();
+        eprintln!("{id}: estimates refused {refused:?}");
         assert_eq!(
             s.rejected
                 .get("estimate")
@@ -301,6 +318,4 @@ async fn three_linear_agents_charge_in_place_twice_each_one_at_a_time() {
             .filter(|e| matches!(e, OccupancyEvent::Overlap { .. }))
             .collect::<Vec<_>>()
     );
-    drop(g);
-    drop(children);
 }

@@ -427,7 +427,8 @@ async fn station_ignores_and_counts_malformed_input() {
     let t0 = script_base();
     let mut x = FakeAgent::new(&session, &st.fleet, "x", 0.0012).await;
     x.at(t0, FAR).await; // valid, seq 1
-    x.raw(b"\x01\x02garbage".to_vec()).await; // malformed
+                         // Version 2 (the current schema), then bytes that are no estimate.
+    x.raw(b"\x02\x02garbage".to_vec()).await; // malformed
     x.raw(vec![7, 0, 0]).await; // schema version 7
     x.raw(b"{\"robot\":\"x\"}".to_vec()).await; // JSON: `{` reads as schema version 123
     let mut e = Estimate {
