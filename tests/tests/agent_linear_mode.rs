@@ -4,7 +4,7 @@
 //! feeds: every robot charges at least twice (agent status `state.charges` and the robot's
 //! ground truth), `E ≥ E_lb` throughout (every telemetry sample, and the ground truth's least
 //! `E`), never two robots inside the region at once (the station's [`ArrivalTracker`] fed with
-//! every telemetry sample), and no agent refuses or suspects a peer.
+//! every telemetry sample), and no agent refuses an estimate or suspects a peer.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -264,8 +264,8 @@ async fn wait_two_charges_each(rec: &Mutex<Record>, robots: &[String], children:
     }
 }
 
-/// `E ≥ E_lb` in every sample and in the ground truth, no peer refused for its model or
-/// suspected, never two robots inside at once.
+/// `E ≥ E_lb` in every sample and in the ground truth, no estimate refused (for its model or
+/// any other reason), no peer suspected, never two robots inside at once.
 fn check_guarantees(g: &Record, robots: &[String]) {
     let e_lb = TABLE_4_1.e_lb();
     for id in robots {
@@ -291,6 +291,7 @@ fn check_guarantees(g: &Record, robots: &[String]) {
             .map(|m| m.iter().filter(|(_, n)| **n > 0).collect())
             .unwrap_or_default();
         eprintln!("{id}: estimates refused {refused:?}");
+        assert!(refused.is_empty(), "{id} refused estimates: {refused:?}");
         assert_eq!(
             s.rejected
                 .get("estimate")
