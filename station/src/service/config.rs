@@ -324,4 +324,26 @@ mod tests {
             .expect_err("unknown");
         assert!(e.to_string().contains("HOMEWARD_NOPE"), "{e}");
     }
+
+    #[test]
+    fn a_linear_station_follows_the_linear_model_and_refuses_an_exponential_fallback() {
+        let sets = |list: &[&str]| {
+            Loader::new(ENV_PREFIX)
+                .overrides(
+                    list.iter()
+                        .map(|s| Override::parse_assignment("--set", s).expect("assignment")),
+                )
+                .load::<StationConfig>()
+        };
+        let c = sets(&["model=\"linear\""]).expect("valid");
+        assert_eq!(c.peer_rules().model, ModelKind::Linear);
+        let e = sets(&[
+            "model=\"linear\"",
+            "capacity_discharge={ v0 = 8.1, k_b = 1.1911, k_e = 0.0012, v_lb = 7.2 }",
+        ])
+        .expect_err("an exponential fallback for a linear fleet");
+        assert!(e.to_string().contains("capacity_discharge"), "{e}");
+        let e = sets(&["model=\"quadratic\""]).expect_err("no such model");
+        assert!(e.to_string().contains("model"), "{e}");
+    }
 }
