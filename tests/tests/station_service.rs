@@ -427,7 +427,8 @@ async fn station_ignores_and_counts_malformed_input() {
     let t0 = script_base();
     let mut x = FakeAgent::new(&session, &st.fleet, "x", 0.0012).await;
     x.at(t0, FAR).await; // valid, seq 1
-    x.raw(b"\x01\x02garbage".to_vec()).await; // malformed
+                         // Version 2 (the current schema), then bytes that are no estimate.
+    x.raw(b"\x02\x02garbage".to_vec()).await; // malformed
     x.raw(vec![7, 0, 0]).await; // schema version 7
     x.raw(b"{\"robot\":\"x\"}".to_vec()).await; // JSON: `{` reads as schema version 123
     let mut e = Estimate {
@@ -440,7 +441,7 @@ async fn station_ignores_and_counts_malformed_input() {
         v_m: 7.3,
         t_a: 10.0,
         phase: Phase::Returning,
-        discharge: discharge(0.0012),
+        discharge: discharge(0.0012).into(),
     };
     x.raw(wire::encode(&e)).await; // NaN position
     e.position = [0.0, 0.0];
@@ -566,7 +567,10 @@ async fn station_sees_real_agents_and_their_departure() {
         .map(|r| {
             (
                 r.robot.as_str(),
-                r.discharge.expect("an advertised discharge"),
+                *r.discharge
+                    .expect("an advertised discharge")
+                    .exponential()
+                    .expect("exponential"),
             )
         })
         .collect();
