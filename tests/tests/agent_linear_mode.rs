@@ -280,6 +280,15 @@ fn check_guarantees(g: &Record, robots: &[String]) {
             g.sim[id].charges
         );
         assert!(min >= e_lb, "{id}: E fell to {min} V below E_lb {e_lb} V");
+        // h_ov (4.19) ejects the robot at E_max; one 0.2 s tick charges at most k_ch · 0.2 s.
+        let highest = g.sim[id]
+            .max_energy
+            .expect("the linear plant reports its highest E");
+        let e_max = TABLE_4_1.e_max();
+        assert!(
+            highest <= e_max + 0.2 * TABLE_4_1.k_ch(),
+            "{id}: E reached {highest} V above E_max {e_max} V"
+        );
         assert!(
             truth >= e_lb,
             "{id}: the true E fell to {truth} V below E_lb"
@@ -310,6 +319,12 @@ fn check_guarantees(g: &Record, robots: &[String]) {
     let tracker = g.tracker.as_ref().expect("tracker");
     let gaps: Vec<f64> = tracker.separations().iter().map(|s| s.separation).collect();
     eprintln!("arrival gaps (s): {gaps:.2?}");
+    assert!(!gaps.is_empty(), "no two arrivals recorded");
+    // Samples every 0.2 s of fleet time on a loaded machine: 1 s of slack.
+    assert!(
+        gaps.iter().all(|&g| g >= DELTA_T - 1.0),
+        "arrivals closer than δ_t = {DELTA_T} s: {gaps:.2?}"
+    );
     assert_eq!(
         tracker.overlaps(),
         0,
