@@ -128,6 +128,19 @@ fn entering_the_station_sets_v_m_to_v_lb_and_holds_until_charged() {
     assert_eq!(out.diagnostics.action, Action::Leave);
     assert_eq!(out.command, Vec2::new(0.2, 0.0));
     assert_eq!(out.v_m, floor, "V_m stays at V_lb after the jump");
+    // Pulling away, the pack sags below V0 − charged_tolerance: the robot keeps leaving
+    // (it would otherwise wait for a charge that is over).
+    r.state.voltage = 8.1 - 0.005;
+    let out = r.step(Vec2::new(0.2, 0.0), &[]);
+    assert_eq!(out.diagnostics.action, Action::Leave);
+    assert_eq!(out.command, Vec2::new(0.2, 0.0));
+    // Outside, the latch is cleared: back inside low, it is held again.
+    r.state.position = Vec2::new(1.0, 0.0);
+    r.step(Vec2::new(0.2, 0.0), &[]);
+    r.state.position = Vec2::new(0.1, 0.0);
+    r.state.voltage = 7.7;
+    let out = r.step(Vec2::new(0.2, 0.0), &[]);
+    assert_eq!(out.diagnostics.action, Action::Hold);
 }
 
 #[test]

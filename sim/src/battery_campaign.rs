@@ -3,8 +3,12 @@
 //!
 //! Each condition sets the scenario's `[truth]`; every run has `δ_t` at a share of the *true*
 //! fleet's `δ_t,cr` (each robot's drawn battery, aged to the last charge), so the schedule is
-//! feasible for the batteries the robots really have.
+//! feasible for the batteries the robots really have. The `drive` condition instead makes each
+//! body Appendix A's differential drive, whose battery drains with its motor currents
+//! (docs/drive.md); its `δ_t` is the share of the model's `δ_t,cr`, as an operator would set it.
 
+use super::drive::settings::DriveSettings;
+use super::plant::Kinematics;
 use super::scenario::{Scenario, ScenarioError, TruthConfig};
 use serde::Serialize;
 
@@ -17,7 +21,17 @@ pub struct Condition {
     /// `false` for a stress condition beyond what the defaults are said to tolerate, where
     /// only the energy guarantee is claimed.
     pub spacing_claimed: bool,
+    /// The body in place of the scenario's (a truth plant with its own battery); `None` keeps
+    /// the scenario's. Conditions with one run only when named (they are slow).
+    pub body: Option<Kinematics>,
 }
+
+/// The `drive` condition's pack: Table A.2 at half its capacitance. At scale 1 the random walk
+/// drains it at 0.45–0.69 mV/s (7 robots, 300 s, `DRIVE_HANDLE`); half of it lasts from `V0` to
+/// `V_lb` about as long as Table 5.2 says (723 s): the chapter-5 robot's endurance.
+pub const DRIVE_CAPACITY_SCALE: f64 = 0.5;
+/// m, the `drive` condition's handle distance (Figure A.2's).
+pub const DRIVE_HANDLE: f64 = 0.1;
 
 const NONE: TruthConfig = TruthConfig::EXACT;
 
@@ -28,16 +42,18 @@ const SPREAD_5: TruthConfig = TruthConfig {
 };
 
 /// The conditions, in the order the report lists them.
-pub const CONDITIONS: [Condition; 9] = [
+pub const CONDITIONS: [Condition; 10] = [
     Condition {
         name: "exact",
         truth: NONE,
         spacing_claimed: true,
+        body: None,
     },
     Condition {
         name: "spread_5",
         truth: SPREAD_5,
         spacing_claimed: true,
+        body: None,
     },
     Condition {
         name: "spread_10",
@@ -47,6 +63,7 @@ pub const CONDITIONS: [Condition; 9] = [
             ..NONE
         },
         spacing_claimed: true,
+        body: None,
     },
     Condition {
         name: "fast_10",
@@ -55,6 +72,7 @@ pub const CONDITIONS: [Condition; 9] = [
             ..NONE
         },
         spacing_claimed: true,
+        body: None,
     },
     Condition {
         name: "noise_10mv",
@@ -63,6 +81,7 @@ pub const CONDITIONS: [Condition; 9] = [
             ..SPREAD_5
         },
         spacing_claimed: true,
+        body: None,
     },
     Condition {
         name: "noise_20mv",
@@ -71,6 +90,7 @@ pub const CONDITIONS: [Condition; 9] = [
             ..SPREAD_5
         },
         spacing_claimed: false,
+        body: None,
     },
     Condition {
         name: "ageing",
@@ -79,6 +99,7 @@ pub const CONDITIONS: [Condition; 9] = [
             ..SPREAD_5
         },
         spacing_claimed: true,
+        body: None,
     },
     Condition {
         name: "sag",
@@ -87,6 +108,7 @@ pub const CONDITIONS: [Condition; 9] = [
             ..SPREAD_5
         },
         spacing_claimed: true,
+        body: None,
     },
     Condition {
         name: "all",
@@ -99,8 +121,36 @@ pub const CONDITIONS: [Condition; 9] = [
             ..NONE
         },
         spacing_claimed: true,
+        body: None,
+    },
+    Condition {
+        name: "drive",
+        truth: NONE,
+        spacing_claimed: false,
+        body: Some(Kinematics::DifferentialDrive {
+            handle: DRIVE_HANDLE,
+            plant: DriveSettings {
+                capacity_scale: DRIVE_CAPACITY_SCALE,
+                ..DriveSettings::APPENDIX_A
+            },
+        }),
     },
 ];
+
+/// The conditions `names` picks (in the report's order); none named: every condition that
+/// keeps the scenario's body.
+pub fn select(names: &[String]) -> Vec<&'static Condition> {
+    CONDITIONS
+        .iter()
+        .filter(|c| {
+            if names.is_empty() {
+                c.body.is_none()
+            } else {
+                names.iter().any(|n| n == c.name)
+            }
+        })
+        .collect()
+}
 
 /// The scenario of one cell: `base` under `condition`, the estimator on or off, `δ_t` at
 /// `share` of the true fleet's `δ_t,cr`, `cycles` charges, no time series.
@@ -119,10 +169,37 @@ pub fn cell(
         if estimator { "on" } else { "off" }
     );
     s.truth = condition.truth;
+    if let Some(body) = condition.body {
+        s.body.kinematics = body;
+    }
     s.estimator.enabled = estimator;
     s.delta_t_true_share = share;
     s.cycles = cycles;
     s.record_period = 0.0;
     s.validate()?;
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_drive_condition_runs_only_when_named_and_sets_the_body() {
+        assert!(select(&[]).iter().all(|c| c.body.is_none()));
+        assert_eq!(select(&[]).len(), CONDITIONS.len() - 1);
+        let drive = select(&["drive".to_string()]);
+        assert_eq!(drive.len(), 1);
+        let base = Scenario::built_in("random_walk").expect("built in");
+        let s = cell(&base, drive[0], true, 0.95, 3).expect("valid");
+        assert_eq!(s.name, "random_walk.drive.on");
+        let Kinematics::DifferentialDrive { handle, plant } = s.body.kinematics else {
+            panic!("{:?}", s.body.kinematics);
+        };
+        assert_eq!(
+            (handle, plant.capacity_scale),
+            (DRIVE_HANDLE, DRIVE_CAPACITY_SCALE)
+        );
+        assert!(s.estimator.enabled && !drive[0].spacing_claimed);
+    }
 }

@@ -5,6 +5,10 @@
 //! Each return ends at the station with a battery swap; the run records every energy on
 //! arrival (`EOA = E_nom − E`), the area the lidar has seen, and what the filter did.
 
+use super::drive::battery::{BatteryState, CHOSEN_INITIAL_VOLTAGE};
+use super::drive::motor::RobotState;
+use super::drive::settings::DriveSettings;
+use super::drive::{DriveError, DrivePlant};
 use super::explore::{ExplorerConfig, FrontierExplorer, Knowledge, Lidar};
 use super::maze::Maze;
 use super::planner::HomingPlanner;
@@ -49,9 +53,13 @@ pub struct ExplorationConfig {
     pub scan_period: f64,
     pub lidar: Lidar,
     pub explorer: ExplorerConfig,
-    /// The plant's true power `P_u(v, ω)` (what the battery pays).
+    /// The power surface `P_u(v, ω)`: what the battery of the unicycle body pays, and the
+    /// filter's model of the robot either way.
     pub power: UnicyclePower,
     pub drive: HandleMap,
+    /// What moves and what the battery pays: the unicycle at `power` (default), or Appendix
+    /// A's differential drive and the energy its motors draw.
+    pub body: MazeBody,
     /// What the energy row is fed as the current power `P`.
     pub power_feed: PowerFeed,
     /// The filter's settings: `E_nom` (§6.7: 12 kJ), `v_r`, the tracking distance `d` and the
@@ -78,6 +86,7 @@ impl Default for ExplorationConfig {
             explorer: ExplorerConfig::default(),
             power: UnicyclePower::default(),
             drive: HandleMap::default(),
+            body: MazeBody::Unicycle,
             power_feed: PowerFeed::Measured,
             homing: HomingSettings {
                 tracking: 0.5,
@@ -88,13 +97,48 @@ impl Default for ExplorationConfig {
     }
 }
 
+/// The maze robot's body.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum MazeBody {
+    /// The unicycle (6.48) under the handle map, integrated exactly; the battery pays the
+    /// surface `power` at `(v, ω)`, so the filter's model is the truth.
+    #[default]
+    Unicycle,
+    /// Appendix A's differential drive (docs/drive.md), its handle point at `drive.handle`
+    /// following the command through the wheel-speed loop; the battery pays `∫ V_o I_t dt`.
+    /// The filter keeps its model `power`, which is then not the truth.
+    DifferentialDrive {
+        #[serde(default)]
+        plant: DriveSettings,
+    },
+}
+
 /// J, the maze runs' `energy_margin`: what one 0.1 s control period can cost before the next
 /// correction, `P dt` (≤ 12 J at full speed) plus the heading reserve's worst step,
 /// `c_ψ ω_max dt` = 179.9 J/rad × 2.5 rad/s × 0.1 s = 45 J. With the default 10 J the least
 /// `h_e` over the 600-return campaign was −27 J; with 60 J it was +27 J (docs/fw2.md).
 pub const MAZE_ENERGY_MARGIN: f64 = 60.0;
 
+/// A, the idle current of the maze's differential drive ([`ExplorationConfig::on_the_drive`]):
+/// a small computer and lidar, about 8 W from the full pack.
+pub const DRIVE_IDLE_CURRENT: f64 = 1.0;
+
 impl ExplorationConfig {
+    /// The maze robot as Appendix A's differential drive with `plant` (its idle current must
+    /// be positive), and the filter's model its steady power surface
+    /// ([`DriveSettings::steady_power_surface`]) in place of the Scout Mini's: the surface is
+    /// the drive's in steady motion, the energy row sees what its battery really delivers.
+    pub fn on_the_drive(mut self, plant: DriveSettings) -> Result<Self, DriveError> {
+        let surface = plant.steady_power_surface(CHOSEN_INITIAL_VOLTAGE, self.u_max)?;
+        self.body = MazeBody::DifferentialDrive { plant };
+        self.power = surface;
+        if let RobotModel::Unicycle { power, .. } = &mut self.homing.robot {
+            *power = surface;
+        }
+        Ok(self)
+    }
+
     /// The filter parameters for a maze whose station is at `station`.
     pub fn homing_params(&self, station: Vec2) -> HomingParams {
         HomingParams {
@@ -198,6 +242,8 @@ pub enum ExplorationError {
     Value(#[from] ValueError),
     #[error("`homing.robot`: {0}")]
     Robot(&'static str),
+    #[error("body: {0}")]
+    Drive(#[from] DriveError),
 }
 
 /// Run `method` in `maze` with `seed`.
@@ -209,7 +255,7 @@ pub fn run(
 ) -> Result<ExplorationRun, ExplorationError> {
     let mut run = Run::new(config, maze, method, seed)?;
     let within = |t: f64| config.duration.is_none_or(|d| t < d);
-    while run.sortie < config.sorties && within(run.t) && run.tick() {}
+    while run.sortie < config.sorties && within(run.t) && run.tick()? {}
     Ok(run.finish())
 }
 
@@ -222,6 +268,8 @@ struct Run<'a> {
     explorer: FrontierExplorer,
     planner: HomingPlanner,
     pose: Pose,
+    /// The differential drive's plant, when that is the body (`pose` then follows it).
+    drive: Option<DrivePlant>,
     /// s, simulated time.
     t: f64,
     /// J, spent since the last swap.
@@ -254,6 +302,15 @@ impl<'a> Run<'a> {
             heading: rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
         };
         let homing = Homing::new(params, pose.handle_point(config.drive.handle))?;
+        let drive = match config.body {
+            MazeBody::Unicycle => None,
+            MazeBody::DifferentialDrive { plant } => Some(DrivePlant::from_settings(
+                &plant,
+                config.drive.handle,
+                RobotState::at_rest(pose.centre, pose.heading),
+                BatteryState::charged(CHOSEN_INITIAL_VOLTAGE),
+            )?),
+        };
         let mut knowledge = Knowledge::new(&maze.grid);
         knowledge.mark_free_disc(maze.start, 1.5);
         knowledge.mark_free_disc(maze.station, 1.5);
@@ -267,9 +324,15 @@ impl<'a> Run<'a> {
                 clearance: config.clearance,
             },
             pose,
+            drive,
             t: 0.0,
             energy: 0.0,
-            power: config.power.power(0.0, 0.0),
+            power: match config.body {
+                MazeBody::Unicycle => config.power.power(0.0, 0.0),
+                MazeBody::DifferentialDrive { plant } => {
+                    CHOSEN_INITIAL_VOLTAGE * plant.idle_current
+                }
+            },
             next_scan: 0.0,
             next_plan: 0.0,
             sortie_start: 0.0,
@@ -285,7 +348,7 @@ impl<'a> Run<'a> {
     }
 
     /// One control step; `false` when the run ends early (a stranded sortie).
-    fn tick(&mut self) -> bool {
+    fn tick(&mut self) -> Result<bool, ExplorationError> {
         let (config, x) = (self.config, self.x());
         if self.t >= self.next_scan {
             config.lidar.scan(
@@ -309,19 +372,15 @@ impl<'a> Run<'a> {
         };
         let step = self.homing.step(&input, config.dt);
         self.out.min_h_e = self.out.min_h_e.min(step.h_e);
-        let (v, w) = config
-            .drive
-            .inputs(self.pose.heading, Vec2::new(step.u[0], step.u[1]));
-        let true_power = config.power.power(v, w);
-        self.energy += true_power * config.dt;
+        let (spent, turning) = self.move_body(Vec2::new(step.u[0], step.u[1]))?;
+        self.energy += spent;
         self.homeward = match (self.homeward, step.returning) {
             (_, false) => None,
             (None, true) => Some((step.turning, step.remaining, 0.0)),
             (Some(r), true) => Some(r),
         }
-        .map(|(reserved, left, used)| (reserved, left, used + config.power.turning(w) * config.dt));
-        self.power = fed_power(config, &step, true_power);
-        self.pose.advance(v, w, config.dt);
+        .map(|(reserved, left, used)| (reserved, left, used + turning));
+        self.power = fed_power(config, &step, spent / config.dt);
         self.t += config.dt;
         self.out.steps += 1;
         if self.maze.grid.occupied_at(self.pose.centre) {
@@ -332,12 +391,43 @@ impl<'a> Run<'a> {
             self.out.eoa.push(config.homing.e_nom - self.energy);
             self.out.violated = true;
             self.out.timeouts += 1;
-            return false;
+            return Ok(false);
         }
         if self.homing.arrived(self.x()) && step.returning {
             self.dock();
         }
-        true
+        Ok(true)
+    }
+
+    /// Moves the body one period under `u`. Returns the energy the battery paid (J) and the
+    /// part of it the straight-line model `P_u(v, 0)` does not price (J): for the unicycle its
+    /// turning; for the drive whatever it drew beyond `P_u(v, 0)` at the commanded speed
+    /// (turning, accelerating, the weave, and the model's error).
+    fn move_body(&mut self, u: Vec2) -> Result<(f64, f64), DriveError> {
+        let config = self.config;
+        let dt = config.dt;
+        let Some(plant) = self.drive.as_mut() else {
+            let (v, w) = config.drive.inputs(self.pose.heading, u);
+            self.pose.advance(v, w, dt);
+            return Ok((config.power.power(v, w) * dt, config.power.turning(w) * dt));
+        };
+        // The model prices the commanded speed, as it does for the unicycle.
+        let (v, _) = config.drive.inputs(self.pose.heading, u);
+        let spent = plant.advance_metered(&u, dt)?;
+        self.pose = Pose {
+            centre: plant.robot().position,
+            heading: plant.robot().heading,
+        };
+        Ok((spent, spent - config.power.power(v, 0.0) * dt))
+    }
+
+    /// W, what the energy row is fed at rest: the model's idle power, or what the drive's
+    /// battery delivers standing still.
+    fn resting_power(&self) -> f64 {
+        match &self.drive {
+            None => self.config.power.power(0.0, 0.0),
+            Some(plant) => plant.output_voltage() * plant.total_current(),
+        }
     }
 
     /// Every `T` seconds: a new path home, offered to the filter.
@@ -372,7 +462,11 @@ impl<'a> Run<'a> {
         // The robot waits at the station, then starts over with a full budget.
         self.t += self.config.t_ch;
         self.energy = 0.0;
-        self.power = self.config.power.power(0.0, 0.0);
+        if let Some(plant) = self.drive.as_mut() {
+            plant.halt();
+            plant.recharge(CHOSEN_INITIAL_VOLTAGE);
+        }
+        self.power = self.resting_power();
         self.sortie_start = self.t;
         self.homing.reset(self.x());
         self.next_plan = self.t;

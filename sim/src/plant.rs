@@ -5,9 +5,10 @@
 use homeward_common::battery::ExponentialBattery;
 use homeward_common::Vec2;
 
-use crate::drive::battery::{BatteryState, TwoCapacitorParams, CHOSEN_INITIAL_VOLTAGE};
-use crate::drive::motor::{DriveParams, RobotState};
-use crate::drive::DrivePlant;
+use crate::drive::battery::{BatteryState, CHOSEN_INITIAL_VOLTAGE};
+use crate::drive::motor::RobotState;
+use crate::drive::settings::DriveSettings;
+use crate::drive::{DriveError, DrivePlant};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -31,6 +32,9 @@ pub enum Kinematics {
     DifferentialDrive {
         /// m, handle distance `ℓ`.
         handle: f64,
+        /// The plant's settable parameters (default: Table A.1/A.2 and the chosen ones).
+        #[serde(default)]
+        plant: DriveSettings,
     },
 }
 
@@ -39,9 +43,25 @@ impl Kinematics {
     pub fn handle(&self) -> Option<f64> {
         match *self {
             Kinematics::SingleIntegrator => None,
-            Kinematics::Unicycle { handle } | Kinematics::DifferentialDrive { handle } => {
+            Kinematics::Unicycle { handle } | Kinematics::DifferentialDrive { handle, .. } => {
                 Some(handle)
             }
+        }
+    }
+
+    /// A differential drive with the default plant.
+    pub fn differential_drive(handle: f64) -> Self {
+        Kinematics::DifferentialDrive {
+            handle,
+            plant: DriveSettings::default(),
+        }
+    }
+
+    /// The differential drive's plant settings, checked (no-op for the other kinematics).
+    pub fn validate_plant(&self) -> Result<(), DriveError> {
+        match self {
+            Kinematics::DifferentialDrive { plant, .. } => plant.validate(),
+            _ => Ok(()),
         }
     }
 }
@@ -64,12 +84,11 @@ pub struct Body {
 impl Body {
     pub fn new(position: Vec2, heading: f64, kinematics: Kinematics, speed_limit: f64) -> Self {
         let drive = match kinematics {
-            Kinematics::DifferentialDrive { handle } => {
+            Kinematics::DifferentialDrive { handle, plant } => {
                 // At rest, the handle point on `position`; the caller's battery sets the voltage.
                 let centre = position - handle * Vec2::new(heading.cos(), heading.sin());
-                DrivePlant::new(
-                    DriveParams::APPENDIX_A,
-                    TwoCapacitorParams::TABLE_A2,
+                DrivePlant::from_settings(
+                    &plant,
                     handle,
                     RobotState::at_rest(centre, heading),
                     BatteryState::charged(CHOSEN_INITIAL_VOLTAGE),
@@ -124,7 +143,7 @@ impl Body {
     pub fn unicycle_inputs(&self, u: Vec2) -> Option<(f64, f64)> {
         match self.kinematics {
             Kinematics::SingleIntegrator => None,
-            Kinematics::Unicycle { handle } | Kinematics::DifferentialDrive { handle } => {
+            Kinematics::Unicycle { handle } | Kinematics::DifferentialDrive { handle, .. } => {
                 let (s, c) = self.heading.sin_cos();
                 Some((c * u.x + s * u.y, (-s * u.x + c * u.y) / handle))
             }
@@ -310,7 +329,7 @@ mod tests {
 
     #[test]
     fn a_differential_drive_follows_the_command_and_its_currents_drain_the_battery() {
-        let kin = Kinematics::DifferentialDrive { handle: 0.1 };
+        let kin = Kinematics::differential_drive(0.1);
         let mut body = Body::new(Vec2::new(1.0, 0.5), 0.0, kin, 0.5);
         let mut battery = BatteryPlant::full(TABLE_5_1.battery(), 0.0);
         body.recharge(battery.voltage);
@@ -351,6 +370,64 @@ mod tests {
             serde_json::from_str(r#"{"type": "differential_drive", "handle": 0.1}"#).expect("json");
         assert_eq!(named, kin);
         assert_eq!(named.handle(), Some(0.1));
+    }
+
+    #[test]
+    fn a_scaled_pack_drains_faster_and_an_idle_load_drains_at_rest() {
+        let drop_after = |plant: DriveSettings, u: Vec2| {
+            let kin = Kinematics::DifferentialDrive { handle: 0.1, plant };
+            let mut body = Body::new(Vec2::zeros(), 0.0, kin, 0.5);
+            let mut battery = BatteryPlant::full(TABLE_5_1.battery(), 0.0);
+            body.recharge(8.1);
+            for _ in 0..20 {
+                body.advance(u, 0.1);
+                battery.discharge_with(&body, 0.1);
+            }
+            // The charge drawn, as the fall of the charge-weighted capacitor voltage (the
+            // terminal also sags with the current, which does not scale with the pack).
+            let d = body.drive().expect("a drive");
+            let (p, b) = (d.battery_params(), d.battery());
+            let mean = (p.c_b * b.v_cb + p.c_c * b.v_cc) / (p.c_b + p.c_c);
+            (8.1 - mean, 8.1 - battery.voltage)
+        };
+        let ahead = Vec2::new(0.3, 0.0);
+        let (full, _) = drop_after(DriveSettings::default(), ahead);
+        let (tenth, _) = drop_after(
+            DriveSettings {
+                capacity_scale: 0.1,
+                ..DriveSettings::default()
+            },
+            ahead,
+        );
+        // The same currents from a tenth of the capacitance: ten times the fall.
+        assert!((tenth / full - 10.0).abs() < 0.01, "{full} {tenth}");
+        assert_eq!(
+            drop_after(DriveSettings::default(), Vec2::zeros()),
+            (0.0, 0.0)
+        );
+        let (charge, terminal) = drop_after(
+            DriveSettings {
+                idle_current: 0.5,
+                ..DriveSettings::default()
+            },
+            Vec2::zeros(),
+        );
+        // 0.5 A for 2 s from 860.74 F; the terminal sits below the capacitors by the current
+        // through the pack's resistances (under 1.6 mV at 0.5 A).
+        let expected = 0.5 * 2.0 / 860.74;
+        assert!((charge - expected).abs() < 1e-7, "{charge} vs {expected}");
+        assert!(
+            terminal > charge && terminal < charge + 0.5 * 0.0027,
+            "{terminal}"
+        );
+        let bad = Kinematics::DifferentialDrive {
+            handle: 0.1,
+            plant: DriveSettings {
+                capacity_scale: -1.0,
+                ..DriveSettings::default()
+            },
+        };
+        assert!(bad.validate_plant().is_err());
     }
 
     #[test]

@@ -268,6 +268,8 @@ pub enum ScenarioError {
     Capacity(#[from] CapacityError),
     #[error("the true battery is invalid: {0}")]
     Truth(homeward_common::battery::BatteryError),
+    #[error("body.kinematics: {0}")]
+    Drive(#[from] crate::drive::DriveError),
 }
 
 impl Scenario {
@@ -502,6 +504,7 @@ impl Scenario {
         if let Some(handle) = self.body.kinematics.handle() {
             positive("body.kinematics.handle", handle)?;
         }
+        self.body.kinematics.validate_plant()?;
         positive("obstacles.radius", self.obstacles.radius)?;
         non_negative("obstacles.clearance", self.obstacles.clearance)?;
         positive("arena.width", self.arena.width())?;
@@ -577,6 +580,30 @@ mod tests {
         let e = toml::from_str::<Scenario>("[battery]\nk_e = \"x\"\n").expect_err("a string");
         // The error points at the field itself.
         assert!(e.to_string().contains("k_e = \"x\""), "{e}");
+    }
+
+    #[test]
+    fn a_differential_drive_body_takes_its_plant_settings_from_the_file() {
+        let text = "[body]\nkinematics = { type = \"differential_drive\", handle = 0.1, plant = { capacity_scale = 0.01, idle_current = 0.2 } }\n";
+        let s: Scenario = toml::from_str(text).expect("parses");
+        s.validate().expect("valid");
+        let Kinematics::DifferentialDrive { handle, plant } = s.body.kinematics else {
+            panic!("{:?}", s.body.kinematics);
+        };
+        assert_eq!(
+            (handle, plant.capacity_scale, plant.idle_current),
+            (0.1, 0.01, 0.2)
+        );
+        assert_eq!(
+            plant.k_p,
+            crate::drive::settings::DriveSettings::default().k_p
+        );
+        let bad = text.replace("0.01", "-0.01");
+        let s: Scenario = toml::from_str(&bad).expect("parses");
+        let e = s.validate().expect_err("a negative pack").to_string();
+        assert!(e.contains("plant.capacity_scale"), "{e}");
+        let unknown = text.replace("idle_current", "idle");
+        assert!(toml::from_str::<Scenario>(&unknown).is_err());
     }
 
     #[test]

@@ -174,3 +174,32 @@ fn a_fixed_duration_run_ends_on_time_and_does_not_count_the_cut_return() {
     cfg.duration = Some(-1.0);
     assert!(run(&cfg, &rooms, Method::EsCbf, 3).is_err());
 }
+
+#[test]
+fn on_the_differential_drive_es_cbf_comes_back_inside_what_its_battery_delivered() {
+    use homeward_sim::drive::settings::DriveSettings;
+    use homeward_sim::exploration::DRIVE_IDLE_CURRENT;
+    let plant = DriveSettings {
+        idle_current: DRIVE_IDLE_CURRENT,
+        ..DriveSettings::APPENDIX_A
+    };
+    let mut cfg = short(0.5)
+        .on_the_drive(plant)
+        .expect("a drive with an idle load");
+    cfg.homing.e_nom = 1500.0;
+    let r = run(&cfg, &maze("rooms"), Method::EsCbf, 3).expect("valid run");
+    assert_eq!((r.eoa.len(), r.timeouts), (1, 0), "{r:?}");
+    assert!(!r.violated && r.min_h_e >= 0.0, "{r:?}");
+    // The energy is what the motors and the idle load drew from the pack, not a model's.
+    let eoa = r.eoa[0];
+    assert!(
+        (0.0..=unused_at_most(&cfg)).contains(&eoa),
+        "EOA {eoa} J of {}",
+        cfg.homing.e_nom
+    );
+    // The drive spends beyond its steady surface (accelerating, the weave after turns): the
+    // measured power, not the reserve, is what keeps the return inside the budget.
+    assert!(r.turning_used[0] > 0.0, "{r:?}");
+    // A drive without an idle load has no steady surface for Lemma 12.
+    assert!(short(0.5).on_the_drive(DriveSettings::APPENDIX_A).is_err());
+}

@@ -195,7 +195,7 @@ fn unicycle_robots_run_the_same_missions() {
 #[test]
 fn differential_drive_robots_run_on_their_motor_driven_batteries() {
     let mut s = fast("random_walk", 3, 4.0, 0.95, 1);
-    s.body.kinematics = homeward_sim::plant::Kinematics::DifferentialDrive { handle: 0.05 };
+    s.body.kinematics = homeward_sim::plant::Kinematics::differential_drive(0.05);
     s.max_time = 30.0;
     let (r, _) = run(&s, 2);
     assert!(r.steps >= 299, "{}", r.steps);
@@ -208,4 +208,24 @@ fn differential_drive_robots_run_on_their_motor_driven_batteries() {
         r.min_voltage_margin
     );
     assert!(r.min_voltage_margin.is_finite() && !r.voltage_violation);
+}
+
+#[test]
+fn motor_driven_robots_leave_the_station_once_charged_though_their_packs_sag() {
+    // The random walk at 4× Table 5.2's drain, the drive's pack scaled to match; leaving the
+    // station, each robot's start-up current sags its pack below V0 − charged_tolerance.
+    let mut s = fast("random_walk", 3, 4.0, 0.95, 2);
+    s.body.kinematics = homeward_sim::plant::Kinematics::DifferentialDrive {
+        handle: 0.1,
+        plant: homeward_sim::drive::settings::DriveSettings {
+            capacity_scale: 0.125,
+            ..homeward_sim::drive::settings::DriveSettings::APPENDIX_A
+        },
+    };
+    s.record_period = 0.0;
+    let (r, _) = run(&s, 1);
+    // Every robot completes both charges: none is held in a station that no longer charges it.
+    assert!(r.completed, "{:?} after {} s", r.charges, r.duration);
+    assert!(r.charges.iter().all(|&c| c >= 2), "{:?}", r.charges);
+    assert_eq!(r.station_overlaps, 0);
 }

@@ -362,3 +362,35 @@ fn the_fw2_page_documents_every_path_setting_reserve_field_and_counter() {
         );
     }
 }
+
+/// Every setting of the differential drive's plant, and each body of the maze robot, is named
+/// in docs/drive.md.
+#[test]
+fn the_drive_page_documents_every_plant_setting_and_maze_body() {
+    use homeward_sim::drive::settings::DriveSettings;
+    let text = page("drive.md");
+    let settings = keys(serde_json::to_value(DriveSettings::default()).expect("json"));
+    let mut gaps: Vec<String> = missing(&text, settings.iter().map(String::as_str))
+        .into_iter()
+        .map(String::from)
+        .collect();
+    // The maze's bodies as a config file writes them, and the flag that picks the drive.
+    use homeward_sim::exploration::MazeBody;
+    let bodies = [
+        MazeBody::Unicycle,
+        MazeBody::DifferentialDrive {
+            plant: DriveSettings::default(),
+        },
+    ];
+    for body in bodies {
+        let tag = serde_json::to_value(body).expect("json")["type"].clone();
+        let written = format!("type = {tag}");
+        if !text.contains(&written) {
+            gaps.push(written);
+        }
+    }
+    if !text.contains("explore --drive") {
+        gaps.push("explore --drive".to_string());
+    }
+    assert!(gaps.is_empty(), "docs/drive.md misses {gaps:?}");
+}

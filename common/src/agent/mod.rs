@@ -214,6 +214,10 @@ pub struct Agent {
     /// rows).
     pairs: Vec<Barrier>,
     objective: Option<Objective>,
+    /// Charged during this visit to the station: the robot is leaving. Latched until it is
+    /// outside, because a real pack sags as soon as the motors draw current, and a dip below
+    /// `V0 − charged_tolerance` must not hold a robot in a station that no longer charges it.
+    charged: bool,
 }
 
 /// Relaxation stages (bit `s` of a row's mask: the row is in stage `s`). Stage 0 is the full
@@ -239,6 +243,7 @@ impl Agent {
             rows: Vec::with_capacity(16),
             pairs: Vec::with_capacity(16),
             objective: None,
+            charged: false,
         })
     }
 
@@ -373,6 +378,7 @@ impl Agent {
         if distance <= p.station.radius {
             return Ok(self.inside_station(input, distance));
         }
+        self.charged = false;
         let battery = p.battery;
         let reserve = self.reserve();
         let v_safe = s.voltage - reserve.voltage_margin;
@@ -675,16 +681,16 @@ impl Agent {
 
     /// Inside the charging region: `V_m` jumps to `V_lb` (plus the margin) on entry (Theorem 5);
     /// hold until charged, then let the mission's command take the robot out.
-    fn inside_station(&self, input: &StepInput<'_>, distance: f64) -> StepOutput {
-        let p = &self.params;
+    fn inside_station(&mut self, input: &StepInput<'_>, distance: f64) -> StepOutput {
         let s = input.state;
         let v_m = if s.phase == Phase::Charging {
             s.v_m
         } else {
             self.entry_v_m()
         };
-        let charged = s.voltage >= p.battery.v0() - p.charged_tolerance;
-        let (command, action) = if charged {
+        self.charged |= s.voltage >= self.params.battery.v0() - self.params.charged_tolerance;
+        let p = &self.params;
+        let (command, action) = if self.charged {
             (input.u_nom, Action::Leave)
         } else {
             (Vec2::zeros(), Action::Hold)

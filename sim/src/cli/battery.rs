@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use homeward_sim::battery_campaign::{cell, Condition, CONDITIONS};
+use homeward_sim::battery_campaign::{cell, select, Condition, CONDITIONS};
 use homeward_sim::campaign::{run_campaign, write_json, CampaignConfig, Progress, ScenarioSummary};
 use homeward_sim::scenario::Scenario;
 
@@ -109,10 +109,7 @@ pub fn run(args: &BatteryArgs) -> ExitCode {
         eprintln!("error: `--seeds` and `--threads` must be at least 1, `--share` in (0, 1]");
         return ExitCode::from(EXIT_USAGE);
     }
-    let conditions: Vec<_> = CONDITIONS
-        .iter()
-        .filter(|c| args.conditions.is_empty() || args.conditions.iter().any(|n| n == c.name))
-        .collect();
+    let conditions = select(&args.conditions);
     if conditions.is_empty() {
         let known: Vec<_> = CONDITIONS.iter().map(|c| c.name).collect();
         eprintln!("error: no such condition (known: {})", known.join(", "));

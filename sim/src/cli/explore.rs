@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use homeward_sim::exploration::{ExplorationConfig, Method};
+use homeward_sim::drive::settings::DriveSettings;
+use homeward_sim::exploration::{ExplorationConfig, Method, DRIVE_IDLE_CURRENT};
 use homeward_sim::maze::Maze;
 use homeward_sim::maze_campaign::{
     run_maze_campaign, MazeCampaignConfig, MazeCampaignSummary, MazeProgress,
@@ -53,6 +54,10 @@ pub struct ExploreArgs {
     /// A TOML file with the run parameters (`ExplorationConfig`; see the README); flags win.
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
+    /// Run on Appendix A's differential drive (1 A idle current), the filter's model its
+    /// steady power surface (docs/drive.md), in place of the Scout Mini unicycle.
+    #[arg(long)]
+    pub drive: bool,
     /// Worker threads (results do not depend on it).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -97,6 +102,15 @@ fn exploration_config(args: &ExploreArgs) -> Result<ExplorationConfig, String> {
     }
     if let Some(e) = args.e_nom {
         exploration.homing.e_nom = e;
+    }
+    if args.drive {
+        let plant = DriveSettings {
+            idle_current: DRIVE_IDLE_CURRENT,
+            ..DriveSettings::APPENDIX_A
+        };
+        exploration = exploration
+            .on_the_drive(plant)
+            .map_err(|e| format!("--drive: {e}"))?;
     }
     Ok(exploration)
 }

@@ -65,9 +65,7 @@ pub fn run(args: &LinearArgs) -> ExitCode {
         Plant::Unicycle => Kinematics::Unicycle {
             handle: args.handle,
         },
-        Plant::Drive => Kinematics::DifferentialDrive {
-            handle: args.handle,
-        },
+        Plant::Drive => Kinematics::differential_drive(args.handle),
     };
     let mut run = LinearRun::section_4_5_1(kinematics, args.duration, args.seed);
     run.dt = args.dt;

@@ -9,10 +9,11 @@
 //!   [`patrol`]: Figure A.2, patrolling under that guard until it sends the robot home.
 //!
 //! Deterministic and synchronous: [`DrivePlant::step`] advances by the caller's `dt` with a
-//! fixed-step fourth-order Runge–Kutta, the command `u` held over the step. The electrical time
-//! constant `L/R` sets the step: [`DrivePlant::max_step`] refuses anything coarser than half
-//! of it (RK4's real-axis stability limit is 2.79 `L/R`; tests check the closed loop's
-//! eigenvalues stay inside RK4's region at the default step). See `docs/drive.md`.
+//! fixed-step fourth-order Runge–Kutta, the command `u` held over the step. The fastest time
+//! constant sets the step: the electrical `L/R`, or for a much smaller pack the exchange between
+//! the battery's capacitors `1/|λ|` (A.15). [`DrivePlant::max_step`] refuses anything coarser
+//! than half of it (RK4's real-axis stability limit is 2.79 time constants; tests check the
+//! closed loop's eigenvalues stay inside RK4's region at the default step). See `docs/drive.md`.
 
 use homeward_common::check::{positive, ValueError};
 use nalgebra::{SVector, Vector2};
@@ -21,6 +22,7 @@ pub mod battery;
 pub mod guard;
 pub mod motor;
 pub mod patrol;
+pub mod settings;
 pub mod study;
 #[cfg(test)]
 mod tests;
@@ -34,7 +36,7 @@ pub enum DriveError {
     #[error(transparent)]
     Parameter(#[from] ValueError),
     #[error(
-        "step {dt} s must be positive and at most {max} s (half the electrical time constant L/R)"
+        "step {dt} s must be positive and at most {max} s (half the fastest time constant, L/R or the battery's 1/|λ|)"
     )]
     Step { dt: f64, max: f64 },
     #[error("the plant state is not finite at t = {time} s")]
@@ -43,9 +45,10 @@ pub enum DriveError {
     Singular,
 }
 
-/// The largest step, as a share of `L/R`.
+/// The largest step, as a share of the fastest time constant (`L/R` for Table A.2).
 pub const MAX_STEP_SHARE: f64 = 0.5;
-/// The step the study uses, as a share of `L/R`: five RK4 steps per electrical time constant.
+/// The step the study uses, as a share of the fastest time constant: five RK4 steps per
+/// time constant.
 pub const DEFAULT_STEP_SHARE: f64 = 0.2;
 
 /// One classical RK4 step of `ẋ = f(x)` (the input held over the step).
@@ -74,6 +77,8 @@ pub struct DrivePlant {
     handle: f64,
     robot: RobotState,
     battery: BatteryState,
+    /// A, drawn besides the motors ([`settings::DriveSettings::idle_current`]; 0 in (A.6)).
+    idle_current: f64,
     /// s, time since the start.
     time: f64,
 }
@@ -96,8 +101,28 @@ impl DrivePlant {
             handle,
             robot,
             battery,
+            idle_current: 0.0,
             time: 0.0,
         })
+    }
+
+    /// The plant of a scenario's settings: Table A.1/A.2 changed as `settings` says.
+    pub fn from_settings(
+        settings: &settings::DriveSettings,
+        handle: f64,
+        robot: RobotState,
+        battery: BatteryState,
+    ) -> Result<Self, DriveError> {
+        settings.validate()?;
+        let mut plant = Self::new(
+            settings.params(),
+            settings.battery(),
+            handle,
+            robot,
+            battery,
+        )?;
+        plant.idle_current = settings.idle_current;
+        Ok(plant)
     }
 
     pub fn params(&self) -> &DriveParams {
@@ -125,14 +150,21 @@ impl DrivePlant {
         self.time
     }
 
+    /// s, the fastest time constant: the armature's `L/R`, or the exchange between the two
+    /// capacitors `1/|λ|` (A.15), which a much smaller pack makes the faster.
+    fn fastest_time_constant(&self) -> f64 {
+        let battery = 1.0 / self.battery_params.lambda().abs();
+        self.params.electrical_time_constant().min(battery)
+    }
+
     /// s, the coarsest step [`Self::step`] accepts.
     pub fn max_step(&self) -> f64 {
-        MAX_STEP_SHARE * self.params.electrical_time_constant()
+        MAX_STEP_SHARE * self.fastest_time_constant()
     }
 
     /// s, the step the study uses.
     pub fn default_step(&self) -> f64 {
-        DEFAULT_STEP_SHARE * self.params.electrical_time_constant()
+        DEFAULT_STEP_SHARE * self.fastest_time_constant()
     }
 
     /// m, the handle point (the single integrator that follows `u`).
@@ -140,9 +172,9 @@ impl DrivePlant {
         self.robot.handle_point(self.handle)
     }
 
-    /// A, total current `I_t` (A.6).
+    /// A, total current `I_t` (A.6), plus the idle current if one is set.
     pub fn total_current(&self) -> f64 {
-        self.robot.total_current()
+        self.robot.total_current() + self.idle_current
     }
 
     /// V, the battery's terminal voltage `V_o` (A.7).
@@ -177,6 +209,12 @@ impl DrivePlant {
     /// Advance by any `dt` (s) under `u` (m/s), in equal sub-steps no coarser than
     /// [`Self::default_step`]: for callers on a slower clock, e.g. a fleet simulator's step.
     pub fn advance(&mut self, u: &Vector2<f64>, dt: f64) -> Result<(), DriveError> {
+        self.advance_metered(u, dt).map(|_| ())
+    }
+
+    /// [`Self::advance`], returning the energy (J) the battery delivered, `∫ V_o I_t dt`
+    /// (trapezoidal over each sub-step).
+    pub fn advance_metered(&mut self, u: &Vector2<f64>, dt: f64) -> Result<f64, DriveError> {
         if !(dt.is_finite() && dt >= 0.0) {
             return Err(DriveError::Step {
                 dt,
@@ -185,15 +223,40 @@ impl DrivePlant {
         }
         let n = (dt / self.default_step()).ceil().max(1.0);
         let h = dt / n;
+        let mut power = self.output_voltage() * self.total_current();
+        let mut energy = 0.0;
         for _ in 0..n as u64 {
             self.step(u, h)?;
+            let next = self.output_voltage() * self.total_current();
+            energy += 0.5 * (power + next) * h;
+            power = next;
         }
-        Ok(())
+        Ok(energy)
+    }
+
+    /// m/s, the axle centre's speed along the heading, `c b (η₁ + η₂)`.
+    pub fn speed(&self) -> f64 {
+        0.5 * self.params.wheel_radius() * self.robot.wheel_speeds.sum()
+    }
+
+    /// rad/s, the yaw rate `c (η₁ − η₂)`.
+    pub fn yaw_rate(&self) -> f64 {
+        self.params.yaw_rate(&self.robot.wheel_speeds)
     }
 
     /// Move the robot by `offset` (m), e.g. pushed back out of a wall; nothing else changes.
     pub fn translate(&mut self, offset: &Vector2<f64>) {
         self.robot.position += offset;
+    }
+
+    /// At rest where it stands (wheels stopped, no current): e.g. after a wait at the station
+    /// that is not simulated step by step.
+    pub fn halt(&mut self) {
+        self.robot = RobotState {
+            wheel_speeds: Vector2::zeros(),
+            currents: Vector2::zeros(),
+            ..self.robot
+        };
     }
 
     /// A battery swap: both capacitors back to `volts` (V); the robot keeps its motion.
@@ -216,7 +279,10 @@ impl DrivePlant {
         let volts = motor::armature_voltage(&self.params, &robot.wheel_speeds, &demand);
         let robot_dot =
             motor::robot_rates(&self.params, &robot, &volts).ok_or(DriveError::Singular)?;
-        let battery_dot = battery.rates(&self.battery_params, robot.total_current());
+        let battery_dot = battery.rates(
+            &self.battery_params,
+            robot.total_current() + self.idle_current,
+        );
         let mut dx = PlantVector::zeros();
         dx.fixed_rows_mut::<9>(0).copy_from(&robot_dot);
         dx.fixed_rows_mut::<2>(9).copy_from(&battery_dot);

@@ -261,3 +261,57 @@ fn advance_sub_steps_a_slow_clock_like_the_default_step() {
     assert_eq!(*a.battery(), BatteryState::charged(CHOSEN_INITIAL_VOLTAGE));
     assert!(a.advance(&u, f64::NAN).is_err());
 }
+
+#[test]
+fn the_metered_energy_is_what_the_battery_delivers() {
+    let mut p = plant(0.1, 0.0);
+    let u = Vector2::new(0.5, 0.0);
+    p.advance(&u, 5.0).expect("settle");
+    // Steady straight motion: the power is constant, so the energy is V_o I_t t.
+    let power = p.output_voltage() * p.total_current();
+    let energy = p.advance_metered(&u, 1.0).expect("metered");
+    assert!(
+        power > 0.5 && close(energy, power, 1e-3),
+        "{energy} J, {power} W"
+    );
+    assert!(
+        close(p.speed(), 0.5 * p.params().droop(), 1e-3),
+        "{}",
+        p.speed()
+    );
+    assert!(p.yaw_rate().abs() < 1e-9);
+    // Stopped where it stands, nothing more is drawn.
+    p.halt();
+    assert_eq!(p.total_current(), 0.0);
+    assert_eq!(
+        p.advance_metered(&Vector2::zeros(), 1.0).expect("rest"),
+        0.0
+    );
+}
+
+#[test]
+fn a_small_pack_sets_a_finer_step() {
+    use super::settings::DriveSettings;
+    let tiny = DriveSettings {
+        capacity_scale: 0.001,
+        ..DriveSettings::APPENDIX_A
+    };
+    let at_rest = RobotState::at_rest(Vector2::zeros(), 0.0);
+    let p =
+        DrivePlant::from_settings(&tiny, 0.1, at_rest, BatteryState::charged(8.1)).expect("valid");
+    let battery = 1.0 / tiny.battery().lambda().abs();
+    assert!(battery < P.electrical_time_constant());
+    assert!(close(p.default_step(), DEFAULT_STEP_SHARE * battery, 1e-12));
+    let full = DrivePlant::from_settings(
+        &DriveSettings::APPENDIX_A,
+        0.1,
+        at_rest,
+        BatteryState::charged(8.1),
+    )
+    .expect("valid");
+    assert!(close(
+        full.default_step(),
+        DEFAULT_STEP_SHARE * P.electrical_time_constant(),
+        1e-12
+    ));
+}

@@ -210,6 +210,9 @@ impl Validate for RobotConfig {
         }
         if let Some(handle) = self.kinematics.handle() {
             positive("kinematics.handle", handle)?;
+            self.kinematics
+                .validate_plant()
+                .map_err(|e| ConfigError::invalid("kinematics.plant", e.to_string()))?;
         }
         positive("u_max", self.u_max)?;
         self.station.validate()?;

@@ -192,7 +192,7 @@ fn the_linear_plant_charges_in_place_and_obeys_the_command_while_it_charges() {
     };
     assert!(high.validate().is_err());
     let drive = RobotConfig {
-        kinematics: crate::plant::Kinematics::DifferentialDrive { handle: 0.05 },
+        kinematics: crate::plant::Kinematics::differential_drive(0.05),
         ..cfg
     };
     assert!(drive.validate().is_err());
