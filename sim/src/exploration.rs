@@ -210,8 +210,9 @@ pub struct ExplorationRun {
     /// J, the least `h_e` seen (ES-CBF's barrier; the baseline's is reported for comparison).
     pub min_h_e: f64,
     /// J, per completed return: the turning reserve when the return began (the turning part
-    /// of the price), and the turning energy `P_u(v, ω) − P_u(v, 0)` the plant then spent on
-    /// the way home.
+    /// of the price), and what the plant then spent on the way home beyond the straight-line
+    /// price `P_u(v, 0)` of the commanded speed: the unicycle's turning energy
+    /// `P_u(v, ω) − P_u(v, 0)`, or all the drive drew beyond it (negative where it drew less).
     #[serde(default)]
     pub turning_reserved: Vec<f64>,
     #[serde(default)]

@@ -412,8 +412,8 @@ mod tests {
             },
             Vec2::zeros(),
         );
-        // 0.5 A for 2 s from 860.74 F; the terminal sits below the capacitors by the current
-        // through the pack's resistances (under 1.6 mV at 0.5 A).
+        // 0.5 A for 2 s from 860.74 F; the terminal sits below the capacitors by at most the
+        // current through the pack's resistances, (R_t + R_e + R_c) I = 1.35 mV at 0.5 A.
         let expected = 0.5 * 2.0 / 860.74;
         assert!((charge - expected).abs() < 1e-7, "{charge} vs {expected}");
         assert!(

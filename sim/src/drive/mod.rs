@@ -234,16 +234,6 @@ impl DrivePlant {
         Ok(energy)
     }
 
-    /// m/s, the axle centre's speed along the heading, `c b (η₁ + η₂)`.
-    pub fn speed(&self) -> f64 {
-        0.5 * self.params.wheel_radius() * self.robot.wheel_speeds.sum()
-    }
-
-    /// rad/s, the yaw rate `c (η₁ − η₂)`.
-    pub fn yaw_rate(&self) -> f64 {
-        self.params.yaw_rate(&self.robot.wheel_speeds)
-    }
-
     /// Move the robot by `offset` (m), e.g. pushed back out of a wall; nothing else changes.
     pub fn translate(&mut self, offset: &Vector2<f64>) {
         self.robot.position += offset;

@@ -274,12 +274,11 @@ fn the_metered_energy_is_what_the_battery_delivers() {
         power > 0.5 && close(energy, power, 1e-3),
         "{energy} J, {power} W"
     );
-    assert!(
-        close(p.speed(), 0.5 * p.params().droop(), 1e-3),
-        "{}",
-        p.speed()
-    );
-    assert!(p.yaw_rate().abs() < 1e-9);
+    // Settled straight: the centre at the drooped command, not turning.
+    let eta = p.robot().wheel_speeds;
+    let speed = 0.5 * p.params().wheel_radius() * eta.sum();
+    assert!(close(speed, 0.5 * p.params().droop(), 1e-3), "{speed}");
+    assert!(p.params().yaw_rate(&eta).abs() < 1e-9);
     // Stopped where it stands, nothing more is drawn.
     p.halt();
     assert_eq!(p.total_current(), 0.0);
