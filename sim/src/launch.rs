@@ -14,19 +14,54 @@ use std::time::{Duration, Instant};
 
 /// A port on 127.0.0.1 free for TCP and for UDP (QUIC) when asked, never the same twice in
 /// this process (two endpoints picked back to back must not collide).
+///
+/// Ports come from below the kernel's ephemeral range: a port from inside it, released until
+/// the child binds it, can meanwhile become the source port of any outgoing connection on the
+/// machine (a child then fails with "address in use"). Below the range only a listener can
+/// take it, and the probe bind sees those.
 pub fn free_port() -> io::Result<u16> {
     static GIVEN: OnceLock<Mutex<HashSet<u16>>> = OnceLock::new();
     let given = GIVEN.get_or_init(|| Mutex::new(HashSet::new()));
-    loop {
-        let port = TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
-        if UdpSocket::bind(("127.0.0.1", port)).is_err() {
-            continue;
-        }
-        let mut g = given.lock().unwrap_or_else(|e| e.into_inner());
-        if g.insert(port) {
+    let range = listening_ports(ephemeral_floor());
+    let span = u32::from(range.end - range.start);
+    // Processes that run side by side (test binaries, a demo) start at different places.
+    let start = std::process::id() % span;
+    let mut g = given.lock().unwrap_or_else(|e| e.into_inner());
+    for k in 0..span {
+        let port = range.start + ((start + k) % span) as u16;
+        if !g.contains(&port) && is_free(port) {
+            g.insert(port);
             return Ok(port);
         }
     }
+    Err(io::Error::new(
+        io::ErrorKind::AddrNotAvailable,
+        format!("no free port on 127.0.0.1 in {range:?}"),
+    ))
+}
+
+/// The first port the kernel hands out to outgoing connections (Linux; 32768, its default,
+/// where the setting cannot be read).
+fn ephemeral_floor() -> u16 {
+    std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(32768)
+}
+
+/// Unprivileged ports below `floor`, clear of the registered low ones; if the ephemeral range
+/// was moved down so far that little is left, the range above it.
+fn listening_ports(floor: u16) -> std::ops::Range<u16> {
+    const LOW: u16 = 20000;
+    if floor >= LOW + 1000 {
+        LOW..floor
+    } else {
+        floor.max(1024)..u16::MAX
+    }
+}
+
+fn is_free(port: u16) -> bool {
+    TcpListener::bind(("127.0.0.1", port)).is_ok() && UdpSocket::bind(("127.0.0.1", port)).is_ok()
 }
 
 /// Where a launched process's standard output goes; its standard error always goes to the log.
@@ -161,6 +196,19 @@ mod tests {
     fn ports_are_never_handed_out_twice() {
         let ports: HashSet<u16> = (0..20).map(|_| free_port().expect("a port")).collect();
         assert_eq!(ports.len(), 20);
+    }
+
+    #[test]
+    fn ports_lie_below_the_ephemeral_range() {
+        let floor = ephemeral_floor();
+        let port = free_port().expect("a port");
+        if floor >= 21000 {
+            assert!((20000..floor).contains(&port), "{port} not below {floor}");
+        }
+        assert!(is_free(port), "{port} handed out but taken");
+        assert_eq!(listening_ports(40000), 20000..40000);
+        assert_eq!(listening_ports(20500), 20500..u16::MAX);
+        assert_eq!(listening_ports(80), 1024..u16::MAX);
     }
 
     #[test]

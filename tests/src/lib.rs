@@ -16,8 +16,10 @@
 //! * **Children die with the test.** [`Child`] kills (SIGKILL) and reaps its process on drop,
 //!   also while a failing test unwinds; every child's stderr goes to a log file whose tail is
 //!   printed when a wait times out.
-//! * **Ports** are allocated per test on 127.0.0.1 ([`free_port`]: bind port 0, read, release;
-//!   a process-wide set never hands out one port twice). Multicast scouting is off everywhere.
+//! * **Ports** are allocated per test on 127.0.0.1 ([`free_port`]: a port below the kernel's
+//!   ephemeral range that binds, released for the child; a process-wide set never hands out one
+//!   port twice). Outgoing connections take their source ports from the ephemeral range, so
+//!   none can take a port between its probe and the child's bind. Multicast scouting is off everywhere.
 //! * **No sleeps to synchronise.** [`wait_until`] polls a condition until a deadline and
 //!   panics with a description (and the children's logs) if it never holds.
 //! * **Observer.** [`Observer`] is a small Zenoh peer in the test process that records every
@@ -63,7 +65,7 @@ pub fn unique(prefix: &str) -> String {
 /// A port on 127.0.0.1 free for TCP and for UDP (QUIC), never the same twice in this process
 /// (the shared launcher's, as the demo picks its ports).
 pub fn free_port() -> u16 {
-    homeward_sim::launch::free_port().expect("bind an ephemeral port on 127.0.0.1")
+    homeward_sim::launch::free_port().expect("a free port on 127.0.0.1 below the ephemeral range")
 }
 
 /// `target/<profile>/`: the parent of the directory holding the running test executable.
