@@ -3,6 +3,7 @@
 
 use homeward_common::agent::{table_5_1_params, Action, Agent, OwnState, PeerView, StepInput};
 use homeward_common::battery::TABLE_5_1;
+use homeward_common::cbf::DrainBound;
 use homeward_common::wire::Phase;
 use homeward_common::Vec2;
 
@@ -110,6 +111,57 @@ fn single_robot_pulled_away_returns_with_a_bounded_margin() {
     assert_eq!(r.state.v_m, r.agent.params().v_m_floor());
     assert!(v_a >= 7.2, "arrived below V_lb");
     assert_eq!(r.state.phase, Phase::Charging);
+}
+
+/// A robot on a pack that drains at a constant `rate` (V/s), not as (5.6) says, pulled away
+/// from the station until it comes back: its voltage on arrival and the least `h_d` seen. Its
+/// speed limit is the return speed, so it cannot make up for a late turn by hurrying home.
+fn linear_pack_sortie(drain_bound: Option<DrainBound>, rate: f64) -> (f64, f64) {
+    let mut params = table_5_1_params(165.0);
+    params.u_max = Some(params.v_r);
+    params.drain_bound = drain_bound;
+    let mut agent = Agent::new("r0", params).expect("valid params");
+    let mut state = OwnState {
+        position: Vec2::new(1.0, 0.0),
+        voltage: 8.1,
+        v_m: 7.5,
+        phase: Phase::Mission,
+    };
+    let mut least_h_d = f64::INFINITY;
+    for _ in 0..100_000 {
+        let out = agent
+            .step(&StepInput {
+                state,
+                peers: &[],
+                u_nom: away(state.position, Vec2::new(2.8, 2.8)) / 3.0,
+                dt: DT,
+                delta_t: None,
+            })
+            .expect("valid input");
+        if out.diagnostics.action != Action::Filtered {
+            return (state.voltage, least_h_d);
+        }
+        least_h_d = least_h_d.min(out.diagnostics.h_drain.unwrap_or(f64::INFINITY));
+        state.position += out.command * DT;
+        state.voltage -= rate * DT;
+        state.v_m = out.v_m;
+        state.phase = out.phase;
+    }
+    panic!("the robot never came back");
+}
+
+#[test]
+fn a_drain_bound_brings_home_a_robot_whose_pack_drains_faster_than_the_model() {
+    // Table 5.1 drains at 1.4 mV/s when full and 0.35 mV/s near V_lb; this pack drains at
+    // 2 mV/s throughout.
+    let rate = 2e-3;
+    let (unbounded, _) = linear_pack_sortie(None, rate);
+    assert!(unbounded < 7.2, "the model alone arrived at {unbounded} V");
+    let bound = DrainBound { rate, sag: 0.0 };
+    let (v, least_h_d) = linear_pack_sortie(Some(bound), rate);
+    // The drain during the control period in which the robot crosses is not priced.
+    assert!(v >= 7.2 - rate * DT, "arrived at {v} V");
+    assert!(least_h_d >= -1e-6, "h_d fell to {least_h_d}");
 }
 
 #[test]
@@ -537,4 +589,45 @@ mod invariants {
         assert!(ob.eta < 0.0, "b is treated as later: V_m falls {ob:?}");
         assert!(oa.diagnostics.h_c.is_finite());
     }
+}
+
+#[test]
+fn the_drain_bound_reads_the_lower_of_the_raw_voltage_and_the_estimate() {
+    use homeward_common::agent::Reserve;
+    let mut params = table_5_1_params(165.0);
+    params.drain_bound = Some(DrainBound {
+        rate: 1e-3,
+        sag: 0.0,
+    });
+    let battery = params.battery;
+    let mut agent = Agent::new("r0", params).expect("valid params");
+    let input = StepInput {
+        state: OwnState {
+            position: Vec2::new(2.0, 0.0),
+            voltage: 7.8,
+            v_m: 7.5,
+            phase: Phase::Mission,
+        },
+        peers: &[],
+        u_nom: Vec2::zeros(),
+        dt: DT,
+        delta_t: None,
+    };
+    let mut h_drain = |reserve: Option<Reserve>| {
+        agent.set_reserve(reserve).expect("valid reserve");
+        let out = agent.step(&input).expect("valid input");
+        out.diagnostics.h_drain.expect("a bound is set")
+    };
+    let raw = h_drain(None);
+    let with = |measured| {
+        Some(Reserve {
+            battery,
+            voltage_margin: 0.01,
+            measured: Some(measured),
+        })
+    };
+    // An estimate that lags above the pack: the raw 7.75 V counts.
+    assert!((raw - h_drain(with(7.75)) - 0.05).abs() < 1e-9);
+    // A raw reading above the estimate: the estimate less its margin, 7.79 V.
+    assert!((raw - h_drain(with(7.9)) - 0.01).abs() < 1e-9);
 }

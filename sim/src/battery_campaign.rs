@@ -32,6 +32,15 @@ pub struct Condition {
 pub const DRIVE_CAPACITY_SCALE: f64 = 0.5;
 /// m, the `drive` condition's handle distance (Figure A.2's).
 pub const DRIVE_HANDLE: f64 = 0.1;
+/// A, the `drive_limited` condition's current limit `I_max` (A.10): each wheel's driver at
+/// most `I_max/√2` = 0.35 A, about six times what a wheel draws cruising at the random walk's
+/// 0.3 m/s, so the limit shapes only the starts and the turns.
+pub const DRIVE_CURRENT_LIMIT: f64 = 0.5;
+
+const DRIVE: DriveSettings = DriveSettings {
+    capacity_scale: DRIVE_CAPACITY_SCALE,
+    ..DriveSettings::APPENDIX_A
+};
 
 const NONE: TruthConfig = TruthConfig::EXACT;
 
@@ -42,7 +51,7 @@ const SPREAD_5: TruthConfig = TruthConfig {
 };
 
 /// The conditions, in the order the report lists them.
-pub const CONDITIONS: [Condition; 10] = [
+pub const CONDITIONS: [Condition; 11] = [
     Condition {
         name: "exact",
         truth: NONE,
@@ -129,9 +138,18 @@ pub const CONDITIONS: [Condition; 10] = [
         spacing_claimed: false,
         body: Some(Kinematics::DifferentialDrive {
             handle: DRIVE_HANDLE,
+            plant: DRIVE,
+        }),
+    },
+    Condition {
+        name: "drive_limited",
+        truth: NONE,
+        spacing_claimed: false,
+        body: Some(Kinematics::DifferentialDrive {
+            handle: DRIVE_HANDLE,
             plant: DriveSettings {
-                capacity_scale: DRIVE_CAPACITY_SCALE,
-                ..DriveSettings::APPENDIX_A
+                current_limit: Some(DRIVE_CURRENT_LIMIT),
+                ..DRIVE
             },
         }),
     },
@@ -171,6 +189,10 @@ pub fn cell(
     s.truth = condition.truth;
     if let Some(body) = condition.body {
         s.body.kinematics = body;
+        // An operator whose drivers limit the current sets the bound that limit gives.
+        if let Kinematics::DifferentialDrive { plant, .. } = body {
+            s.agent.drain_bound = plant.drain_bound(s.agent.u_max, s.agent.v_r);
+        }
     }
     s.estimator.enabled = estimator;
     s.delta_t_true_share = share;
@@ -187,7 +209,7 @@ mod tests {
     #[test]
     fn the_drive_condition_runs_only_when_named_and_sets_the_body() {
         assert!(select(&[]).iter().all(|c| c.body.is_none()));
-        assert_eq!(select(&[]).len(), CONDITIONS.len() - 1);
+        assert_eq!(select(&[]).len(), CONDITIONS.len() - 2);
         let drive = select(&["drive".to_string()]);
         assert_eq!(drive.len(), 1);
         let base = Scenario::built_in("random_walk").expect("built in");
@@ -201,5 +223,24 @@ mod tests {
             (DRIVE_HANDLE, DRIVE_CAPACITY_SCALE)
         );
         assert!(s.estimator.enabled && !drive[0].spacing_claimed);
+        assert_eq!((plant.current_limit, s.agent.drain_bound), (None, None));
+    }
+
+    #[test]
+    fn the_limited_drive_gives_its_agents_the_bound_of_its_limit() {
+        let limited = select(&["drive_limited".to_string()]);
+        let base = Scenario::built_in("random_walk").expect("built in");
+        let s = cell(&base, limited[0], false, 0.95, 3).expect("valid");
+        let Kinematics::DifferentialDrive { plant, .. } = s.body.kinematics else {
+            panic!("{:?}", s.body.kinematics);
+        };
+        assert_eq!(plant.current_limit, Some(DRIVE_CURRENT_LIMIT));
+        let bound = s.agent.drain_bound.expect("set from the limit");
+        // √2 · 0.5 A out of (820 + 40.74) F / 2.
+        assert!(
+            (bound.rate - 0.5 * 2f64.sqrt() / 430.37).abs() < 1e-9,
+            "{bound:?}"
+        );
+        assert_eq!(s.agent_params().expect("valid").drain_bound, Some(bound));
     }
 }

@@ -11,7 +11,7 @@ use homeward_common::battery::{DischargeOverrides, TABLE_5_1, TABLE_5_2};
 use homeward_common::capacity::{
     CapacityError, ExponentialCapacity, HeterogeneousCapacity, RobotDischarge, Verdict,
 };
-use homeward_common::cbf::ChargingStation;
+use homeward_common::cbf::{ChargingStation, DrainBound};
 use homeward_common::check::{non_negative, positive, ValueError};
 use homeward_common::estimator::EstimatorSettings;
 use homeward_common::ids::RobotId;
@@ -87,6 +87,9 @@ pub struct AgentConfig {
     pub tie_floor: f64,
     /// V, charged once `V ≥ V0 − charged_tolerance`. Default 0.001.
     pub charged_tolerance: f64,
+    /// `{ rate = V/s, sag = V }`: the drain bound's energy row (`AgentParams::drain_bound`).
+    /// Unset (default): none.
+    pub drain_bound: Option<DrainBound>,
 }
 
 impl Default for AgentConfig {
@@ -99,6 +102,7 @@ impl Default for AgentConfig {
             gains: Gains::default(),
             tie_floor: 1e-3,
             charged_tolerance: 1e-3,
+            drain_bound: None,
         }
     }
 }
@@ -416,6 +420,7 @@ impl Scenario {
             gains: a.gains,
             tie_floor: a.tie_floor,
             charged_tolerance: a.charged_tolerance,
+            drain_bound: a.drain_bound,
         };
         p.validate()?;
         Ok(p)

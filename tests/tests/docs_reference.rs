@@ -369,7 +369,12 @@ fn the_fw2_page_documents_every_path_setting_reserve_field_and_counter() {
 fn the_drive_page_documents_every_plant_setting_and_maze_body() {
     use homeward_sim::drive::settings::DriveSettings;
     let text = page("drive.md");
-    let settings = keys(serde_json::to_value(DriveSettings::default()).expect("json"));
+    // An optional setting is written only when set.
+    let all = DriveSettings {
+        current_limit: Some(1.0),
+        ..DriveSettings::default()
+    };
+    let settings = keys(serde_json::to_value(all).expect("json"));
     let mut gaps: Vec<String> = missing(&text, settings.iter().map(String::as_str))
         .into_iter()
         .map(String::from)

@@ -9,6 +9,7 @@ use homeward_common::access::{rules_for, AccessSettings};
 use homeward_common::agent::{AgentParams, Gains};
 pub use homeward_common::battery::BatterySettings;
 use homeward_common::battery::{ExponentialBattery, TABLE_5_1};
+use homeward_common::cbf::DrainBound;
 use homeward_common::check::{loop_rate, non_negative, positive, ValueError};
 use homeward_common::estimator::power::PowerFitSettings;
 use homeward_common::estimator::EstimatorSettings;
@@ -316,6 +317,10 @@ pub struct ModelSettings {
     pub tie_floor: f64,
     /// V, charged once `V ≥ V0 − charged_tolerance`. Default 0.001.
     pub charged_tolerance: f64,
+    /// `{ rate = V/s, sag = V }`: a second energy row for a pack that drains with its motor
+    /// current (Appendix A's (A.18)), from the current limit of the motor drivers. Unset
+    /// (default): the model's row alone.
+    pub drain_bound: Option<DrainBound>,
     /// V, initial `V_m`. Unset (default): scheduled by `fleet_index` of `fleet_size` so that
     /// first arrivals from a full battery are `δ_t,cr` apart (Remark 4, Proposition 1; see
     /// `AgentParams::initial_v_m`).
@@ -339,6 +344,7 @@ impl Default for ModelSettings {
             gains: Gains::default(),
             tie_floor: 1e-3,
             charged_tolerance: 1e-3,
+            drain_bound: None,
             initial_v_m: None,
             fleet_index: 0,
             fleet_size: 1,
@@ -372,6 +378,7 @@ impl AgentConfig {
             gains: m.gains,
             tie_floor: m.tie_floor,
             charged_tolerance: m.charged_tolerance,
+            drain_bound: m.drain_bound,
         };
         p.validate().map_err(|e| {
             // The core names its parameters without the section; add it.
@@ -537,6 +544,12 @@ impl Validate for AgentConfig {
             return Err(ConfigError::invalid(
                 "estimator.enabled",
                 "the estimator fits FW1's voltage model: it needs mode = \"voltage\"".to_owned(),
+            ));
+        }
+        if self.model.drain_bound.is_some() && self.mode != Mode::Voltage {
+            return Err(ConfigError::invalid(
+                "model.drain_bound",
+                "the drain bound is a row of FW1's filter: it needs mode = \"voltage\"".to_owned(),
             ));
         }
         let c = &self.control;

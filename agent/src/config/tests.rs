@@ -165,3 +165,24 @@ fn linear_initial_e_min_is_scheduled_by_fleet_index_and_printed() {
     let back: AgentConfig = toml::from_str(&text).expect("parses");
     assert_eq!(back, r);
 }
+
+#[test]
+fn a_drain_bound_reaches_the_filter_and_bad_ones_are_named() {
+    let c: AgentConfig =
+        toml::from_str("[model]\ndrain_bound = { rate = 0.0016, sag = 0.008 }").expect("parses");
+    c.validate().expect("valid");
+    let bound = c.agent_params().expect("valid").drain_bound.expect("set");
+    assert_eq!((bound.rate, bound.sag), (0.0016, 0.008));
+    let bad: AgentConfig =
+        toml::from_str("[model]\ndrain_bound = { rate = -1.0, sag = 0.0 }").expect("parses");
+    let e = bad.agent_params().expect_err("negative rate").to_string();
+    assert!(e.contains("drain_bound.rate"), "{e}");
+    let e = load_sets(&[
+        "mode=path",
+        "model.drain_bound.rate=0.001",
+        "model.drain_bound.sag=0",
+    ])
+    .expect_err("not FW1");
+    assert!(e.to_string().contains("model.drain_bound"), "{e}");
+    assert!(toml::from_str::<AgentConfig>("[model]\ndrain_bound = { rate = 0.001 }").is_err());
+}

@@ -122,6 +122,9 @@ pub struct Diagnostics {
     pub distance: f64,
     /// `h_s`; `None` inside the station.
     pub h_s: Option<f64>,
+    /// The drain bound's `h_d` (A.18), when one is set; `None` inside the station.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub h_drain: Option<f64>,
     /// `h_L`, `h_U`.
     pub h_l: f64,
     pub h_u: f64,
@@ -150,10 +153,12 @@ pub struct Diagnostics {
     pub arrival_voltage: Option<f64>,
 }
 
-/// The barriers of one step outside the station: `h_s` (5.7), `h_L` (5.28), `h_U`.
+/// The barriers of one step outside the station: `h_s` (5.7), `h_L` (5.28), `h_U`, and the
+/// drain bound's `h_d` (A.18) when one is set.
 #[derive(Debug, Clone, Copy)]
 struct Barriers {
     energy: Barrier,
+    drain: Option<Barrier>,
     lower: Barrier,
     upper: Barrier,
 }
@@ -191,6 +196,10 @@ pub struct Reserve {
     pub battery: ExponentialBattery,
     /// V, subtracted from the (estimated) voltage: the bound the estimate is known within.
     pub voltage_margin: f64,
+    /// V, the raw reading the estimate came from. The drain bound takes the lower of it and
+    /// the estimate less its margin: the bound is on the pack's measured voltage, and an
+    /// estimate that follows a model of another shape can lag above it (docs/drive.md).
+    pub measured: Option<f64>,
 }
 
 /// The FW1 safety layer of one robot, with reusable scratch space.
@@ -333,6 +342,7 @@ impl Agent {
         self.reserve.unwrap_or(Reserve {
             battery: self.params.battery,
             voltage_margin: 0.0,
+            measured: None,
         })
     }
 
@@ -382,6 +392,7 @@ impl Agent {
         let battery = p.battery;
         let reserve = self.reserve();
         let v_safe = s.voltage - reserve.voltage_margin;
+        let v_drain = reserve.measured.map_or(v_safe, |m| m.min(v_safe));
         let own_t_a = battery.arrival_time(s.voltage, s.v_m);
         let b = Barriers {
             energy: energy_barrier(
@@ -392,6 +403,10 @@ impl Agent {
                 v_safe,
                 s.v_m,
             )?,
+            drain: p
+                .drain_bound
+                .map(|d| d.barrier(&p.station, p.v_r, s.position, v_drain, s.v_m))
+                .transpose()?,
             lower: lower_bound_barrier(s.v_m, p.v_m_floor(), p.gains.k_p),
             upper: upper_bound_barrier(s.v_m, p.v_m_max, p.gains.k_p),
         };
@@ -401,10 +416,14 @@ impl Agent {
         // only, so the fastest straight return brings it home with the most charge left.
         // Short of the conservative bound only, the QP's recovering barrier decides.
         let shortfall = p.v_lb - arrival_voltage(&reserve.battery, p, v_safe, distance, p.v_r);
+        // The same test under the drain bound, when one is set.
+        let drain_shortfall = p.drain_bound.map_or(f64::NEG_INFINITY, |d| {
+            p.v_lb - d.arrival_voltage(&p.station, v_drain, distance, p.v_r)
+        });
         let delta_t = input.delta_t.unwrap_or(p.delta_t) * (1.0 + self.spacing_guard);
         let assembly = self.assemble(input, own_t_a, delta_t, &b);
         let ret = self.fallback_point(s.position, &b.lower);
-        let out = if shortfall > 0.0 {
+        let out = if shortfall.max(drain_shortfall) > 0.0 {
             FilterOutcome {
                 z: ret,
                 resolution: Resolution::Fallback {
@@ -517,6 +536,15 @@ impl Agent {
             class: RowClass::Energy,
             stages: EVERY_STAGE,
         });
+        // The drain bound is energy too: in every stage.
+        if let Some(d) = &b.drain {
+            self.rows.push(Row {
+                a: d.gain,
+                rhs: d.rhs(g.beta_s),
+                class: RowClass::DriveVoltage,
+                stages: EVERY_STAGE,
+            });
+        }
         let mut a = Assembly {
             comp,
             eta_range: (f64::NEG_INFINITY, f64::INFINITY),
@@ -629,11 +657,14 @@ impl Agent {
             Resolution::Relaxed { .. } => Relaxation::UpperGuard,
             _ => Relaxation::None,
         };
-        let energy_row = self.rows[0];
         let energy_binding = match out.resolution {
             Resolution::PassedThrough => false,
             Resolution::Fallback { .. } => true,
-            _ => energy_row.slack(&out.z) <= 1e-7 * (1.0 + energy_row.rhs.abs()),
+            _ => self
+                .rows
+                .iter()
+                .filter(|r| matches!(r.class, RowClass::Energy | RowClass::DriveVoltage))
+                .any(|r| r.slack(&out.z) <= 1e-7 * (1.0 + r.rhs.abs())),
         };
         let phase = if s.phase == Phase::Returning || energy_binding {
             Phase::Returning
@@ -654,6 +685,7 @@ impl Agent {
                 action: Action::Filtered,
                 distance,
                 h_s: Some(energy.h),
+                h_drain: b.drain.map(|d| d.h),
                 h_l: lower.h,
                 h_u: upper.h,
                 h_c: a.comp.h,
@@ -673,7 +705,11 @@ impl Agent {
                 arrival_voltage: matches!(out.resolution, Resolution::Fallback { .. }).then(|| {
                     let (r, speed) = (self.reserve(), p.fallback_speed());
                     let v_safe = s.voltage - r.voltage_margin;
-                    arrival_voltage(&r.battery, p, v_safe, distance, speed)
+                    let v_drain = r.measured.map_or(v_safe, |m| m.min(v_safe));
+                    let by_bound = p.drain_bound.map_or(f64::INFINITY, |d| {
+                        d.arrival_voltage(&p.station, v_drain, distance, speed)
+                    });
+                    arrival_voltage(&r.battery, p, v_safe, distance, speed).min(by_bound)
                 }),
             },
         }
@@ -707,6 +743,7 @@ impl Agent {
                 action,
                 distance,
                 h_s: None,
+                h_drain: None,
                 h_l: lower.h,
                 h_u: upper.h,
                 h_c: lower.h.min(upper.h),

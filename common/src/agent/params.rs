@@ -4,7 +4,7 @@
 use super::arrival_voltage;
 use crate::battery::TABLE_5_1;
 use crate::battery::{BatteryError, ExponentialBattery};
-use crate::cbf::{CbfError, ChargingStation};
+use crate::cbf::{CbfError, ChargingStation, DrainBound};
 use crate::check::{finite, non_negative, positive, ValueError};
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
@@ -69,6 +69,9 @@ pub struct AgentParams {
     pub tie_floor: f64,
     /// V, the charge is complete once `V ≥ V0 − charged_tolerance`.
     pub charged_tolerance: f64,
+    /// A second energy row `h_d` (A.18) for packs that drain with their current rather than
+    /// as (5.6) says; `None` (the thesis): the model's row alone.
+    pub drain_bound: Option<DrainBound>,
 }
 
 /// Why a configuration or an input was refused.
@@ -129,6 +132,19 @@ impl AgentParams {
         positive("gains.w_eta", g.w_eta)?;
         positive("tie_floor", self.tie_floor)?;
         positive("charged_tolerance", self.charged_tolerance)?;
+        if let Some(d) = self.drain_bound {
+            d.validate()?;
+            // A full robot at the region's edge must start inside the bound's safe set.
+            let room = self.battery.v0() - self.v_m_floor();
+            if d.sag >= room {
+                return Err(StepError::OutOfRange {
+                    name: "drain_bound.sag",
+                    value: d.sag,
+                    lo: 0.0,
+                    hi: room,
+                });
+            }
+        }
         Ok(())
     }
 
@@ -206,5 +222,6 @@ pub fn table_5_1_params(delta_t: f64) -> AgentParams {
         gains: Gains::default(),
         tie_floor: 1e-3,
         charged_tolerance: 1e-3,
+        drain_bound: None,
     }
 }

@@ -75,6 +75,68 @@ pub fn energy_barrier(
     })
 }
 
+/// A bound on how fast the robot can drain its pack, for packs the exponential model (5.6)
+/// does not describe (a motor-driven pack drains with its current, fastest where the robot
+/// turns and accelerates). With a current limit `I_t ≤ I_max` the terminal voltage falls at
+/// most at `rate ≈ I_max/C` and sags at most by the pack's resistance times `I_max` (Appendix
+/// A, (A.16)–(A.17)); the barrier is (A.18)'s:
+/// `h_d = V − V_m − sag − (rate/v_r)(D − δ)`, with the worst drift `−rate` (A.20).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DrainBound {
+    /// V/s, the fastest the (unloaded) pack voltage can fall.
+    pub rate: f64,
+    /// V, kept for what the rate does not see: the terminal sag at the current limit and the
+    /// drain while the body turns to the command.
+    pub sag: f64,
+}
+
+impl DrainBound {
+    /// `rate > 0` and `sag ≥ 0`, both finite; the error names the field.
+    pub fn validate(&self) -> Result<(), crate::check::ValueError> {
+        positive("drain_bound.rate", self.rate)?;
+        crate::check::non_negative("drain_bound.sag", self.sag)?;
+        Ok(())
+    }
+
+    /// V, the lowest voltage this bound allows on reaching the region's edge from distance
+    /// `d` at `speed`.
+    pub fn arrival_voltage(
+        &self,
+        station: &ChargingStation,
+        voltage: f64,
+        d: f64,
+        speed: f64,
+    ) -> f64 {
+        voltage - self.sag - self.rate * (d - station.radius).max(0.0) / speed
+    }
+
+    /// `h_d` (A.18) and its Lie derivatives along `z = [u, η]`:
+    /// `ḣ_d ≥ −rate − η − (rate/v_r)(x − x_c)ᵀ/D · u` (A.20).
+    pub fn barrier(
+        &self,
+        station: &ChargingStation,
+        v_r: f64,
+        x: Vec2,
+        voltage: f64,
+        v_m: f64,
+    ) -> Result<Barrier, CbfError> {
+        finite("position.x", x.x)?;
+        finite("position.y", x.y)?;
+        positive("v_r", v_r)?;
+        let d = station.distance(x);
+        let n = station
+            .outward(x)
+            .ok_or(CbfError::ZeroDistance { distance: d })?;
+        let slope = self.rate / v_r;
+        Ok(Barrier {
+            h: voltage - v_m - self.sag - slope * (d - station.radius),
+            drift: -self.rate,
+            gain: [-slope * n.x, -slope * n.y, -1.0],
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -127,5 +189,36 @@ mod tests {
                 ..
             }))
         ));
+    }
+
+    #[test]
+    fn the_drain_bound_prices_the_straight_return_at_its_rate() {
+        let (_, s) = setup();
+        let bound = DrainBound {
+            rate: 2e-3,
+            sag: 5e-3,
+        };
+        let (x, v, v_m, v_r) = (Vec2::new(3.0, 4.0), 7.8, 7.3, 0.1);
+        let b = bound.barrier(&s, v_r, x, v, v_m).expect("valid");
+        // 4.7 m to the edge at 0.1 m/s is 47 s at 2 mV/s.
+        assert!((b.h - (0.5 - 5e-3 - 0.094)).abs() < 1e-12);
+        assert!((bound.arrival_voltage(&s, v, 5.0, v_r) - v_m - b.h).abs() < 1e-12);
+        // The straight return at v_r with V falling at the rate keeps h_d constant.
+        let u = s.straight_return(x, v_r);
+        let h_dot = b.drift + b.gain[0] * u.x + b.gain[1] * u.y;
+        assert!(h_dot.abs() < 1e-15, "{h_dot}");
+        assert_eq!(b.gain[2], -1.0);
+        assert!(DrainBound {
+            rate: 0.0,
+            sag: 0.0
+        }
+        .validate()
+        .is_err());
+        assert!(DrainBound {
+            rate: 1e-3,
+            sag: -1e-3
+        }
+        .validate()
+        .is_err());
     }
 }

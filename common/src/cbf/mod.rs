@@ -11,7 +11,7 @@ pub use coordination::{
     compose, lower_bound_barrier, pair_barrier, shared_slack, upper_bound_barrier, Composition,
     TieBreak,
 };
-pub use energy::{energy_barrier, ChargingStation};
+pub use energy::{energy_barrier, ChargingStation, DrainBound};
 
 use crate::check::ValueError;
 

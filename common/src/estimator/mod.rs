@@ -359,13 +359,14 @@ impl BatteryEstimator {
         self.conservative
     }
 
-    fn reading(&self, voltage: f64, voltage_margin: f64) -> Reading {
+    fn reading(&self, voltage: f64, voltage_margin: f64, measured: Option<f64>) -> Reading {
         Reading {
             voltage,
             model: self.best,
             reserve: Reserve {
                 battery: self.conservative,
                 voltage_margin,
+                measured,
             },
         }
     }
@@ -400,13 +401,13 @@ impl BatteryEstimator {
             }
             self.discharging = false;
             self.last = None;
-            return self.reading(measured, 0.0);
+            return self.reading(measured, 0.0, Some(measured));
         }
         self.discharging = true;
         if !(measured.is_finite() && load.is_finite() && dt.is_finite() && dt >= 0.0) {
             self.counters.invalid += 1;
             let (v, margin) = self.last.unwrap_or((measured, 0.0));
-            return self.reading(v, margin);
+            return self.reading(v, margin, None);
         }
         let load = load.abs();
         self.counters.samples += 1;
@@ -442,7 +443,7 @@ impl BatteryEstimator {
         let (v, sd) = self.filter.estimate().expect("the filter has a state");
         let margin = self.settings.bound_sigmas * sd;
         self.last = Some((v, margin));
-        self.reading(v, margin)
+        self.reading(v, margin, Some(measured))
     }
 
     /// How much faster (relative) than its evidence says the pack is assumed to discharge

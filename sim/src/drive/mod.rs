@@ -79,6 +79,8 @@ pub struct DrivePlant {
     battery: BatteryState,
     /// A, drawn besides the motors ([`settings::DriveSettings::idle_current`]; 0 in (A.6)).
     idle_current: f64,
+    /// A, each wheel driver's limit `I_max/√2` ([`settings::DriveSettings::current_limit`]).
+    wheel_current_limit: Option<f64>,
     /// s, time since the start.
     time: f64,
 }
@@ -102,6 +104,7 @@ impl DrivePlant {
             robot,
             battery,
             idle_current: 0.0,
+            wheel_current_limit: None,
             time: 0.0,
         })
     }
@@ -122,6 +125,7 @@ impl DrivePlant {
             battery,
         )?;
         plant.idle_current = settings.idle_current;
+        plant.wheel_current_limit = settings.current_limit.map(|i| i / std::f64::consts::SQRT_2);
         Ok(plant)
     }
 
@@ -186,7 +190,8 @@ impl DrivePlant {
     /// V, the armature voltages (A.4) the loop applies now for the command `u` (m/s).
     pub fn armature_voltage(&self, u: &Vector2<f64>) -> Vector2<f64> {
         let demand = motor::wheel_speed_demand(&self.params, self.robot.heading, self.handle, u);
-        motor::armature_voltage(&self.params, &self.robot.wheel_speeds, &demand)
+        let volts = motor::armature_voltage(&self.params, &self.robot.wheel_speeds, &demand);
+        self.limited(&self.robot, volts)
     }
 
     /// Advance by `dt` (s) under the single-integrator command `u` (m/s) of the handle point.
@@ -254,6 +259,22 @@ impl DrivePlant {
         self.battery = BatteryState::charged(volts);
     }
 
+    /// The armature voltages a current-limited driver applies: within `K_w η ± R I_lim`, where
+    /// `L İ = V − K_w η − R I` cannot push `|I|` past `I_lim` (A.3).
+    fn limited(&self, robot: &RobotState, volts: Vector2<f64>) -> Vector2<f64> {
+        let Some(limit) = self.wheel_current_limit else {
+            return volts;
+        };
+        let p = &self.params;
+        volts.zip_map(&robot.wheel_speeds, |v, eta| {
+            let back_emf = p.k_w * eta;
+            v.clamp(
+                back_emf - p.resistance * limit,
+                back_emf + p.resistance * limit,
+            )
+        })
+    }
+
     fn vector(&self) -> PlantVector {
         let mut x = PlantVector::zeros();
         x.fixed_rows_mut::<9>(0).copy_from(&self.robot.to_vector());
@@ -266,7 +287,10 @@ impl DrivePlant {
         let robot = RobotState::from_vector(&RobotVector::from(x.fixed_rows::<9>(0)));
         let battery = BatteryState::from_vector(&Vector2::new(x[9], x[10]));
         let demand = motor::wheel_speed_demand(&self.params, robot.heading, self.handle, u);
-        let volts = motor::armature_voltage(&self.params, &robot.wheel_speeds, &demand);
+        let volts = self.limited(
+            &robot,
+            motor::armature_voltage(&self.params, &robot.wheel_speeds, &demand),
+        );
         let robot_dot =
             motor::robot_rates(&self.params, &robot, &volts).ok_or(DriveError::Singular)?;
         let battery_dot = battery.rates(

@@ -6,12 +6,17 @@ use serde::{Deserialize, Serialize};
 use super::battery::TwoCapacitorParams;
 use super::motor::{DriveParams, CHOSEN_INDUCTANCE, CHOSEN_K_P, CHOSEN_VISCOUS_FRICTION};
 use super::DriveError;
+use homeward_common::cbf::DrainBound;
 use homeward_common::check::{non_negative, positive};
 use homeward_common::power::UnicyclePower;
 
 /// rad/s, the turn rate up to which [`DriveSettings::steady_power_surface`] is taken as valid:
 /// the maze's handle map's turn limit.
 pub const DRIVE_SURFACE_OMEGA_MAX: f64 = 2.5;
+
+/// s, how long [`DriveSettings::drain_bound`] allows the body to take to follow a new
+/// command: about twice the wheel loop's turning time constant (0.48 s with the chosen `K_p`).
+pub const DRAIN_RESPONSE_TIME: f64 = 1.0;
 
 /// `[body] kinematics = { type = "differential_drive", handle = ℓ, plant = { … } }`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -30,6 +35,10 @@ pub struct DriveSettings {
     pub k_p: f64,
     /// H, the armature inductance `L`. Default 0.01; the integration step follows `L/R`.
     pub inductance: f64,
+    /// A, the motor drivers' current limit `I_max` of (A.10): each wheel's driver holds
+    /// `|I_k| ≤ I_max/√2` by lowering its armature voltage. Unset (default, as (A.4)): none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub current_limit: Option<f64>,
 }
 
 impl Default for DriveSettings {
@@ -46,6 +55,7 @@ impl DriveSettings {
         viscous: CHOSEN_VISCOUS_FRICTION,
         k_p: CHOSEN_K_P,
         inductance: CHOSEN_INDUCTANCE,
+        current_limit: None,
     };
 
     /// Table A.1 with these settings.
@@ -94,6 +104,22 @@ impl DriveSettings {
         })
     }
 
+    /// The drain bound an agent on this plant may use (`None` without a current limit): the
+    /// pack delivers at most `I_t = √2 I_max + I_idle`, so its dominant mode falls at most at
+    /// `I_t/(C_b + C_c)` ((A.16)–(A.17)); `sag` keeps the terminal sag `|D_v| I_t` and the
+    /// drain over [`DRAIN_RESPONSE_TIME`] while the body turns to the command, in which the
+    /// robot may still move away from the station at `u_max` instead of closing at `v_r`.
+    pub fn drain_bound(&self, u_max: f64, v_r: f64) -> Option<DrainBound> {
+        let b = self.battery();
+        let i_t = std::f64::consts::SQRT_2 * self.current_limit? + self.idle_current;
+        let rate = i_t / (b.c_b + b.c_c);
+        let response = rate * (1.0 + u_max / v_r) * DRAIN_RESPONSE_TIME;
+        Some(DrainBound {
+            rate,
+            sag: -b.d_v() * i_t + response,
+        })
+    }
+
     /// Every setting in range, naming the bad one.
     pub fn validate(&self) -> Result<(), DriveError> {
         positive("plant.capacity_scale", self.capacity_scale)?;
@@ -101,6 +127,9 @@ impl DriveSettings {
         positive("plant.viscous", self.viscous)?;
         positive("plant.k_p", self.k_p)?;
         positive("plant.inductance", self.inductance)?;
+        if let Some(i) = self.current_limit {
+            positive("plant.current_limit", i)?;
+        }
         self.params().validate()?;
         self.battery().validate()
     }

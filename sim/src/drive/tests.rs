@@ -314,3 +314,77 @@ fn a_small_pack_sets_a_finer_step() {
         1e-12
     ));
 }
+
+#[test]
+fn a_current_limited_driver_holds_its_limit_and_so_the_drain_bound() {
+    use super::settings::DriveSettings;
+    let limited = DriveSettings {
+        capacity_scale: 0.5,
+        current_limit: Some(0.5),
+        ..DriveSettings::APPENDIX_A
+    };
+    let (u_max, v_r) = (0.3, 0.1);
+    let bound = limited
+        .drain_bound(u_max, v_r)
+        .expect("a limit gives a bound");
+    assert!(DriveSettings::APPENDIX_A.drain_bound(u_max, v_r).is_none());
+    let at_rest = RobotState::at_rest(Vector2::zeros(), 0.0);
+    let mut free = DrivePlant::from_settings(
+        &DriveSettings {
+            current_limit: None,
+            ..limited
+        },
+        0.1,
+        at_rest,
+        BatteryState::charged(8.1),
+    )
+    .expect("valid");
+    let mut p = DrivePlant::from_settings(&limited, 0.1, at_rest, BatteryState::charged(8.1))
+        .expect("valid");
+    // A start, a reversal and a spin: the commands that draw the most.
+    let wheel_limit = 0.5 / std::f64::consts::SQRT_2;
+    let (v_start, mut peak, mut free_peak) = (p.output_voltage(), 0.0f64, 0.0f64);
+    let dt = 0.01;
+    for (k, u) in [
+        Vector2::new(0.3, 0.0),
+        Vector2::new(-0.3, 0.0),
+        Vector2::new(0.0, 0.3),
+    ]
+    .iter()
+    .enumerate()
+    {
+        for _ in 0..300 {
+            p.advance(u, dt).expect("limited");
+            free.advance(u, dt).expect("free");
+            peak = peak.max(p.robot().currents.abs().max());
+            free_peak = free_peak.max(free.robot().currents.abs().max());
+        }
+        // Over each 3 s the terminal stays above what the bound allows.
+        let t = 3.0 * (k + 1) as f64;
+        let floor = v_start - bound.sag - bound.rate * t;
+        assert!(
+            p.output_voltage() >= floor,
+            "{} V below {floor} V",
+            p.output_voltage()
+        );
+    }
+    assert!(peak <= wheel_limit * (1.0 + 1e-3), "a wheel drew {peak} A");
+    assert!(
+        free_peak > 2.0 * wheel_limit,
+        "the free drive drew only {free_peak} A"
+    );
+    // The limit only slows the starts: the limited robot still got going.
+    assert!(
+        p.robot().wheel_speeds.norm() > 0.5,
+        "{:?}",
+        p.robot().wheel_speeds
+    );
+    let e = DriveSettings {
+        current_limit: Some(0.0),
+        ..limited
+    }
+    .validate()
+    .expect_err("refused")
+    .to_string();
+    assert!(e.contains("plant.current_limit"), "{e}");
+}
