@@ -387,7 +387,14 @@ mod tests {
     /// Arrivals of a run, checked against the chapter's guarantees: no `E` below `E_lb`, one
     /// robot at a time in the region, consecutive arrivals at least `δ_t − tol` apart.
     fn assert_guarantees(s: &LinearSummary, tol: f64) {
-        assert!(s.min_e >= s.e_lb, "min E {} < E_lb {}", s.min_e, s.e_lb);
+        // E moves on a grid of k_e dt and k_ch dt; a robot that lands on E_lb exactly can read
+        // 1e-11 V below it after thousands of float additions.
+        assert!(
+            s.min_e >= s.e_lb - 1e-9,
+            "min E {} < E_lb {}",
+            s.min_e,
+            s.e_lb
+        );
         assert!(s.min_e_min >= s.e_lb, "min E_min {}", s.min_e_min);
         assert_eq!(s.overlap_steps, 0);
         assert!(s.visits.len() >= 7, "{} visits", s.visits.len());
@@ -415,6 +422,25 @@ mod tests {
         }
         assert_eq!(series.voltage.len(), 7);
         assert!(!series.time.is_empty());
+    }
+
+    /// Seeds 1 and 2 over 2000 s: later cycles, where before the pass (a robot pinned at
+    /// `Ē_m` moving behind a peer that cannot move later) the least gap fell to 7.45 s and
+    /// 9.7 s, and where a rising `E_min` outran `h_s` (824 and 184 fallbacks).
+    #[test]
+    fn later_cycles_of_other_seeds_keep_the_guarantees() {
+        let runs = [
+            (Kinematics::SingleIntegrator, 1),
+            (Kinematics::Unicycle { handle: 0.05 }, 2),
+        ];
+        for (kinematics, seed) in runs {
+            let run = LinearRun::section_4_5_1(kinematics, 2000.0, seed);
+            let (s, _) = simulate(&run).expect("valid run");
+            assert_guarantees(&s, 0.5);
+            assert!(s.visits.len() >= 60, "{} visits", s.visits.len());
+            assert!(s.max_e <= s.e_max, "max E {}", s.max_e);
+            assert_eq!(s.fallbacks, 0, "seed {seed}");
+        }
     }
 
     #[test]

@@ -110,6 +110,7 @@ impl LinearMode {
         let (choice, peer, h_choice) = match o.map(|o| &o.choice) {
             Some(Choice::Pair { peer, h }) => (Some("pair"), Some(peer.clone()), Some(*h)),
             Some(Choice::LowerBound { h }) => (Some("lower_bound"), None, Some(*h)),
+            Some(Choice::Pass { peer, h }) => (Some("pass"), Some(peer.clone()), Some(*h)),
             None => (None, None, None),
         };
         Some(LinearView {

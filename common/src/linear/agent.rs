@@ -1,13 +1,14 @@
 //! One robot's chapter-4 step: Algorithm 1 picks `η`, then the motion rows of (4.53) pick `u`.
 //!
 //! The QP (4.53) is block-diagonal (the motion rows have no `η`, the coordination row no
-//! `u`), so it splits into two solves of the shared filter. Solving `η` first lets the energy
+//! `u`), so it splits into two passes: `η` in closed form (one dimension), then `u` through
+//! the shared filter. Solving `η` first lets the energy
 //! row use the full derivative (4.50) with the chosen `η`: the `u'` of (4.52), so that a
 //! rising `E_min` cannot break `h_s ≥ 0` behind the motion row's back.
 
 use super::{
-    algorithm_1, conflict_margin, energy_barrier, overcharge_barrier, remark_2, switching_gain,
-    Choice, LinearError, LinearParams, Yield,
+    algorithm_1, conflict_margin, counts, energy_barrier, follow_rate, overcharge_barrier,
+    pass_behind, remark_2, switching_gain, Choice, Coordination, LinearError, LinearParams, Yield,
 };
 use crate::agent::PeerView;
 use crate::capacity::linear_e_m_bar;
@@ -67,7 +68,15 @@ pub struct LinearAgent {
     params: LinearParams,
     filter: SafetyFilter,
     rows: Vec<Row>,
+    /// The peer this robot is passing behind, until it is `δ_t` behind it.
+    passing: Option<String>,
+    /// The last step's pair with a peer behind: its id and the gap `T_Lj − T_Li`.
+    last_pair: Option<(String, f64)>,
 }
+
+/// s/s, a gap to the peer behind that opens slower than this is stalled: that peer is not
+/// moving later (a peer that is, under (4.45), opens it by `|α| |ΔT|`, seconds per second).
+const STALLED_RATE: f64 = 0.1;
 
 impl LinearAgent {
     pub fn new(id: impl Into<String>, params: LinearParams) -> Result<Self, LinearError> {
@@ -77,6 +86,8 @@ impl LinearAgent {
             params,
             filter: SafetyFilter::new(FilterSettings::default()),
             rows: Vec::with_capacity(4),
+            passing: None,
+            last_pair: None,
         })
     }
 
@@ -96,8 +107,13 @@ impl LinearAgent {
         let p = self.params;
         let inside = p.station.contains(input.position);
         let t_l = p.battery.arrival_time(input.energy, input.e_min);
-        let (eta, choice, schedule) = self.schedule(input, t_l, inside, dt);
         let mut s = energy_barrier(&p, input.position, input.energy, input.e_min)?;
+        let cap = if inside {
+            None
+        } else {
+            follow_rate(&p, &s, p.station.distance(input.position))
+        };
+        let (eta, choice, schedule) = self.schedule(input, t_l, inside, dt, cap);
         // The η gain folded into the drift: (4.50) at the η just chosen.
         s.drift -= eta;
         s.gain[2] = 0.0;
@@ -144,59 +160,117 @@ impl LinearAgent {
         })
     }
 
-    /// `η` from Algorithm 1's row, the floor `E_min + η dt ≥ E_lb + k_e dt` and the ceiling
-    /// `E_min + η dt ≤ Ē_m` (4.28), both in every stage (the finite-time `α` of (4.26) alone
-    /// could step past `E_lb` in one period, and the period in which the robot crosses into
-    /// the region still discharges, hence `k_e dt`; Algorithm 1 has no upper bound, and a robot
-    /// pushed early would raise `E_min` past `E_max`); stage 1 drops the pair row when it
-    /// conflicts with them.
+    /// `η` from the coordination row ([`Self::coordinate`]), the floor
+    /// `E_min + η dt ≥ E_lb + k_e dt` and the ceiling `E_min + η dt ≤ Ē_m` (4.28), both in
+    /// every stage (the finite-time `α` of (4.26) alone could step past `E_lb` in one period,
+    /// and the period in which the robot crosses into the region still discharges, hence
+    /// `k_e dt`; Algorithm 1 has no upper bound, and a robot pushed early would raise `E_min`
+    /// past `E_max`). Outside, the ceiling is also `cap`, the rise the motion row can follow
+    /// at the speed limit ([`follow_rate`]), never below the floor. When the coordination row
+    /// conflicts with them, `η` goes as far its way as they allow.
     fn schedule(
         &mut self,
         input: &LinearInput<'_>,
         t_l: f64,
         inside: bool,
         dt: f64,
+        cap: Option<f64>,
     ) -> (f64, Choice, Resolution) {
-        let p = &self.params;
-        let c = algorithm_1(p, &self.id, t_l, inside, input.e_min, input.peers);
-        let class = match c.choice {
-            Choice::Pair { .. } => RowClass::Coordination,
-            Choice::LowerBound { .. } => RowClass::VmLower,
-        };
+        let p = self.params;
         let floor = (p.battery.e_lb() + p.battery.k_e() * dt - input.e_min) / dt;
         let ceiling = (linear_e_m_bar(&p.battery, p.delta_t) - input.e_min) / dt;
-        self.rows.clear();
-        self.rows.push(Row {
-            a: c.barrier.gain,
-            rhs: c.rhs(),
-            class,
-            stages: 0b01,
-        });
-        self.rows.push(Row {
-            a: [0.0, 0.0, 1.0],
-            rhs: floor,
-            class: RowClass::VmLower,
-            stages: 0b11,
-        });
-        self.rows.push(Row {
-            a: [0.0, 0.0, -1.0],
-            rhs: -ceiling,
-            class: RowClass::VmUpper,
-            stages: 0b11,
-        });
-        let objective = Objective {
-            weights: [1.0; 3],
-            nominal: [0.0; 3],
-            speed_limit: None,
-        };
-        let out = self.filter.filter(
-            &objective,
-            &self.rows,
-            2,
-            [0.0, 0.0, floor.max(ceiling.min(0.0))],
-        );
-        (out.z[2], c.choice, out.resolution)
+        let upper = cap.map_or(ceiling, |c| ceiling.min(c)).max(floor);
+        let c = self.coordinate(input, t_l, inside, dt, [floor, ceiling]);
+        let (eta, resolution) = one_dimensional(c.barrier.gain[2], c.rhs(), floor, upper);
+        (eta, c.choice, resolution)
     }
+
+    /// Algorithm 1's row, or the pass behind a peer. A robot whose closest pair is a peer
+    /// behind it, that needs `η` above the ceiling (4.28) to get further ahead, and whose gap
+    /// to that peer is not opening (the peer is not moving later: at its floor, or held by its
+    /// own closest pair) cannot restore `δ_t` in this order; Theorem 3's argument for the
+    /// floor (the free neighbour does the work) has no free neighbour here. It passes behind
+    /// that peer instead ([`pass_behind`]) until it is `δ_t` behind it, or until its floor
+    /// stops it (then Algorithm 1 again). `bounds` are the floor and ceiling rates of `η`.
+    fn coordinate(
+        &mut self,
+        input: &LinearInput<'_>,
+        t_l: f64,
+        inside: bool,
+        dt: f64,
+        bounds: [f64; 2],
+    ) -> Coordination {
+        let [floor, ceiling] = bounds;
+        let p = self.params;
+        let find = |id: &str| {
+            input
+                .peers
+                .iter()
+                .find(|q| q.id == id && counts(q, p.delta_t))
+        };
+        if let Some(q) = self.passing.as_deref().and_then(find) {
+            let c = pass_behind(&p, t_l, q);
+            // The row is η ≤ rhs/a (a < 0): below the floor, the robot cannot move later.
+            let held = c.rhs() / c.barrier.gain[2] < floor;
+            if !inside && !held && t_l - q.t_a < p.delta_t {
+                self.last_pair = None;
+                return c;
+            }
+        }
+        self.passing = None;
+        let c = algorithm_1(&p, &self.id, t_l, inside, input.e_min, input.peers);
+        let last = self.last_pair.take();
+        let Choice::Pair { peer, .. } = &c.choice else {
+            return c;
+        };
+        let Some(q) = find(peer).filter(|q| q.t_a > t_l && !inside) else {
+            return c;
+        };
+        let gap = q.t_a - t_l;
+        let a = c.barrier.gain[2];
+        let blocked = a > 0.0 && c.rhs() / a > ceiling;
+        let stalled = last.is_some_and(|(id, g)| id == *peer && gap - g < STALLED_RATE * dt);
+        self.last_pair = Some((peer.clone(), gap));
+        if blocked && stalled {
+            self.passing = Some(peer.clone());
+            return pass_behind(&p, t_l, q);
+        }
+        c
+    }
+}
+
+/// The `η` pass, one-dimensional: the least `|η|` with `a η ≥ b` and `floor ≤ η ≤ upper`
+/// (`floor ≤ upper`). If the row cannot be met within the bounds, the bound on its side
+/// (`Relaxed { stage: 1 }`): the bounds are the energy guarantee and (4.28), the row only
+/// the spacing.
+fn one_dimensional(a: f64, b: f64, floor: f64, upper: f64) -> (f64, Resolution) {
+    let (lo, hi) = if a > 0.0 {
+        (floor.max(b / a), upper)
+    } else if a < 0.0 {
+        (floor, upper.min(b / a))
+    } else if b <= 0.0 {
+        (floor, upper)
+    } else {
+        (f64::INFINITY, f64::NEG_INFINITY)
+    };
+    if lo <= hi {
+        let eta = 0.0f64.clamp(lo, hi);
+        let passed = eta == 0.0 && b <= 0.0;
+        let r = if passed {
+            Resolution::PassedThrough
+        } else {
+            Resolution::Modified
+        };
+        return (eta, r);
+    }
+    let eta = if a < 0.0 {
+        floor
+    } else if a > 0.0 {
+        upper
+    } else {
+        0.0f64.clamp(floor, upper)
+    };
+    (eta, Resolution::Relaxed { stage: 1 })
 }
 
 fn row(a: [f64; 3], rhs: f64, class: RowClass) -> Row {

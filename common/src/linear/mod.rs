@@ -302,6 +302,8 @@ pub enum Choice {
     Pair { peer: String, h: f64 },
     /// The lower bound (4.25).
     LowerBound { h: f64 },
+    /// Passing behind a peer it could not get ahead of ([`pass_behind`]): the peer and `h_p`.
+    Pass { peer: String, h: f64 },
 }
 
 /// Algorithm 1's output: the barrier, its `α(h)` and which one it is.
@@ -325,7 +327,7 @@ impl Coordination {
 /// would only sweep its rising `(E − E_min)/k_e` past everyone's arrival times. The rule
 /// matters more here than in FW1: a robot may charge for less than `δ_t` (6.4 s against
 /// 20 s in §4.5.1), and once gone its arrival must still hold back the next robot.
-fn counts(peer: &PeerView<'_>, delta_t: f64) -> bool {
+pub(crate) fn counts(peer: &PeerView<'_>, delta_t: f64) -> bool {
     peer.phase != Phase::Charging || (peer.t_a <= 0.0 && -peer.t_a < delta_t)
 }
 
@@ -382,4 +384,34 @@ pub fn algorithm_1(
             barrier: lower,
         },
     }
+}
+
+/// The row that takes a robot `δ_t` behind a peer it cannot get ahead of:
+/// `h_p = (T_Li − T_Lj − δ_t)/δ_t`, decentralised like (4.45) (the peer's `η_j` dropped):
+/// `ḣ_p = −η_i/(k_e δ_t)`, with `α = γ_h sign(h_p)|h_p|^ρ` (4.46). Unlike the log of (4.43) it
+/// is defined through the tie, so the two robots can swap their order; lowering `E_min` only
+/// raises `h_s`, so the pass never costs the energy guarantee.
+pub fn pass_behind(p: &LinearParams, own_t_l: f64, peer: &PeerView<'_>) -> Coordination {
+    let g = &p.gains;
+    let h = (own_t_l - peer.t_a - p.delta_t) / p.delta_t;
+    Coordination {
+        barrier: Barrier {
+            h,
+            drift: 0.0,
+            gain: [0.0, 0.0, -1.0 / (p.battery.k_e() * p.delta_t)],
+        },
+        alpha: alpha_power(g.gamma_h, g.rho, h),
+        choice: Choice::Pass {
+            peer: peer.id.to_owned(),
+            h,
+        },
+    }
+}
+
+/// V/s, the fastest rise of `E_min` that the motion row can still follow from outside the
+/// region: (4.50) with `u` at the speed limit straight home, `η ≤ β_h h_s − k_e + k_c u_max/D`.
+/// `None` without a speed limit (the thesis's `U = R²`, where (4.52) always has a `u'`).
+pub fn follow_rate(p: &LinearParams, s: &Barrier, d: f64) -> Option<f64> {
+    p.u_max
+        .map(|u| p.gains.beta_h * s.h - p.battery.k_e() + p.gains.k_c * u / d)
 }

@@ -338,3 +338,118 @@ proptest! {
         prop_assert!(h1 >= bound - 1e-9, "h1 {} bound {} h0 {}", h1, bound, out.h_ov);
     }
 }
+
+/// `T_L = 50` s at the ceiling `Ē_m` (4.28), 2 m out, `h_s` well above 0.
+fn at_the_ceiling() -> (f64, f64) {
+    let e_min = crate::capacity::linear_e_m_bar(&TABLE_4_1, SECTION_4_5_1_DELTA_T);
+    (e_min + 50.0 * TABLE_4_1.k_e(), e_min)
+}
+
+#[test]
+fn a_robot_at_the_ceiling_passes_behind_a_peer_that_does_not_move() {
+    let p = params();
+    let mut a = agent();
+    let (e, mut e_min) = at_the_ceiling();
+    let x = Vec2::new(2.0, 0.0);
+    // The peer lands 5 s after us and does not move later (at its floor): its T_L falls at
+    // 1 s/s. Getting ahead of it needs E_min above Ē_m; the first step stays at the ceiling.
+    let mut inp = input(x, e, e_min, Vec2::zeros());
+    let peers = [peer("b", 55.0, Phase::Mission)];
+    inp.peers = &peers;
+    let first = a.step(&inp).expect("valid");
+    assert!(
+        matches!(first.choice, Choice::Pair { .. }),
+        "{:?}",
+        first.choice
+    );
+    assert!(first.eta <= 1e-9, "{}", first.eta);
+    // One step later the gap has not opened: the robot passes behind the peer.
+    let (mut own, mut other) = (e, 55.0 - inp.dt);
+    for _ in 0..400 {
+        let t_l = p.battery.arrival_time(own, e_min);
+        let peers = [peer("b", other, Phase::Mission)];
+        let out = a
+            .step(&LinearInput {
+                peers: &peers,
+                ..input(x, own, e_min, Vec2::zeros())
+            })
+            .expect("valid");
+        if t_l - other >= p.delta_t {
+            // Behind it by δ_t: back to Algorithm 1, and the pair is safe.
+            assert!(
+                matches!(out.choice, Choice::Pair { h, .. } if h >= 0.0),
+                "{out:?}"
+            );
+            return;
+        }
+        assert!(
+            matches!(out.choice, Choice::Pass { .. }),
+            "{:?}",
+            out.choice
+        );
+        assert!(out.eta < 0.0, "{}", out.eta);
+        assert!(out.e_min >= p.battery.e_lb(), "{}", out.e_min);
+        e_min = out.e_min;
+        own -= p.battery.k_e() * inp.dt;
+        other -= inp.dt;
+    }
+    panic!("never got δ_t behind the peer");
+}
+
+#[test]
+fn a_robot_at_the_ceiling_waits_for_a_peer_that_moves_later() {
+    let mut a = agent();
+    let (e, e_min) = at_the_ceiling();
+    let x = Vec2::new(2.0, 0.0);
+    // The peer opens the gap by 2 s per second: it is doing the work (Theorem 3).
+    for k in 0..3 {
+        let other = 55.0 + k as f64 * 0.1;
+        let peers = [peer("b", other, Phase::Mission)];
+        let out = a
+            .step(&LinearInput {
+                peers: &peers,
+                ..input(x, e - 0.0012 * k as f64, e_min, Vec2::zeros())
+            })
+            .expect("valid");
+        assert!(
+            matches!(out.choice, Choice::Pair { .. }),
+            "{:?}",
+            out.choice
+        );
+        assert!(out.eta.abs() < 1e-9, "{}", out.eta);
+    }
+}
+
+#[test]
+fn e_min_rises_no_faster_than_h_s_can_follow() {
+    let p = params();
+    // h_s = 0 at D = 2 (E = E_min + 0.2 ln 10), T_L = 38.4 s, the peer 9.6 s behind: the pair
+    // row asks η ≥ 0.5 · √0.734 · 0.012 · 9.6 ≈ 0.049 V/s, but h_s follows at most
+    // β_h h_s − k_e + k_c u_max/D = 0 − 0.012 + 0.2 · 0.3/2 = 0.018 V/s from there.
+    let x = Vec2::new(2.0, 0.0);
+    let e_min = 10.8;
+    let e = e_min + 0.2 * 10f64.ln();
+    let t_l = p.battery.arrival_time(e, e_min);
+    let peers = [peer("b", t_l + 9.6, Phase::Mission)];
+    let mut inp = input(x, e, e_min, Vec2::zeros());
+    inp.peers = &peers;
+    let out = agent().step(&inp).expect("valid");
+    close(out.eta, 0.018, 1e-6);
+    assert!(
+        !matches!(out.motion, Resolution::Fallback { .. }),
+        "{:?}",
+        out.motion
+    );
+    // The straight return at u_max is what it takes.
+    close(out.u.norm(), 0.3, 1e-3);
+    let s = energy_barrier(&p, x, e, e_min).expect("valid");
+    close(
+        follow_rate(&p, &s, 2.0).expect("a speed limit"),
+        0.018,
+        1e-12,
+    );
+    assert_eq!(
+        follow_rate(&LinearParams { u_max: None, ..p }, &s, 2.0),
+        None
+    );
+}
