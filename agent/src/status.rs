@@ -90,7 +90,8 @@ pub struct LinearView {
     pub margin: Option<f64>,
     /// Remark 2: `neither`, `energy` (inside: `h_s` gave way) or `overcharge` (outside).
     pub yielded: Option<homeward_common::linear::Yield>,
-    /// Algorithm 1's row: `pair` (with `peer`) or `lower_bound`, and its `h`.
+    /// Algorithm 1's row: `pair` (with `peer`) or `lower_bound`, or `pass` (with `peer`), and
+    /// its `h`.
     pub choice: Option<String>,
     pub peer: Option<String>,
     pub h_choice: Option<f64>,

@@ -11,8 +11,8 @@
 //!
 //! Each barrier's drift is its worst case, as in the QP (4.53): `h_s` assumes the battery
 //! discharges (`−k_e`) and `h_ov` that it charges (`+k_ch`) wherever the robot is, so either
-//! row holds for the true battery too. [`LinearAgent::step`] solves the QP through the shared
-//! [`SafetyFilter`], in two passes (see there).
+//! row holds for the true battery too. [`LinearAgent::step`] solves the QP in two passes (see
+//! there): `η` in closed form, then `u` through the shared [`SafetyFilter`].
 
 mod agent;
 #[cfg(test)]
