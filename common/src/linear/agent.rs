@@ -108,11 +108,11 @@ impl LinearAgent {
         let inside = p.station.contains(input.position);
         let t_l = p.battery.arrival_time(input.energy, input.e_min);
         let mut s = energy_barrier(&p, input.position, input.energy, input.e_min)?;
-        let cap = if inside {
-            None
-        } else {
-            follow_rate(&p, &s, p.station.distance(input.position))
-        };
+        let d = p.station.distance(input.position);
+        if !inside {
+            s.drift -= step_curvature(&p, d, dt);
+        }
+        let cap = if inside { None } else { follow_rate(&p, &s, d) };
         let (eta, choice, schedule) = self.schedule(input, t_l, inside, dt, cap);
         // The η gain folded into the drift: (4.50) at the η just chosen.
         s.drift -= eta;
@@ -136,7 +136,6 @@ impl LinearAgent {
         };
         // Outside, the straight return at the fastest admissible speed; inside, straight out
         // (only h_ov is left there, and leaving is what it asks).
-        let d = p.station.distance(input.position);
         let speed = p.u_max.unwrap_or_else(|| p.holding_speed(d));
         let home = p.station.straight_return(input.position, speed);
         let fallback = if inside { -home } else { home };
@@ -237,6 +236,22 @@ impl LinearAgent {
         }
         c
     }
+}
+
+/// V/s, what the curvature of `ln D` can cost `h_s` over one step, as a rate: (4.51) is
+/// the derivative, but the robot moves by chords of `|u| dt`, and a chord across the radial
+/// direction lengthens `D` by up to `½ (|u| dt)²/D_min` beyond it (the Hessian of `ln D` is at
+/// most `1/D²`), so `h_s` falls by up to `½ k_c (u_max dt)²/D_min²` per step that `β_h h_s`
+/// would only recover afterwards. Near the rim, moving sideways, that settled `h_s` a fraction
+/// of a millivolt below 0 (docs/fw-linear.md); charged up front it keeps `h_s ≥ 0` step by
+/// step. `D_min = D − u_max dt`; 0 without a speed limit (no bound on the chord).
+pub(super) fn step_curvature(p: &LinearParams, d: f64, dt: f64) -> f64 {
+    let Some(u_max) = p.u_max else {
+        return 0.0;
+    };
+    let chord = u_max * dt;
+    let d_min = (d - chord).max(f64::MIN_POSITIVE);
+    0.5 * p.gains.k_c * chord * chord / (d_min * d_min * dt)
 }
 
 /// The `η` pass, one-dimensional: the least `|η|` with `a η ≥ b` and `floor ≤ η ≤ upper`

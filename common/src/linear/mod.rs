@@ -409,9 +409,10 @@ pub fn pass_behind(p: &LinearParams, own_t_l: f64, peer: &PeerView<'_>) -> Coord
 }
 
 /// V/s, the fastest rise of `E_min` that the motion row can still follow from outside the
-/// region: (4.50) with `u` at the speed limit straight home, `η ≤ β_h h_s − k_e + k_c u_max/D`.
-/// `None` without a speed limit (the thesis's `U = R²`, where (4.52) always has a `u'`).
+/// region: (4.50) with `u` at the speed limit straight home, `η ≤ β_h h_s + drift + k_c u_max/D`
+/// (the drift `−k_e`, less what the step's chord costs). `None` without a speed limit (the
+/// thesis's `U = R²`, where (4.52) always has a `u'`).
 pub fn follow_rate(p: &LinearParams, s: &Barrier, d: f64) -> Option<f64> {
     p.u_max
-        .map(|u| p.gains.beta_h * s.h - p.battery.k_e() + p.gains.k_c * u / d)
+        .map(|u| p.gains.beta_h * s.h + s.drift + p.gains.k_c * u / d)
 }

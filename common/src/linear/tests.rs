@@ -271,16 +271,18 @@ fn coordination_moves_e_min_the_right_way() {
 
 proptest! {
     /// With `h_s ≥ 0` outside the region and a fixed `E_min`, one step of the single
-    /// integrator under the filtered `u` keeps `h_s` above `(1 − β dt) h_s` less the
-    /// curvature of `ln D` over the step (`½ k_c (‖u‖dt)²/D_min²`): the discrete form of
-    /// `ḣ_s ≥ −β h_s`, so `h_s ≥ 0` is kept up to that second-order term.
+    /// integrator under the filtered `u` keeps `h_s` above `(1 − β dt) h_s`: the discrete form
+    /// of `ḣ_s ≥ −β h_s`, the curvature of `ln D` over the step charged in the row's drift
+    /// (`step_curvature`), so `h_s ≥ 0` is kept step by step.
     #[test]
     fn one_step_keeps_h_s(
         d in 0.3f64..4.0,
         angle in -3.2f64..3.2,
         // Between the floor E_lb + k_e dt and the ceiling Ē_m = 11.50 (4.28), so that η = 0.
         e_min in 10.01f64..11.49,
-        spare in 0.0f64..1.5,
+        // Half the cases within a few mV of the rim of h_s, where the row binds and the chord
+        // across it is what could break the bound.
+        spare in prop_oneof![0.0f64..0.003, 0.0f64..1.5],
         ux in -0.3f64..0.3,
         uy in -0.3f64..0.3,
         dt in 0.01f64..0.2,
@@ -298,10 +300,7 @@ proptest! {
         // The worst case of (4.6): discharging the whole step.
         let e1 = e - p.battery.k_e() * dt;
         let h1 = e1 - e_min - p.gains.k_c * ((x1 - p.station.center).norm() / p.station.radius).ln();
-        let step = out.u.norm() * dt;
-        let d_min = d - step;
-        let bound = (1.0 - p.gains.beta_h * dt) * out.h_s
-            - 0.5 * p.gains.k_c * step * step / (d_min * d_min);
+        let bound = (1.0 - p.gains.beta_h * dt) * out.h_s;
         prop_assert!(h1 >= bound - 1e-9, "h1 {} bound {} h0 {}", h1, bound, out.h_s);
     }
 
@@ -434,7 +433,14 @@ fn e_min_rises_no_faster_than_h_s_can_follow() {
     let mut inp = input(x, e, e_min, Vec2::zeros());
     inp.peers = &peers;
     let out = agent().step(&inp).expect("valid");
-    close(out.eta, 0.018, 1e-6);
+    // Less the chord's cost over the step: ½ 0.2 (0.03)²/(1.97² · 0.1) = 0.23 mV/s at 2 m.
+    let chord = super::agent::step_curvature(&p, 2.0, inp.dt);
+    close(
+        chord,
+        0.5 * 0.2 * 0.03f64.powi(2) / (1.97f64.powi(2) * 0.1),
+        1e-12,
+    );
+    close(out.eta, 0.018 - chord, 1e-6);
     assert!(
         !matches!(out.motion, Resolution::Fallback { .. }),
         "{:?}",
