@@ -44,6 +44,18 @@ impl ChargingStation {
     }
 }
 
+/// The distance `D` to the station's centre and the outward unit vector `(x − x_c)/D` that
+/// both energy barriers' gains point along; refused for a non-finite position or at `D = 0`.
+fn radial(station: &ChargingStation, x: Vec2) -> Result<(f64, Vec2), CbfError> {
+    finite("position.x", x.x)?;
+    finite("position.y", x.y)?;
+    let d = station.distance(x);
+    let n = station
+        .outward(x)
+        .ok_or(CbfError::ZeroDistance { distance: d })?;
+    Ok((d, n))
+}
+
 /// `h_s = V − V_m − Γ(D)` (5.7) and its Lie derivatives along `z = [u, η]` (5.31):
 /// `ḣ_s = k_e (V0 − V − k_b) − η − (k_b k_e / v_r) e^{−(k_e/v_r)(D−δ)} (x − x_c)ᵀ/D · u`.
 ///
@@ -56,15 +68,10 @@ pub fn energy_barrier(
     voltage: f64,
     v_m: f64,
 ) -> Result<Barrier, CbfError> {
-    finite("position.x", x.x)?;
-    finite("position.y", x.y)?;
     positive("voltage", voltage)?;
     positive("v_m", v_m)?;
     positive("v_r", v_r)?;
-    let d = station.distance(x);
-    let n = station
-        .outward(x)
-        .ok_or(CbfError::ZeroDistance { distance: d })?;
+    let (d, n) = radial(station, x)?;
     let delta = station.radius;
     let gamma = battery.return_voltage(d, delta, v_r);
     let slope = battery.return_voltage_slope(d, delta, v_r);
@@ -121,13 +128,8 @@ impl DrainBound {
         voltage: f64,
         v_m: f64,
     ) -> Result<Barrier, CbfError> {
-        finite("position.x", x.x)?;
-        finite("position.y", x.y)?;
         positive("v_r", v_r)?;
-        let d = station.distance(x);
-        let n = station
-            .outward(x)
-            .ok_or(CbfError::ZeroDistance { distance: d })?;
+        let (d, n) = radial(station, x)?;
         let slope = self.rate / v_r;
         Ok(Barrier {
             h: voltage - v_m - self.sag - slope * (d - station.radius),
