@@ -162,6 +162,10 @@ fn a_drain_bound_brings_home_a_robot_whose_pack_drains_faster_than_the_model() {
     // The drain during the control period in which the robot crosses is not priced.
     assert!(v >= 7.2 - rate * DT, "arrived at {v} V");
     assert!(least_h_d >= -1e-6, "h_d fell to {least_h_d}");
+    // A sag raises V_m's floor by itself: h_d brings the robot in at V_m, the sag in hand.
+    let sag = 5e-3;
+    let (v, _) = linear_pack_sortie(Some(DrainBound { rate, sag }), rate);
+    assert!(v >= 7.2 + sag - rate * DT, "arrived at {v} V");
 }
 
 #[test]

@@ -584,7 +584,7 @@ impl Validate for AgentConfig {
                 return Err(ConfigError::invalid(
                     "model.initial_v_m",
                     format!(
-                        "{v} V must lie in (V_lb + margin, v_m_max) = ({}, {})",
+                        "{v} V must lie in (V_lb + margin (+ drain_bound.sag), v_m_max) = ({}, {})",
                         params.v_m_floor(),
                         params.v_m_max
                     ),

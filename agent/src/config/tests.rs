@@ -177,6 +177,20 @@ fn a_drain_bound_reaches_the_filter_and_bad_ones_are_named() {
         toml::from_str("[model]\ndrain_bound = { rate = -1.0, sag = 0.0 }").expect("parses");
     let e = bad.agent_params().expect_err("negative rate").to_string();
     assert!(e.contains("drain_bound.rate"), "{e}");
+    // The sag sits below V_m: it must leave V_m room under v_m_max.
+    let big: AgentConfig =
+        toml::from_str("[model]\ndrain_bound = { rate = 0.001, sag = 0.8 }").expect("parses");
+    let e = big
+        .agent_params()
+        .expect_err("sag past v_m_max")
+        .to_string();
+    assert!(e.contains("drain_bound.sag"), "{e}");
+    let floor = c.agent_params().expect("valid").v_m_floor();
+    let plain = AgentConfig::default()
+        .agent_params()
+        .expect("valid")
+        .v_m_floor();
+    assert!((floor - plain - 0.008).abs() < 1e-12, "{floor} {plain}");
     let e = load_sets(&[
         "mode=path",
         "model.drain_bound.rate=0.001",

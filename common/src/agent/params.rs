@@ -104,12 +104,26 @@ impl AgentParams {
         self.battery.check_lower_bound(self.v_lb)?;
         non_negative("v_lb_margin", self.v_lb_margin)?;
         finite("v_m_max", self.v_m_max)?;
-        if !(self.v_m_max > self.v_m_floor() && self.v_m_max < self.battery.v0()) {
+        let base = self.v_lb + self.v_lb_margin;
+        if !(self.v_m_max > base && self.v_m_max < self.battery.v0()) {
             return Err(StepError::UpperGuard {
                 v_m_max: self.v_m_max,
-                v_lb: self.v_m_floor(),
+                v_lb: base,
                 v0: self.battery.v0(),
             });
+        }
+        if let Some(d) = self.drain_bound {
+            d.validate()?;
+            // The sag raises the floor of V_m; it must leave V_m room below v_m_max.
+            let room = self.v_m_max - base;
+            if d.sag >= room {
+                return Err(StepError::OutOfRange {
+                    name: "drain_bound.sag",
+                    value: d.sag,
+                    lo: 0.0,
+                    hi: room,
+                });
+            }
         }
         positive("delta_t", self.delta_t)?;
         positive("v_r", self.v_r)?;
@@ -132,25 +146,15 @@ impl AgentParams {
         positive("gains.w_eta", g.w_eta)?;
         positive("tie_floor", self.tie_floor)?;
         positive("charged_tolerance", self.charged_tolerance)?;
-        if let Some(d) = self.drain_bound {
-            d.validate()?;
-            // A full robot at the region's edge must start inside the bound's safe set.
-            let room = self.battery.v0() - self.v_m_floor();
-            if d.sag >= room {
-                return Err(StepError::OutOfRange {
-                    name: "drain_bound.sag",
-                    value: d.sag,
-                    lo: 0.0,
-                    hi: room,
-                });
-            }
-        }
         Ok(())
     }
 
-    /// The lowest `V_m` the robot targets, `V_lb + v_lb_margin`.
+    /// The lowest `V_m` the robot targets, `V_lb + v_lb_margin`, plus the drain bound's `sag`
+    /// when one is set: `h_d` brings the robot in at `V_m`, so the sag it may still lose on
+    /// the way (the terminal sag, the body's lag) is kept below `V_m`, where the arrival time
+    /// (5.20) the fleet coordinates on does not see it.
     pub fn v_m_floor(&self) -> f64 {
-        self.v_lb + self.v_lb_margin
+        self.v_lb + self.v_lb_margin + self.drain_bound.map_or(0.0, |d| d.sag)
     }
 
     /// m/s, the speed of the straight-return fallback: the speed limit, or `v_r` without one.

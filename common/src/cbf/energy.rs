@@ -86,8 +86,9 @@ pub fn energy_barrier(
 /// does not describe (a motor-driven pack drains with its current, fastest where the robot
 /// turns and accelerates). With a current limit `I_t ≤ I_max` the terminal voltage falls at
 /// most at `rate ≈ I_max/C` and sags at most by the pack's resistance times `I_max` (Appendix
-/// A, (A.16)–(A.17)); the barrier is (A.18)'s:
-/// `h_d = V − V_m − sag − (rate/v_r)(D − δ)`, with the worst drift `−rate` (A.20).
+/// A, (A.16)–(A.17)); the barrier is (A.18)'s: `h_d = V − V_m − (rate/v_r)(D − δ)`, with the
+/// worst drift `−rate` (A.20). The `sag` is kept below `V_m` (its floor,
+/// `AgentParams::v_m_floor`), so the robot arrives at `V_m` as (5.20) says.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DrainBound {
@@ -107,7 +108,7 @@ impl DrainBound {
     }
 
     /// V, the lowest voltage this bound allows on reaching the region's edge from distance
-    /// `d` at `speed`.
+    /// `d` at `speed`, the sag included.
     pub fn arrival_voltage(
         &self,
         station: &ChargingStation,
@@ -132,7 +133,7 @@ impl DrainBound {
         let (d, n) = radial(station, x)?;
         let slope = self.rate / v_r;
         Ok(Barrier {
-            h: voltage - v_m - self.sag - slope * (d - station.radius),
+            h: voltage - v_m - slope * (d - station.radius),
             drift: -self.rate,
             gain: [-slope * n.x, -slope * n.y, -1.0],
         })
@@ -203,8 +204,9 @@ mod tests {
         let (x, v, v_m, v_r) = (Vec2::new(3.0, 4.0), 7.8, 7.3, 0.1);
         let b = bound.barrier(&s, v_r, x, v, v_m).expect("valid");
         // 4.7 m to the edge at 0.1 m/s is 47 s at 2 mV/s.
-        assert!((b.h - (0.5 - 5e-3 - 0.094)).abs() < 1e-12);
-        assert!((bound.arrival_voltage(&s, v, 5.0, v_r) - v_m - b.h).abs() < 1e-12);
+        assert!((b.h - (0.5 - 0.094)).abs() < 1e-12);
+        // The sag is not in h_d (it sits below V_m's floor) but is in the arrival test.
+        assert!((bound.arrival_voltage(&s, v, 5.0, v_r) - v_m - b.h + 5e-3).abs() < 1e-12);
         // The straight return at v_r with V falling at the rate keeps h_d constant.
         let u = s.straight_return(x, v_r);
         let h_dot = b.drift + b.gain[0] * u.x + b.gain[1] * u.y;
