@@ -202,6 +202,28 @@ pub struct Reserve {
     pub measured: Option<f64>,
 }
 
+impl Reserve {
+    /// V, what the model's energy row reads: `voltage` (the estimate) less its margin.
+    fn safe_voltage(&self, voltage: f64) -> f64 {
+        voltage - self.voltage_margin
+    }
+
+    /// V, what the drain bound reads: the lower of [`Self::safe_voltage`] and the raw reading.
+    fn drain_voltage(&self, voltage: f64) -> f64 {
+        let v = self.safe_voltage(voltage);
+        self.measured.map_or(v, |m| m.min(v))
+    }
+
+    /// V, the lowest voltage on reaching the region's edge from distance `d` on the straight
+    /// return at `speed`: by this reserve's model, and by the drain bound when one is set.
+    fn lowest_arrival(&self, p: &AgentParams, voltage: f64, d: f64, speed: f64) -> f64 {
+        let by_model = arrival_voltage(&self.battery, p, self.safe_voltage(voltage), d, speed);
+        p.drain_bound.map_or(by_model, |b| {
+            by_model.min(b.arrival_voltage(&p.station, self.drain_voltage(voltage), d, speed))
+        })
+    }
+}
+
 /// The FW1 safety layer of one robot, with reusable scratch space.
 #[derive(Debug, Clone)]
 pub struct Agent {
@@ -391,8 +413,6 @@ impl Agent {
         self.charged = false;
         let battery = p.battery;
         let reserve = self.reserve();
-        let v_safe = s.voltage - reserve.voltage_margin;
-        let v_drain = reserve.measured.map_or(v_safe, |m| m.min(v_safe));
         let own_t_a = battery.arrival_time(s.voltage, s.v_m);
         let b = Barriers {
             energy: energy_barrier(
@@ -400,12 +420,15 @@ impl Agent {
                 &p.station,
                 p.v_r,
                 s.position,
-                v_safe,
+                reserve.safe_voltage(s.voltage),
                 s.v_m,
             )?,
             drain: p
                 .drain_bound
-                .map(|d| d.barrier(&p.station, p.v_r, s.position, v_drain, s.v_m))
+                .map(|d| {
+                    let v = reserve.drain_voltage(s.voltage);
+                    d.barrier(&p.station, p.v_r, s.position, v, s.v_m)
+                })
                 .transpose()?,
             lower: lower_bound_barrier(s.v_m, p.v_m_floor(), p.gains.k_p),
             upper: upper_bound_barrier(s.v_m, p.v_m_max, p.gains.k_p),
@@ -414,16 +437,13 @@ impl Agent {
         // by the model (5.6) itself (Γ(D) is the conservative bound of that drop, so the
         // robot is then outside the safe set too). Under (5.6) the discharge depends on time
         // only, so the fastest straight return brings it home with the most charge left.
-        // Short of the conservative bound only, the QP's recovering barrier decides.
-        let shortfall = p.v_lb - arrival_voltage(&reserve.battery, p, v_safe, distance, p.v_r);
-        // The same test under the drain bound, when one is set.
-        let drain_shortfall = p.drain_bound.map_or(f64::NEG_INFINITY, |d| {
-            p.v_lb - d.arrival_voltage(&p.station, v_drain, distance, p.v_r)
-        });
+        // Short of the conservative bound only, the QP's recovering barrier decides. The
+        // same test under the drain bound, when one is set.
+        let shortfall = p.v_lb - reserve.lowest_arrival(p, s.voltage, distance, p.v_r);
         let delta_t = input.delta_t.unwrap_or(p.delta_t) * (1.0 + self.spacing_guard);
         let assembly = self.assemble(input, own_t_a, delta_t, &b);
         let ret = self.fallback_point(s.position, &b.lower);
-        let out = if shortfall.max(drain_shortfall) > 0.0 {
+        let out = if shortfall > 0.0 {
             FilterOutcome {
                 z: ret,
                 resolution: Resolution::Fallback {
@@ -703,13 +723,8 @@ impl Agent {
                 iterations: out.iterations,
                 delta_t: input.delta_t.unwrap_or(p.delta_t),
                 arrival_voltage: matches!(out.resolution, Resolution::Fallback { .. }).then(|| {
-                    let (r, speed) = (self.reserve(), p.fallback_speed());
-                    let v_safe = s.voltage - r.voltage_margin;
-                    let v_drain = r.measured.map_or(v_safe, |m| m.min(v_safe));
-                    let by_bound = p.drain_bound.map_or(f64::INFINITY, |d| {
-                        d.arrival_voltage(&p.station, v_drain, distance, speed)
-                    });
-                    arrival_voltage(&r.battery, p, v_safe, distance, speed).min(by_bound)
+                    self.reserve()
+                        .lowest_arrival(p, s.voltage, distance, p.fallback_speed())
                 }),
             },
         }

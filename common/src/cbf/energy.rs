@@ -56,6 +56,11 @@ fn radial(station: &ChargingStation, x: Vec2) -> Result<(f64, Vec2), CbfError> {
     Ok((d, n))
 }
 
+/// The `[u, η]` gain of a barrier `V − V_m − f(D)` with `f' = slope`: `[−slope n, −1]`.
+fn radial_gain(slope: f64, n: Vec2) -> [f64; 3] {
+    [-slope * n.x, -slope * n.y, -1.0]
+}
+
 /// `h_s = V − V_m − Γ(D)` (5.7) and its Lie derivatives along `z = [u, η]` (5.31):
 /// `ḣ_s = k_e (V0 − V − k_b) − η − (k_b k_e / v_r) e^{−(k_e/v_r)(D−δ)} (x − x_c)ᵀ/D · u`.
 ///
@@ -78,7 +83,7 @@ pub fn energy_barrier(
     Ok(Barrier {
         h: voltage - v_m - gamma,
         drift: battery.rate(voltage),
-        gain: [-slope * n.x, -slope * n.y, -1.0],
+        gain: radial_gain(slope, n),
     })
 }
 
@@ -135,7 +140,7 @@ impl DrainBound {
         Ok(Barrier {
             h: voltage - v_m - slope * (d - station.radius),
             drift: -self.rate,
-            gain: [-slope * n.x, -slope * n.y, -1.0],
+            gain: radial_gain(slope, n),
         })
     }
 }

@@ -109,10 +109,12 @@ impl LinearAgent {
         let t_l = p.battery.arrival_time(input.energy, input.e_min);
         let mut s = energy_barrier(&p, input.position, input.energy, input.e_min)?;
         let d = p.station.distance(input.position);
-        if !inside {
+        let cap = if inside {
+            None
+        } else {
             s.drift -= step_curvature(&p, d, dt);
-        }
-        let cap = if inside { None } else { follow_rate(&p, &s, d) };
+            follow_rate(&p, &s, d)
+        };
         let (eta, choice, schedule) = self.schedule(input, t_l, inside, dt, cap);
         // The η gain folded into the drift: (4.50) at the η just chosen.
         s.drift -= eta;
